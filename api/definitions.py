@@ -6,7 +6,10 @@ share one library through SQLite; the current library is the latest row per name
 graph document, so a rebuild of the graph neither needs nor touches it.
 
 Every query runs with the library in scope: its definitions, in the order they were first
-saved, form a prelude ahead of the caller's program (``prelude()``).
+saved, form a prelude ahead of the caller's program (``prelude()``). A saved source is exactly
+one definition, checked by the RQL parser (``parse_definition``), so one name cannot bring
+others into scope; rows saved before that check that hold several statements are left out of
+the prelude.
 """
 
 from __future__ import annotations
@@ -18,6 +21,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import rql
+from rql import ast as A
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS rql_definitions (
@@ -31,8 +37,7 @@ CREATE TABLE IF NOT EXISTS rql_definitions (
 CREATE INDEX IF NOT EXISTS rql_definitions_name ON rql_definitions(name);
 """
 
-NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_HEAD_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)((?:\s+[A-Za-z_][A-Za-z0-9_]*)*)\s*:=")
+NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")  # a path pattern: pydantic's Rust regex, where $ is the end of text
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,12 +56,37 @@ class Definition:
                 "created_at": self.created_at, "version": self.version}
 
 
+class NotOneDefinition(ValueError):
+    """A saved source that is not exactly one ``name params := expression``."""
+
+
+def parse_definition(source: str) -> tuple[str, list[str]]:
+    """(name, params) of the one definition ``source`` holds.
+
+    Parsed, not pattern-matched: ``innocent := 1\nobjects := 5`` is two statements and is
+    refused, so saving one name can never define another.
+    Raises ``rql.RQLError`` when the source does not parse, ``NotOneDefinition`` when it parses
+    to anything but a single definition.
+    """
+    program = rql.parse(source)
+    statements = program.statements
+    if len(statements) != 1 or not isinstance(statements[0], A.Define):
+        kinds = ", ".join("a definition of '" + st.name + "'" if isinstance(st, A.Define)
+                          else "an expression" for st in statements) or "nothing"
+        raise NotOneDefinition(
+            f"a saved definition is exactly one `name params := expression`; this source "
+            f"holds {len(statements)} statement(s): {kinds}. Save each definition under its "
+            f"own name (PUT /definitions/NAME)")
+    st = statements[0]
+    return st.name, list(st.params)
+
+
 def definition_head(source: str) -> tuple[str, list[str]] | None:
-    """(name, params) of ``name p1 p2 := ...``, or None if ``source`` is not a definition."""
-    m = _HEAD_RE.match(source)
-    if not m:
+    """(name, params) of a source that is one definition, else None."""
+    try:
+        return parse_definition(source)
+    except (rql.RQLError, NotOneDefinition):
         return None
-    return m.group(1), m.group(2).split()
 
 
 class DefinitionLibrary:
@@ -90,13 +120,12 @@ class DefinitionLibrary:
             current: dict[str, Definition] = {}
             for seq, name, source, user, at, deleted in rows:
                 first_at.setdefault(name, (seq, at))
-                if deleted:
+                head = None if deleted else definition_head(source)
+                if head is None or head[0] != name:  # deleted, or not one definition of name
                     current.pop(name, None)
                     first_at.pop(name, None)
                     continue
-                head = definition_head(source)
-                params = head[1] if head else []
-                current[name] = Definition(name, source, params, user, at,
+                current[name] = Definition(name, source, head[1], user, at,
                                            first_at[name][1], seq)
             order = sorted(current, key=lambda n: first_at[n][0])
             self._current = {n: current[n] for n in order}

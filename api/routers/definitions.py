@@ -7,7 +7,8 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Path
 from fastapi.responses import Response
 
-from api.definitions import NAME_RE, definition_head
+import rql
+from api.definitions import NAME_RE, NotOneDefinition, parse_definition
 from api.deps import Contributor, Reader, ServiceDep
 from api.errors import APIError, InvalidInput, NotFound, error_responses
 from api.schemas import DefinitionIn, DefinitionList, DefinitionOut
@@ -55,10 +56,13 @@ def definition_history(name: NAME, service: ServiceDep, _: Reader) -> list[dict[
             responses=error_responses(400, 401, 403, 422))
 def put_definition(name: NAME, service: ServiceDep, principal: Contributor,
                    item: Annotated[DefinitionIn, Body()]) -> DefinitionOut:
-    head = definition_head(item.source)
-    if head is None:
-        raise InvalidInput("a saved definition looks like `name params := expression`",
-                           details={"source": item.source})
+    try:
+        head = parse_definition(item.source)
+    except rql.RQLError as exc:
+        raise APIError(f"the definition does not parse: {exc}", status=422,
+                       type=f"rql_{exc.kind}", details=exc.to_dict()) from None
+    except NotOneDefinition as exc:
+        raise InvalidInput(str(exc), details={"source": item.source}) from None
     if head[0] != name:
         raise InvalidInput(f"the source defines '{head[0]}', not '{name}'",
                            details={"defined": head[0], "path": name})

@@ -362,7 +362,7 @@ class InferenceBuilder(GraphBuilder):
         t = self.thresholds
         scored: list[tuple[float, str, Node, str]] = []
         for other in self.candidates(self.lemma(node.name), node.type):
-            if other.handle != node.handle and not self._linked_out(node.handle, other.handle):
+            if other.handle != node.handle and not self._apart(node.handle, docs, other):
                 s = overlap(ctx, profile(self.store, self.morphy, other))
                 if s >= t.resolve:
                     scored.append((s, other.handle, other, "same name, matching context"))
@@ -381,7 +381,7 @@ class InferenceBuilder(GraphBuilder):
         got = self.store.get_nodes(ranked)
         for w in ranked:
             other = got.get(w)
-            if other is None or other.type != node.type or self._linked_out(node.handle, w):
+            if other is None or other.type != node.type or self._apart(node.handle, docs, other):
                 continue
             s = overlap(ctx, profile(self.store, self.morphy, other))
             if s >= t.attract and near[w] >= max(2, len(parts) / 2):
@@ -394,18 +394,21 @@ class InferenceBuilder(GraphBuilder):
     def _linked_out(self, a: str, b: str) -> bool:
         return frozenset((a, b)) in self.cannot_link
 
+    def _apart(self, handle: str, docs: frozenset[str] | set[str], other: Node) -> bool:
+        """Whether the node ``handle``, named by the documents ``docs``, must stay apart from
+        ``other``: an undo separated them, or one document named both. Distinct refs of one
+        feed are distinct nodes by the feed's own account, so no merge may join them; every
+        merge candidate passes this test, and ``_merge`` checks it once more."""
+        return self._linked_out(handle, other.handle) or bool(docs & named_by(other))
+
     def _check_bridge(self, doc: Document, handle: str, ops: list[Op]) -> None:
         """Merge two nodes of one name whose contexts have come to agree."""
         node = self.store.get_nodes([handle]).get(handle)
         if node is None or not mentions_of(node):
             return
-        mine = {m[0] for m in mentions_of(node)}
-        others = [
-            o for o in self.candidates(self.lemma(node.name), node.type)
-            if o.handle != handle and not self._linked_out(handle, o.handle)
-            # one feed naming both makes them distinct by its own account
-            and not mine & {m[0] for m in mentions_of(o)}
-        ]
+        mine = named_by(node)
+        others = [o for o in self.candidates(self.lemma(node.name), node.type)
+                  if o.handle != handle and not self._apart(handle, mine, o)]
         if not others:
             return
         prof = profile(self.store, self.morphy, node)
@@ -423,9 +426,17 @@ class InferenceBuilder(GraphBuilder):
 
     def _merge(self, doc: Document, ops: list[Op], src: str, into: str, score: float,
                why: str) -> None:
+        got = self.store.get_nodes([src, into])
+        if self._apart(src, named_by(got[src]), got[into]):
+            return  # the one rule no merge may break (a caller's candidate filter missed it)
         rec = merge_nodes(self.store, src, into, at=doc.received_at, belief=self.belief)
         self._append(doc, ops, "merge", {"src": src, "into": into, "reason": why,
                                          "score": score, **rec})
+
+
+def named_by(node: Node) -> set[str]:
+    """The documents that named ``node`` (its sources and its mentions' documents)."""
+    return set(node.sources).union(m[0] for m in mentions_of(node))
 
 
 def _shared(profiles: list[set[str]]) -> set[str]:

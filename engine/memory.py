@@ -1,7 +1,7 @@
-"""The embedded graph store: a networkx MultiDiGraph with handle, name and type indexes.
+"""The embedded graph store: plain dicts with handle, name and type indexes.
 
-Edges are keyed by their type inside the MultiDiGraph, so ``(src, type, dst)`` is unique
-by construction. Durability comes from the KB (snapshot + ops replay), not from this class.
+Edges are keyed by their type between two nodes, so ``(src, type, dst)`` is unique by
+construction. Durability comes from the KB (snapshot + ops replay), not from this class.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import pickle
 from collections import defaultdict
-from collections.abc import Collection, Iterable, Iterator
+from collections.abc import Collection, Iterable, Iterator, Mapping
 from operator import attrgetter
 from pathlib import Path
 from typing import Any
@@ -21,86 +21,114 @@ from engine.store import Direction
 
 SNAPSHOT_VERSION = 2
 
+Adjacency = Mapping[str, Mapping[str, Mapping[str, Edge]]]
+
 
 class MemoryStore:
-    """GraphStore on networkx; every lookup by handle, name or type is an index hit."""
+    """GraphStore on plain dicts; every lookup by handle, name or type is an index hit.
+
+    The store owns its data structures (no other library's internals): ``handle -> Node``
+    and two adjacency dicts, ``src -> dst -> type -> Edge`` and ``dst -> src -> type -> Edge``,
+    which share their innermost dicts (one write updates both). networkx is an export
+    (:meth:`to_networkx`, :attr:`graph`) for graph algorithms, not the storage.
+    """
 
     kind = "memory"
 
     def __init__(self) -> None:
-        self.graph = nx.MultiDiGraph()
+        self._nodes: dict[str, Node] = {}
+        self._out: dict[str, dict[str, dict[str, Edge]]] = {}
+        self._in: dict[str, dict[str, dict[str, Edge]]] = {}
         self._by_name: dict[str, set[str]] = defaultdict(set)
         self._by_type: dict[str, set[str]] = defaultdict(set)
         self._edge_counts: dict[str, int] = defaultdict(int)
+        self._writes = 0  # bumped by every write: the networkx export is rebuilt when stale
+        self._export: tuple[int, nx.MultiDiGraph] | None = None
+
+    # -- native read access (for the RQL matcher's hot loops) -----------------------------
+    @property
+    def nodes_by_handle(self) -> Mapping[str, Node]:
+        """Every node by handle, live (insertion order). Read it; write through put_nodes."""
+        return self._nodes
+
+    @property
+    def out_adjacency(self) -> Adjacency:
+        """``src -> dst -> edge type -> Edge``, live. Read it; write through put_edges."""
+        return self._out
+
+    @property
+    def in_adjacency(self) -> Adjacency:
+        """``dst -> src -> edge type -> Edge``, live; the inner dicts are the out side's."""
+        return self._in
 
     # -- writes ---------------------------------------------------------------------------
     def put_nodes(self, nodes: Iterable[Node]) -> None:
-        g = self.graph
-        # Written straight into networkx's node and adjacency dicts, as ``add_node`` does
-        # (tests/test_memory_writes.py proves the graph identical): the method costs 2x.
-        attrs, succ, pred = g._node, g._succ, g._pred
+        attrs, succ, pred = self._nodes, self._out, self._in
         by_name, by_type = self._by_name, self._by_type
+        self._writes += 1
         for node in nodes:
             handle = node.handle
-            data = attrs.get(handle)
-            if data is None:
+            old = attrs.get(handle)
+            attrs[handle] = node
+            if old is None:
                 succ[handle] = {}
                 pred[handle] = {}
-                attrs[handle] = {"n": node}
+            elif old.name == node.name and old.type == node.type:
+                continue  # indexed as it is (the common update: provenance, props)
             else:
-                old = data["n"]
-                data["n"] = node
-                if old.name == node.name and old.type == node.type:
-                    continue  # indexed as it is (the common update: provenance, props)
                 self._unindex(old)
             by_name[node.name].add(handle)
             by_type[node.type].add(handle)
-        nx._clear_cache(g)
 
     def put_edges(self, edges: Iterable[Edge]) -> None:
-        g = self.graph
-        # Written straight into networkx's adjacency dicts, as ``add_edge(src, dst, key=type,
-        # e=edge)`` does (tests/test_memory_writes.py proves the graph identical):
-        # ``add_edges_from`` costs 3x per edge.
-        succ, pred = g._succ, g._pred
+        succ, pred = self._out, self._in
         batch = list(edges)
         for edge in batch:  # check the whole batch first: a bad edge writes nothing
             if edge.src not in succ or edge.dst not in succ:
                 missing = edge.src if edge.src not in succ else edge.dst
                 raise KeyError(f"edge {edge.key}: node '{missing}' does not exist")
+        self._writes += 1
         counts = self._edge_counts
         for edge in batch:
             src, type_, dst = edge.src, edge.type, edge.dst
             keydict = succ[src].get(dst)
             if keydict is None:
                 keydict = succ[src][dst] = pred[dst][src] = {}
-            data = keydict.get(type_)
-            if data is None:
-                keydict[type_] = {"e": edge}
+            if type_ not in keydict:
                 counts[type_] += 1
-            else:
-                data["e"] = edge
-        nx._clear_cache(g)
+            keydict[type_] = edge
 
     def delete_nodes(self, handles: Iterable[str]) -> None:
-        g = self.graph
+        succ, pred, counts = self._out, self._in, self._edge_counts
+        self._writes += 1
         for handle in handles:
-            if handle not in g:
+            node = self._nodes.pop(handle, None)
+            if node is None:
                 continue
-            # a set: a self-loop is both an in- and an out-edge, and is one edge
-            for _, _, key in set(g.in_edges(handle, keys=True)) | set(
-                g.out_edges(handle, keys=True)
-            ):
-                self._edge_counts[key] -= 1
-            self._unindex(g.nodes[handle]["n"])
-            g.remove_node(handle)
+            for dst, keydict in succ.pop(handle).items():
+                for type_ in keydict:
+                    counts[type_] -= 1
+                if dst != handle:
+                    del pred[dst][handle]
+            for src, keydict in pred.pop(handle).items():
+                if src != handle:  # a self-loop was counted on the out side
+                    for type_ in keydict:
+                        counts[type_] -= 1
+                    del succ[src][handle]
+            self._unindex(node)
 
     def delete_edges(self, keys: Iterable[EdgeKey]) -> None:
-        g = self.graph
+        succ, pred = self._out, self._in
+        self._writes += 1
         for src, type_, dst in keys:
-            if g.has_edge(src, dst, key=type_):
-                g.remove_edge(src, dst, key=type_)
-                self._edge_counts[type_] -= 1
+            keydict = succ.get(src, {}).get(dst)
+            if keydict is None or type_ not in keydict:
+                continue
+            del keydict[type_]
+            self._edge_counts[type_] -= 1
+            if not keydict:  # no edge left between the two: drop the pair, as networkx does
+                del succ[src][dst]
+                del pred[dst][src]
 
     def _unindex(self, node: Node) -> None:
         self._by_name[node.name].discard(node.handle)
@@ -118,17 +146,17 @@ class MemoryStore:
 
     # -- reads ----------------------------------------------------------------------------
     def get_nodes(self, handles: Iterable[str]) -> dict[str, Node]:
-        attrs = self.graph._node  # the raw dict: the view costs 2x on this hot path
-        return {h: attrs[h]["n"] for h in handles if h in attrs}
+        nodes = self._nodes
+        return {h: nodes[h] for h in handles if h in nodes}
 
     def get_edges(self, keys: Iterable[EdgeKey]) -> dict[EdgeKey, Edge]:
-        adj = self.graph._succ  # the raw adjacency dict: views cost 3x on this hot path
+        adj = self._out
         out: dict[EdgeKey, Edge] = {}
         for key in keys:
             src, type_, dst = key
-            data = adj.get(src, {}).get(dst, {}).get(type_)
-            if data is not None:
-                out[key] = data["e"]
+            edge = adj.get(src, {}).get(dst, {}).get(type_)
+            if edge is not None:
+                out[key] = edge
         return out
 
     def find_nodes(
@@ -145,11 +173,11 @@ class MemoryStore:
         if type is not None:
             typed = self._by_type.get(type, set())
             candidates = set(typed) if candidates is None else candidates & typed
-        nodes = self.graph.nodes
+        nodes = self._nodes
         handles: Iterable[str] = sorted(candidates) if candidates is not None else nodes
         out: list[Node] = []
         for h in handles:
-            node: Node = nodes[h]["n"]
+            node = nodes[h]
             if props and any(node.props.get(k) != v for k, v in props.items()):
                 continue
             out.append(node)
@@ -166,20 +194,19 @@ class MemoryStore:
         limit: int | None = None,
         offset: int = 0,
     ) -> list[Edge]:
-        g = self.graph
-        if handle not in g:
+        if handle not in self._nodes:
             return []
-        adjs: list[Any] = []
+        adjs: list[Mapping[str, Mapping[str, Edge]]] = []
         if direction in ("out", "both"):
-            adjs.append(g.succ[handle])
+            adjs.append(self._out[handle])
         if direction in ("in", "both"):
-            adjs.append(g.pred[handle])
+            adjs.append(self._in[handle])
         edges: list[Edge] = []
         for adj in adjs:
-            for other in adj:
-                for type_, data in adj[other].items():
+            for keydict in adj.values():
+                for type_, edge in keydict.items():
                     if types is None or type_ in types:
-                        edges.append(data["e"])
+                        edges.append(edge)
         if direction == "both":  # a self-loop is seen from both sides; keep it once
             seen: set[EdgeKey] = set()
             edges = [e for e in edges if not (e.key in seen or seen.add(e.key))]
@@ -190,29 +217,57 @@ class MemoryStore:
     def degree(
         self, handle: str, *, types: Collection[str] | None = None, direction: Direction = "both"
     ) -> int:
-        if types is None and direction != "both" and handle in self.graph:
-            g = self.graph
-            return g.out_degree(handle) if direction == "out" else g.in_degree(handle)
+        if types is None and direction != "both" and handle in self._nodes:
+            adj = self._out[handle] if direction == "out" else self._in[handle]
+            return sum(map(len, adj.values()))
         return len(self.neighbors(handle, types=types, direction=direction))
 
+    def degrees(self) -> dict[str, int]:
+        """Every node's number of edges (both directions, a self-loop once) in one pass:
+        what ``degree(h)`` gives for each node, without a neighbor list per node."""
+        succ, pred = self._out, self._in
+        out: dict[str, int] = {}
+        for h in self._nodes:
+            d = sum(map(len, succ[h].values())) + sum(map(len, pred[h].values()))
+            loops = succ[h].get(h)
+            out[h] = d - len(loops) if loops else d
+        return out
+
     def iter_nodes(self) -> Iterator[Node]:
-        # the raw dicts, in the order networkx's views use: the views cost 2x per record
-        return (data["n"] for data in self.graph._node.values())
+        return iter(self._nodes.values())
 
     def iter_edges(self) -> Iterator[Edge]:
-        return (data["e"] for nbrs in self.graph._succ.values() for keydict in nbrs.values()
-                for data in keydict.values())
+        return (edge for nbrs in self._out.values() for keydict in nbrs.values()
+                for edge in keydict.values())
 
     def count_nodes(self) -> int:
-        return self.graph.number_of_nodes()
+        return len(self._nodes)
 
     def count_edges(self) -> int:
-        return sum(self._edge_counts.values())  # O(edge types); networkx's is O(nodes)
+        return sum(self._edge_counts.values())  # O(edge types)
 
     def counts_by_type(self) -> tuple[dict[str, int], dict[str, int]]:
         nodes = {t: len(hs) for t, hs in sorted(self._by_type.items())}
         edges = {t: c for t, c in sorted(self._edge_counts.items()) if c}
         return nodes, edges
+
+    # -- networkx export ------------------------------------------------------------------
+    def to_networkx(self) -> nx.MultiDiGraph:
+        """A new networkx MultiDiGraph of the store, for graph algorithms: node attribute
+        ``n`` is the Node, each edge is keyed by its type with attribute ``e``, the Edge.
+        Same node and edge order as :meth:`iter_nodes` / :meth:`iter_edges`. O(V + E)."""
+        g = nx.MultiDiGraph()
+        g.add_nodes_from((h, {"n": n}) for h, n in self._nodes.items())
+        g.add_edges_from((e.src, e.dst, e.type, {"e": e}) for e in self.iter_edges())
+        return g
+
+    @property
+    def graph(self) -> nx.MultiDiGraph:
+        """:meth:`to_networkx`, built once per state of the store (rebuilt after a write);
+        treat it as read-only: writing to it does not change the store."""
+        if self._export is None or self._export[0] != self._writes:
+            self._export = (self._writes, self.to_networkx())
+        return self._export[1]
 
     # -- snapshot -------------------------------------------------------------------------
     def save_snapshot(self, path: Path, meta: dict[str, Any]) -> None:

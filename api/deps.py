@@ -3,6 +3,11 @@
 Auth: an API key (``X-API-Key: K`` or ``Authorization: Bearer K``) maps to a role in
 ``settings.api_keys``; roles are ordered read < contribute < admin. A request without a key
 has ``settings.effective_anonymous_role``.
+
+The web visualizer does not keep the key where page scripts can read it: ``POST /session``
+puts it in an HttpOnly, SameSite=Strict cookie (``SESSION_COOKIE``). The cookie counts for
+safe methods (GET, HEAD: thumbnails in ``<img>`` tags); for any other method it counts only
+with the ``X-RoboBrain-UI`` header, which a cross-origin form or a media page cannot send.
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ import hmac
 from dataclasses import dataclass
 from typing import Annotated
 
-from fastapi import Depends, Request, Security
+from fastapi import Cookie, Depends, Header, Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 
 from api.errors import Forbidden, Unauthorized, Unavailable
@@ -26,6 +31,9 @@ _RANK = {r: i for i, r in enumerate(ROLES)}
 api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False,
                               description="an API key from ROBOBRAIN_API_KEYS")
 bearer = HTTPBearer(auto_error=False, description="the same API key as a bearer token")
+SESSION_COOKIE = "robobrain_session"
+UI_HEADER = "X-RoboBrain-UI"
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,12 +85,33 @@ def principal_of(settings: Settings, key: str | None) -> Principal:
                        headers={"WWW-Authenticate": "Bearer"})
 
 
+def session_key(method: str, cookie: str | None, ui_header: str | None) -> str | None:
+    """The key a session cookie carries, when it may count for a request of ``method``."""
+    if not cookie:
+        return None
+    if method in SAFE_METHODS or ui_header == "1":
+        return cookie
+    return None
+
+
 def get_principal(
+    request: Request,
     settings: SettingsDep,
     key: Annotated[str | None, Security(api_key_header)] = None,
     token: Annotated[HTTPAuthorizationCredentials | None, Security(bearer)] = None,
+    session: Annotated[str | None, Cookie(alias=SESSION_COOKIE, include_in_schema=False)] = None,
+    ui: Annotated[str | None, Header(alias=UI_HEADER, include_in_schema=False)] = None,
 ) -> Principal:
-    return principal_of(settings, key or (token.credentials if token else None))
+    explicit = key or (token.credentials if token else None)
+    if explicit:
+        return principal_of(settings, explicit)
+    cookie_key = session_key(request.method, session, ui)
+    if cookie_key:
+        try:
+            return principal_of(settings, cookie_key)
+        except Unauthorized:  # a key revoked since the session began: anonymous again
+            pass
+    return principal_of(settings, None)
 
 
 def require(role: str):

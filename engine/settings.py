@@ -40,6 +40,12 @@ class Settings(BaseSettings):
     media_max_bytes: int = Field(
         64 * 1024 * 1024, ge=1, description="largest accepted media object (bytes)"
     )
+    media_inline_types: list[str] = Field(
+        default_factory=lambda: ["image/png", "image/jpeg", "image/gif", "image/webp",
+                                 "image/bmp", "text/plain", "application/json"],
+        description="MIME types GET /media shows inline, as JSON list; any other type (HTML, "
+        "SVG, scripts) is served as an attachment, always with nosniff and a sandboxing CSP",
+    )
     s3_presign_expires_s: int = Field(
         3600, ge=1, le=7 * 24 * 3600, description="lifetime of presigned S3 media URLs (s)"
     )

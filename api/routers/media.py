@@ -1,4 +1,11 @@
-"""Media upload (multipart, bounded by media_max_bytes) and download by content key."""
+"""Media upload (multipart, bounded by media_max_bytes) and download by content key.
+
+Media are contributors' bytes served from the API's own origin, so a download must never run
+as a page of the app: every answer carries ``X-Content-Type-Options: nosniff`` and a CSP that
+sandboxes it (no script, no same-origin access), and a type outside
+``settings.media_inline_types`` (HTML, SVG, XML, scripts, anything unknown) is sent as an
+attachment.
+"""
 
 from __future__ import annotations
 
@@ -51,4 +58,16 @@ def download(service: ServiceDep, _: Reader, key: KEY) -> StreamingResponse:
 
     return StreamingResponse(chunks(), media_type=obj.mime, headers={
         "Content-Length": str(obj.size), "ETag": f'"{obj.key}"',
-        "Cache-Control": "public, max-age=31536000, immutable"})
+        "Cache-Control": "public, max-age=31536000, immutable",
+        **media_safety_headers(obj.key, obj.mime, service.settings.media_inline_types)})
+
+
+MEDIA_CSP = "default-src 'none'; img-src 'self' data:; style-src 'unsafe-inline'; sandbox"
+
+
+def media_safety_headers(key: str, mime: str, inline_types: list[str]) -> dict[str, str]:
+    """Headers that keep a media object from acting as a page of the app's origin."""
+    inline = mime.split(";", 1)[0].strip().lower() in {t.lower() for t in inline_types}
+    disposition = "inline" if inline else f'attachment; filename="{key}"'
+    return {"X-Content-Type-Options": "nosniff", "Content-Security-Policy": MEDIA_CSP,
+            "Content-Disposition": disposition}

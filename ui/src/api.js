@@ -10,30 +10,47 @@ export class ApiError extends Error {
   }
 }
 
-const KEY_STORAGE = "robobrain.apiKey";
+// The API key never lives where page scripts can read it: login() hands it to the server,
+// which keeps it in an HttpOnly, SameSite=Strict cookie; every call says it comes from the
+// visualizer (UI_HEADER), without which the cookie does not count for writes.
+const UI_HEADER = "X-RoboBrain-UI";
+const OLD_KEY_STORAGE = "robobrain.apiKey"; // where earlier versions kept the key
 
-export function apiKey() {
-  try {
-    return localStorage.getItem(KEY_STORAGE) || "";
-  } catch {
-    return "";
+/** Start a session with `key` (empty: end it); resolves to {role, user, authenticated}. */
+export async function login(key) {
+  if (!key) {
+    await call("DELETE", "/session");
+    return call("GET", "/session");
   }
+  return call("POST", "/session", { key });
 }
 
-export function setApiKey(key) {
+/** The role of this browser's session: {role, user, authenticated}. */
+export async function session() {
+  return call("GET", "/session");
+}
+
+/** Move a key left in localStorage by an earlier version into the cookie, then erase it. */
+export async function migrateStoredKey() {
+  let old = "";
   try {
-    if (key) localStorage.setItem(KEY_STORAGE, key);
-    else localStorage.removeItem(KEY_STORAGE);
+    old = localStorage.getItem(OLD_KEY_STORAGE) || "";
+    localStorage.removeItem(OLD_KEY_STORAGE);
   } catch {
-    /* private mode: the key lives for this page only */
+    return;
+  }
+  if (old) {
+    try {
+      await login(old);
+    } catch {
+      /* a key no longer valid: dropped */
+    }
   }
 }
 
 async function call(method, path, body, { signal } = {}) {
-  const headers = { Accept: "application/json" };
-  const key = apiKey();
-  if (key) headers["X-API-Key"] = key;
-  const init = { method, headers, signal };
+  const headers = { Accept: "application/json", [UI_HEADER]: "1" };
+  const init = { method, headers, signal, credentials: "same-origin" };
   if (body !== undefined) {
     headers["Content-Type"] = "application/json";
     init.body = JSON.stringify(body);

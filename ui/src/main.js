@@ -146,10 +146,17 @@ class App {
       this.view.sigma.resize();
       document.getElementById("empty").hidden = this.view.mode !== "explore";
     });
-    document.getElementById("key-button").addEventListener("click", () => {
-      const k = prompt("API key for feedback and edits (empty to clear):", api.apiKey());
-      if (k !== null) api.setApiKey(k.trim());
+    document.getElementById("key-button").addEventListener("click", async () => {
+      const k = prompt("API key for feedback and edits (empty to sign out):", "");
+      if (k === null) return;
+      try {
+        const s = await api.login(k.trim());
+        this.setStatus(s.authenticated ? `signed in: ${s.role}` : `signed out: ${s.role}`);
+      } catch (e) {
+        this.setStatus(`sign-in failed: ${e.message}`);
+      }
     });
+    api.migrateStoredKey();
   }
 
   async setMode(mode) {

@@ -16,10 +16,10 @@ from typing import Any
 from engine.belief import noisy_or, posterior
 from engine.kb import KB, Document
 from engine.model import (
-    EDGE_TYPES,
     NODE_TYPES,
     Edge,
     EdgeKey,
+    EdgeTypes,
     Node,
     UnknownEdgeType,
     register_node_type,
@@ -69,6 +69,8 @@ class GraphBuilder:
         self._doc_source: dict[str, str] = {}
         self._trust: dict[str, float] = kb.trust()
         self._prior_cache: dict[tuple[str, ...], float] = {}
+        # The edge-type registry as of the position being applied (edge_type documents).
+        self.edge_types = EdgeTypes()
 
     # -- driving --------------------------------------------------------------------------
     def run(
@@ -206,17 +208,18 @@ class GraphBuilder:
                 ops.append(["~n", handle])
         return changed
 
-    @staticmethod
     def _feed_edges(
-        doc: Document, specs: list[dict[str, Any]], ref_handle: dict[str, str], fresh: float
+        self, doc: Document, specs: list[dict[str, Any]], ref_handle: dict[str, str],
+        fresh: float,
     ) -> dict[EdgeKey, Edge]:
         """The feed's edges by key, as this document alone asserts them."""
         doc_id, at = doc.id, doc.received_at
+        known = self.edge_types.known
         edges: dict[EdgeKey, Edge] = {}
         for spec in specs:
             type_ = spec["type"]
-            if type_ not in EDGE_TYPES:
-                raise BuildError(str(UnknownEdgeType(type_)))
+            if not known(type_):
+                raise BuildError(str(UnknownEdgeType(type_, known=self.edge_types.names())))
             src, dst = ref_handle[spec["src"]], ref_handle[spec["dst"]]
             key = (src, type_, dst)
             edge = edges.get(key)

@@ -9,13 +9,17 @@ from __future__ import annotations
 import difflib
 import hashlib
 import re
+import weakref
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 EdgeKey = tuple[str, str, str]
 
-# Edge-type registry C: Table 6.2 of the dissertation plus the original RoboBrain's types.
-EDGE_TYPES: dict[str, str] = {
+# Edge-type registry C, built in: Table 6.2 of the dissertation plus the original RoboBrain's
+# types. More are registered as KB documents (``robobrain types add``, engine.edge_types).
+_BUILTIN: dict[str, str] = {
     "IsTypeOf": "src is a kind (or an instance) of dst: human IsTypeOf mammal",
     "HasAppearance": "src looks like dst (an image): floor HasAppearance image",
     "Has3DShape": "src has the 3D shape dst (a point cloud or mesh)",
@@ -47,6 +51,40 @@ EDGE_TYPES: dict[str, str] = {
     "InDomain": "src belongs to the domain (topic, region, usage) dst",
     "AlsoSee": "src is related to dst (see also)",
     "HasLocation": "src is found at dst: sweet tea HasLocation refrigerator",
+    # The original client's parse relations (Tell Me Dave's language grounding feeds).
+    "IsGroundedAsActionSequence": "the instruction src is grounded as the action sequence dst",
+    "VerbObject": "the verb src takes the object dst (a parse relation)",
+    "PrepositionalObject": "the preposition src takes the object dst (a parse relation)",
+    "HasAdjective": "src is qualified by the adjective dst (a parse relation)",
+    "AdverbialModifier": "src is modified by the adverbial dst (a parse relation)",
+    "SequenceRepresentation": "src is represented by the (action or state) sequence dst",
+}
+BUILTIN_EDGE_TYPES: Mapping[str, str] = MappingProxyType(_BUILTIN)
+
+# What this process knows: the built-in types plus every type registered in a KB it opened
+# (the RQL analyzer, the Bolt store and feed validation at submission read this). The builder
+# checks feeds against an ``EdgeTypes`` instead: the registry as of the document's position.
+EDGE_TYPES: dict[str, str] = dict(_BUILTIN)
+
+# Legacy edge names (snake_case, as the original client, Backend and feed generators wrote
+# them) -> registered type. Every name the original client listed, plus the aliases its
+# feeds used; a legacy name not here is CamelCased (``can_use`` -> ``CanUse``).
+LEGACY_EDGE_TYPES: dict[str, str] = {
+    # the original client's list (batchUpload.py --help)
+    "is_type_of": "IsTypeOf", "has_appearance": "HasAppearance", "has_3dshape": "Has3DShape",
+    "has_part": "HasPart", "can_perform_action": "CanPerformAction",
+    "can_be_object_of": "CanBeObjectOf", "is_trajectory_of": "IsTrajectoryOf",
+    "uses_feature": "UsesFeature", "sub_task_of": "SubTaskOf", "similar_to": "SimilarTo",
+    "corresponds_to": "CorrespondsTo", "spatially_distributed_as": "SpatiallyDistributedAs",
+    "spatially_distributed_as.activity": "SpatiallyDistributedAs", "can_use": "CanUse",
+    "is_synonym_of": "IsSynonymOf",
+    "is_grounded_as_action_sequence": "IsGroundedAsActionSequence",
+    "verb_object": "VerbObject", "pobj": "PrepositionalObject", "adjectives": "HasAdjective",
+    "adverbial_modifier": "AdverbialModifier", "sequence-representation": "SequenceRepresentation",
+    # aliases of the original feeds (WordNet and PlanIt generators, the Backend's sample)
+    "same_synset": "IsSynonymOf", "is_hyponym_of": "IsTypeOf", "activity_params": "HasParameters",
+    "has_parameter": "HasParameters", "has_parameters": "HasParameters",
+    "has_weights": "HasParameters", "has_media": "HasMedia",
 }
 
 # Node-type registry: open; these are the known ones (Table 6.1 and the original RoboBrain).
@@ -60,37 +98,135 @@ _CAMEL = re.compile(r"^[A-Z][A-Za-z0-9]*$")
 
 
 class UnknownEdgeType(ValueError):
-    """An edge type outside the registry C; carries the closest known name."""
+    """An edge type outside the registry C; carries the closest known name and the command
+    that would register it."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, known: Iterable[str] | None = None) -> None:
         self.name = name
-        self.suggestion = closest_edge_type(name)
-        hint = f"; did you mean '{self.suggestion}'?" if self.suggestion else ""
-        super().__init__(f"unknown edge type '{name}'{hint}")
+        self.suggestion = closest_edge_type(name, known)
+        self.register_command = register_command(name)
+        hint = f"; did you mean '{self.suggestion}'?" if self.suggestion else "."
+        super().__init__(f"unknown edge type '{name}'{hint} To add it to the registry: "
+                         f"{self.register_command}")
 
 
-def closest_edge_type(name: str) -> str | None:
+def register_command(name: str) -> str:
+    """The admin command that registers ``name`` (CamelCased, as registered types are)."""
+    camel = name if _CAMEL.match(name) else _camel(name) or "NewType"
+    return f"robobrain types add {camel} --description '...'"
+
+
+def closest_edge_type(name: str, known: Iterable[str] | None = None) -> str | None:
     """The registered edge type nearest to ``name`` (case-insensitive), if any is close."""
-    lowered = {t.lower(): t for t in EDGE_TYPES}
-    key = name.replace("_", "").lower()
+    lowered = {t.lower(): t for t in (EDGE_TYPES if known is None else known)}
+    key = re.sub(r"[_\-.\s]", "", name).lower()
     if key in lowered:
         return lowered[key]
     hits = difflib.get_close_matches(key, list(lowered), n=1, cutoff=0.5)
     return lowered[hits[0]] if hits else None
 
 
+class EdgeTypes:
+    """The edge-type registry as of one KB position: the built-in types plus those that the
+    ``edge_type`` documents applied so far registered. Each builder holds one, so a feed is
+    checked against the registry as it stood where the feed sits in the KB (rebuild too)."""
+
+    def __init__(self) -> None:
+        self.registered: dict[str, str] = {}
+
+    def known(self, name: str) -> bool:
+        return name in _BUILTIN or name in self.registered
+
+    def check(self, name: str) -> str:
+        """``name`` if known here, else UnknownEdgeType (closest name among these types)."""
+        if not self.known(name):
+            raise UnknownEdgeType(name, known=self.names())
+        return name
+
+    def names(self) -> list[str]:
+        return sorted({*_BUILTIN, *self.registered})
+
+    def describe(self, name: str) -> str | None:
+        return self.registered.get(name, _BUILTIN.get(name))
+
+    def register(self, name: str, description: str) -> bool:
+        """Add (or re-describe) a type; also makes it known to this process. Returns whether
+        the registry changed."""
+        check_type_name(name)
+        if name in _BUILTIN:
+            return False
+        changed = self.registered.get(name) != description
+        self.registered[name] = description
+        EDGE_TYPES[name] = description
+        return changed
+
+    def reset(self) -> None:
+        """Back to the built-in types (a rebuild replays the registrations in order)."""
+        self.registered.clear()
+
+
+def check_type_name(name: str) -> str:
+    """``name`` if it is a valid edge-type name (CamelCase, like the paper's), else ValueError."""
+    if not isinstance(name, str) or not _CAMEL.match(name):
+        raise ValueError(f"edge type {name!r} must be CamelCase (letters and digits, first an "
+                         f"upper-case letter), e.g. 'HasPart'")
+    return name
+
+
+# Where the process learns types registered in a KB by another process (a worker, the CLI):
+# each opened KB adds a loader; a name missed by EDGE_TYPES is looked up there once.
+_SOURCES: list[Callable[[], Mapping[str, str] | None]] = []
+
+
+def add_edge_type_source(owner: object, load: Callable[[Any], Mapping[str, str]]) -> None:
+    """Register ``load(owner)`` as a source of registered types, held weakly (a closed or
+    collected KB drops out)."""
+    ref = weakref.ref(owner)
+
+    def loader() -> Mapping[str, str] | None:
+        target = ref()
+        if target is None:
+            return None
+        try:
+            return load(target)
+        except Exception:  # a closed KB: nothing to learn from it any more
+            return None
+
+    _SOURCES.append(loader)
+
+
+def refresh_edge_types() -> None:
+    """Learn the types registered in the KBs this process opened (from their loaders)."""
+    for loader in list(_SOURCES):
+        got = loader()
+        if got is None:
+            _SOURCES.remove(loader)
+            continue
+        EDGE_TYPES.update(got)
+
+
+def edge_type_known(name: str, registry: EdgeTypes | None = None) -> bool:
+    """Whether ``name`` is a registered edge type: in ``registry`` (a builder's, as of its KB
+    position), or else anywhere this process knows of (built in or registered in a KB)."""
+    if registry is not None:
+        return registry.known(name)
+    if name in EDGE_TYPES:
+        return True
+    refresh_edge_types()
+    return name in EDGE_TYPES
+
+
 def check_edge_type(name: str) -> str:
-    """Return ``name`` if registered, else raise UnknownEdgeType."""
-    if name not in EDGE_TYPES:
+    """Return ``name`` if registered (see ``edge_type_known``), else raise UnknownEdgeType."""
+    if not edge_type_known(name):
         raise UnknownEdgeType(name)
     return name
 
 
 def register_edge_type(name: str, description: str) -> None:
-    """Add an edge type to C (CamelCase, like the paper's)."""
-    if not _CAMEL.match(name):
-        raise ValueError(f"edge type '{name}' must be CamelCase, e.g. 'HasPart'")
-    EDGE_TYPES[name] = description
+    """Add an edge type to this process's registry only (tests, extensions); to register one
+    for good, submit an ``edge_type`` document (``robobrain types add``)."""
+    EDGE_TYPES[check_type_name(name)] = description
 
 
 def register_node_type(name: str) -> None:
@@ -100,10 +236,26 @@ def register_node_type(name: str) -> None:
     NODE_TYPES.add(name)
 
 
+def _camel(name: str) -> str:
+    return "".join(p[:1].upper() + p[1:] for p in re.split(r"[_\-.\s]+", name.strip()) if p)
+
+
+def legacy_edge_type(name: str, registry: EdgeTypes | None = None) -> str:
+    """The registered type of a legacy edge name (``can_use``, ``#same_synset``,
+    ``has_3dshape``, ``sequence-representation``): through ``LEGACY_EDGE_TYPES``, else
+    CamelCased; UnknownEdgeType (closest name, register command) if not registered."""
+    key = name.strip().lstrip("#").strip()
+    mapped = LEGACY_EDGE_TYPES.get(key.lower())
+    if mapped is None:
+        mapped = key if _CAMEL.match(key) else _camel(key)
+    if not edge_type_known(mapped, registry):
+        raise UnknownEdgeType(key, known=None if registry is None else registry.names())
+    return mapped
+
+
 def snake_to_edge_type(name: str) -> str:
     """Map the legacy snake_case name (``can_use``) to its registry type (``CanUse``)."""
-    camel = "".join(part[:1].upper() + part[1:] for part in name.strip().split("_") if part)
-    return check_edge_type(camel)
+    return legacy_edge_type(name)
 
 
 def node_id(handle: str) -> str:

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from engine.builder import GraphBuilder, Op
+from engine.edge_types import load_registry, registered_types
 from engine.inference.context import (
     MENTIONS,
     Mention,
@@ -31,7 +32,7 @@ from engine.inference.context import (
 from engine.inference.morphy import WORDNET_DIR, Morphy, get_morphy
 from engine.inference.operations import free_handle, merge_nodes, op_id, split_node
 from engine.kb import KB, Document
-from engine.model import Node
+from engine.model import EDGE_TYPES, Node, add_edge_type_source
 from engine.normalize import display_name, name_key
 from engine.resolve import DEFAULT_NODE_TYPE, resolve_by_name
 from engine.store import GraphStore
@@ -74,6 +75,10 @@ class InferenceBuilder(GraphBuilder):
         thresholds: Thresholds | None = None,
     ) -> None:
         super().__init__(kb, store, default_trust=default_trust, resolver=self._resolve)
+        # This process learns the types registered in this KB (queued ones too: a feed
+        # submitted after a registration may use it; the builder checks at its position).
+        EDGE_TYPES.update(registered_types(kb, queued=True))
+        add_edge_type_source(kb, lambda k: registered_types(k, queued=True))
         self.wordnet_dir = str(wordnet_dir)
         self.thresholds = thresholds or Thresholds()
         self._morphy: Morphy | None = None
@@ -88,6 +93,7 @@ class InferenceBuilder(GraphBuilder):
         self.op_records: dict[str, tuple[str, Op]] = {}
         self.cannot_link: set[frozenset[str]] = set()
         self.pinned: set[str] = set()
+        self.edge_types.reset()
         self._constraints_loaded = False
 
     @property
@@ -129,12 +135,14 @@ class InferenceBuilder(GraphBuilder):
                 if h in got and got[h].type == type_ and self.lemma(got[h].name) == lemma]
 
     def _ensure_constraints(self, doc: Document) -> None:
-        """Constraints from undo documents applied before ``doc`` (after a snapshot start)."""
+        """Constraints from undo documents, and the edge types registered, before ``doc``
+        (after a snapshot start, those documents are not replayed)."""
         if self._constraints_loaded:
             return
         self._constraints_loaded = True
         from engine.inference.handlers import constraint_of
 
+        load_registry(self.edge_types, self.kb, before_order=doc.applied_order)
         limit = doc.applied_order if doc.applied_order is not None else float("inf")
         for undo in self.kb.list_documents(kind="undo", status="applied", limit=10**9):
             if undo.applied_order is not None and undo.applied_order < limit:

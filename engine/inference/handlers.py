@@ -11,6 +11,8 @@ from __future__ import annotations
 from typing import Any
 
 from engine.builder import HANDLERS, BuildError, GraphBuilder, Op
+from engine.edge_types import KIND as EDGE_TYPE_KIND
+from engine.edge_types import apply_edge_type
 from engine.inference.builder import InferenceBuilder
 from engine.inference.operations import UndoConflict, undo_record
 from engine.kb import Document
@@ -110,3 +112,4 @@ def apply_undo(builder: GraphBuilder, doc: Document) -> list[Op]:
 
 HANDLERS["trust"] = apply_trust
 HANDLERS["undo"] = apply_undo
+HANDLERS[EDGE_TYPE_KIND] = apply_edge_type

@@ -1,0 +1,177 @@
+"""Simulated users with hidden score functions s*(x, y) = w* . phi(x, y) (section 2.4).
+
+The weights live in a closure: a ``User`` object exposes no weights, only what a person
+could give a robot: which trajectory they prefer (``feedback``), and, as an expert, Likert
+labels 1-5 (``labels``, used for evaluation and by Oracle-SVM only). Learners never receive
+a ``User``: the session (``learners.coactive.session``) passes them the feedback index or
+the corrected trajectory's features, nothing else.
+
+A population shares structure (what most people prefer: keep liquids upright, fragile
+things low, sharp and hot things away from humans, heavy things off fragile ones) and
+each user adds a personal perturbation. Feedback is noisy (a user perceives s* plus noise),
+so it is alpha-informative in expectation with slack, as section 2.4 defines it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from learners.coactive.world import (
+    ATTRIBUTES,
+    CLEAR,
+    CONCEPTS,
+    LIFT,
+    N_E,
+    N_O,
+    OSC_HIGH,
+    UPRIGHT,
+    Context,
+)
+
+__all__ = ["FEEDBACK_KINDS", "Feedback", "User", "likert", "population"]
+
+FEEDBACK_KINDS: tuple[str, ...] = (
+    "click-one-to-replace-top", "click-one-from-5", "approximate-argmax", "waypoint-correction",
+)
+D = N_O + N_E
+
+
+def _o(p: str, q: str, k: int) -> int:
+    """Index of phi_O[p, q, k] in the flat phi."""
+    return (ATTRIBUTES.index(p) * len(ATTRIBUTES) + ATTRIBUTES.index(q)) * 4 + k
+
+
+def shared_structure() -> np.ndarray:
+    """(7, 219) the preferences most users share, one row per CONCEPTS entry."""
+    w = np.zeros((len(CONCEPTS), D))
+    row = {c: i for i, c in enumerate(CONCEPTS)}
+    e = N_O  # offset of phi_E in phi
+    base = w[row["any_object"]]
+    base[[e + i for i in OSC_HIGH]] = -0.6          # smooth motion
+    base[[e + i for i in CLEAR]] = 0.5              # keep clear of obstacles
+    w[row["liquid"], [e + i for i in UPRIGHT]] = 3.0      # keep it upright
+    w[row["liquid"], [e + i for i in OSC_HIGH]] = -1.5
+    for p in ("electronic", "fragile"):
+        w[row["liquid"], _o(p, "liquid", 3)] = -2.5       # never above electronics / glass
+    w[row["fragile"], [e + i for i in LIFT]] = -2.0       # keep low, near the surface
+    w[row["fragile"], [e + i for i in OSC_HIGH]] = -1.0
+    w[row["heavy"], _o("fragile", "heavy", 3)] = -3.0     # not over fragile things
+    w[row["heavy"], _o("electronic", "heavy", 3)] = -2.0
+    w[row["heavy"], [e + i for i in LIFT]] = -1.0
+    for q in ("sharp", "hot"):
+        for k in range(3):
+            w[row[q], _o("fragile", q, k)] = 1.5          # given a close pass, farther is better
+        w[row[q], _o("fragile", q, 3)] = -2.0
+        w[row[q], [e + i for i in CLEAR]] = 1.5
+    w[row["hot"], [e + i for i in UPRIGHT]] = 1.0
+    w[row["electronic"], [e + i for i in OSC_HIGH]] = -1.0
+    return w
+
+
+@dataclass(frozen=True)
+class Feedback:
+    """What a learner receives: the improved trajectory's index (re-rank) or, for a
+    waypoint correction, its features (flat phi); ``None`` index means 'top is fine'."""
+
+    kind: str
+    index: int | None
+    phi: np.ndarray | None = None
+
+
+class User:
+    """A user whose s* the learner cannot read: only feedback and expert labels come out."""
+
+    __slots__ = ("name", "_score", "_rng", "_norm", "noise")
+
+    def __init__(self, name: str, weights: np.ndarray, *, noise: float = 0.3,
+                 seed: int = 0) -> None:
+        w = np.array(weights, dtype=float, copy=True)
+        w.setflags(write=False)
+
+        def score(ctx: Context, phi: np.ndarray | None = None) -> np.ndarray:
+            feats = ctx.phi if phi is None else np.atleast_2d(phi)
+            return feats @ (ctx.mask @ w)
+
+        self.name = name
+        self._norm = float(np.linalg.norm(w))
+        self._score: Callable[..., np.ndarray] = score
+        self._rng = np.random.default_rng(seed)
+        self.noise = noise
+
+    def __repr__(self) -> str:
+        return f"User({self.name!r})"
+
+    # -- what a person can give ------------------------------------------------------------
+    def feedback(self, ctx: Context, ranking: np.ndarray, kind: str) -> Feedback:
+        """Feedback of ``kind`` on the robot's ``ranking`` (indices, best first)."""
+        perceived = self._score(ctx) + self._rng.normal(0.0, self.noise * self._spread(ctx),
+                                                        ctx.n)
+        top = int(ranking[0])
+        if kind == "click-one-to-replace-top":
+            for i in ranking[1:]:
+                if perceived[i] > perceived[top]:
+                    return Feedback(kind, int(i))
+            return Feedback(kind, None)
+        if kind == "click-one-from-5":
+            shown = ranking[:5]
+            best = int(shown[np.argmax(perceived[shown])])
+            return Feedback(kind, None if best == top else best)
+        if kind == "approximate-argmax":
+            shown = self._rng.choice(ctx.n, size=min(5, ctx.n), replace=False)
+            best = int(shown[np.argmax(perceived[shown])])
+            return Feedback(kind, None if best == top else best)
+        if kind == "waypoint-correction":
+            # Moving one waypoint improves the trajectory part of the way towards what the
+            # user has in mind (the best candidate they perceive), never all the way.
+            target = int(np.argmax(perceived))
+            if target == top:
+                return Feedback(kind, None)
+            step = float(np.clip(self._rng.normal(0.45, 0.15), 0.1, 0.9))
+            phi = ctx.phi[top] + step * (ctx.phi[target] - ctx.phi[top])
+            return Feedback(kind, None, phi)
+        raise ValueError(f"unknown feedback kind {kind!r}: use one of {', '.join(FEEDBACK_KINDS)}")
+
+    def labels(self, ctx: Context) -> np.ndarray:
+        """Expert Likert labels 1-5 of every candidate (evaluation and Oracle-SVM only)."""
+        return likert(self._score(ctx))
+
+    # -- for the regret analysis (scores of what was shown; never given to a learner) ------
+    def regret_terms(self, ctx: Context, shown: int, fb: Feedback) -> tuple[float, float, float]:
+        """(s*(y*) - s*(y_t), s*(ybar_t) - s*(y_t), ||phi||max): the terms of eq. A.1 / A.2."""
+        s = self._score(ctx)
+        if fb.phi is not None:
+            s_bar = float(self._score(ctx, fb.phi)[0])
+        else:
+            s_bar = float(s[fb.index if fb.index is not None else shown])
+        return float(s.max() - s[shown]), s_bar - float(s[shown]), float(
+            np.linalg.norm(ctx.expanded(), axis=1).max())
+
+    def weight_norm(self) -> float:
+        """||w*|| (for the bound of eq. A.2 only)."""
+        return self._norm
+
+    def _spread(self, ctx: Context) -> float:
+        return float(np.std(self._score(ctx))) or 1.0
+
+
+def likert(scores: np.ndarray) -> np.ndarray:
+    """Likert 1-5 from scores within one context (z-score thresholds: few 5s, many 1-2s)."""
+    z = (scores - scores.mean()) / (scores.std() or 1.0)
+    return 1 + np.searchsorted(np.array([-0.3, 0.5, 1.2, 1.8]), z, side="right")
+
+
+def population(n_users: int, *, seed: int = 0, personal: float = 0.35, noise: float = 0.3
+               ) -> list[User]:
+    """``n_users`` users: the shared structure plus a personal perturbation each."""
+    rng = np.random.default_rng(seed)
+    shared = shared_structure()
+    scale = np.abs(shared).max()
+    users = []
+    for u in range(n_users):
+        perturb = rng.normal(0.0, personal * scale / 4, shared.shape)
+        perturb *= rng.uniform(0, 1, shared.shape) < 0.25  # sparse personal quirks
+        users.append(User(f"user{u}", shared + perturb, noise=noise, seed=seed * 1000 + u))
+    return users

@@ -1,0 +1,230 @@
+"""Publishing a producer's model as knowledge: a native feed plus npz arrays by content key.
+
+The arrays of each parameter set are written as one npz whose bytes depend only on the
+arrays (fixed zip timestamps, sorted names), so its sha256 — the media key — names the
+weights: the same model publishes the same handle and the same feed (a KB no-op), different
+weights never share a handle. Media are uploaded before the feed that references them, then
+the feed goes through the KB (or ``POST /feeds``) like any partner's: a learner never writes
+the graph store.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import time
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+from ingest.errors import FeedError
+from ingest.parser import ParsedFeed, submit_feeds, validate
+from learners.producer import Model, Producer, ProducerError, check_model, check_producer
+
+if TYPE_CHECKING:
+    from api.client import RoboBrainClient
+    from engine.media import MediaStore
+    from engine.runtime import Engine
+
+__all__ = ["ClientSink", "KBSink", "NPZ_MIME", "Publication", "Published", "Sink",
+           "build_publication", "load_npz", "npz_bytes", "parameters_handle", "publish",
+           "source_of"]
+
+NPZ_MIME = "application/x-npz"
+HASH_CHARS = 12
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
+    """The arrays as npz bytes that depend only on their names, dtypes, shapes and values.
+
+    ``numpy.savez`` stamps the current time into the zip, so the same weights would get a
+    new content key on every run; this writes the same ``.npy`` members with a fixed time.
+    """
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        for name in sorted(arrays):
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.ascontiguousarray(arrays[name]),
+                                      allow_pickle=False)
+            zf.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME), member.getvalue())
+    return buf.getvalue()
+
+
+def load_npz(data: bytes) -> dict[str, np.ndarray]:
+    """The arrays of npz bytes (what a planner does with ``numpy.load`` directly)."""
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        return {name: z[name] for name in z.files}
+
+
+def source_of(producer_name: str) -> str:
+    """The feed source (and trust key) of a producer: ``learner:<name>``."""
+    return f"learner:{producer_name}"
+
+
+def parameters_handle(producer_name: str, concept: str, media_key: str) -> str:
+    """``<producer>.<concept>@<first 12 hex of the npz sha256>``, e.g. ``tpp.fragile@3f2a..``."""
+    return f"{producer_name}.{concept}@{media_key[:HASH_CHARS]}"
+
+
+@dataclass(frozen=True)
+class Publication:
+    """A feed ready to submit and the media it references (key -> npz bytes)."""
+
+    source: str
+    trust_prior: float
+    feed: dict[str, Any]
+    media: dict[str, bytes]
+    handles: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Published:
+    """Where a publication went: the feed's KB id and the Parameters handles."""
+
+    feed_id: str
+    created: bool
+    handles: tuple[str, ...]
+    status: str
+
+
+def build_publication(producer: Producer, model: Model) -> Publication:
+    """The native feed of ``model`` (one Parameters node + one edge per parameter set)."""
+    check_producer(producer)
+    check_model(model)
+    run = datetime.fromtimestamp(model.trained_at, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    nodes: list[dict[str, Any]] = []
+    edges: list[dict[str, Any]] = []
+    media: dict[str, bytes] = {}
+    handles: list[str] = []
+    concepts: dict[str, dict[str, Any]] = {}
+    for ps in model.parameters:
+        blob = npz_bytes(ps.arrays)
+        key = hashlib.sha256(blob).hexdigest()
+        media[key] = blob
+        handle = parameters_handle(producer.name, ps.concept, key)
+        handles.append(handle)
+        props = {
+            "learner": producer.name, "version": str(producer.version), "run": run,
+            "trained_at": model.trained_at, "concept": ps.concept,
+            "hyper": dict(model.config), "data": dict(model.data),
+            "metrics": dict(model.metrics),
+            "arrays": {n: {"shape": list(a.shape), "dtype": str(a.dtype)}
+                       for n, a in sorted(ps.arrays.items())},
+            "media_key": key, **dict(ps.props),
+        }
+        nodes.append({"ref": handle, "handle": handle, "type": "Parameters",
+                      "name": f"{producer.name} {ps.concept}", "props": props,
+                      "media": [{"key": key, "mime": NPZ_MIME, "show": False}]})
+        concepts.setdefault(ps.concept, {"ref": ps.concept, "handle": ps.concept,
+                                         "name": ps.concept_name or ps.concept,
+                                         "type": ps.concept_type})
+        edges.append({"src": ps.concept, "type": ps.edge, "dst": handle})
+    feed = {
+        "source": source_of(producer.name), "source_version": str(producer.version),
+        "source_url": f"robobrain://learners/{producer.name}",
+        "feed_type": "Learned Parameters",
+        "created_at": run,
+        "nodes": [*concepts.values(), *nodes], "edges": edges,
+        "props": {"learner": producer.name, "run": run},
+    }
+    try:
+        validate(feed)
+    except FeedError as exc:
+        raise ProducerError(f"{producer.name}: the published feed is invalid: {exc}") from None
+    return Publication(source_of(producer.name), float(producer.trust_prior), feed, media,
+                       tuple(handles))
+
+
+class Sink(Protocol):
+    """Where publications go: the local KB, or a RoboBrain server through its client."""
+
+    def put_media(self, key: str, data: bytes) -> None:
+        """Store one blob; it must land under ``key`` (its sha256)."""
+        ...
+
+    def ensure_trust(self, source: str, prior: float) -> None:
+        """Give ``source`` its prior trust unless one is already set."""
+        ...
+
+    def submit(self, feed: dict[str, Any]) -> Published:
+        """Submit the feed (validated against the media store) and apply it if the sink can."""
+        ...
+
+
+class KBSink:
+    """Publishes into an Engine's KB (the same path as ``robobrain ingest``) and drains it."""
+
+    def __init__(self, engine: Engine, media: MediaStore, *, apply: bool = True) -> None:
+        self.engine = engine
+        self.media = media
+        self.apply = apply
+
+    def put_media(self, key: str, data: bytes) -> None:
+        obj = self.media.put(data, filename="parameters.npz", mime=NPZ_MIME)
+        if obj.key != key:
+            raise ProducerError(f"media store returned key {obj.key} for content {key}")
+
+    def ensure_trust(self, source: str, prior: float) -> None:
+        if source in self.engine.kb.trust():
+            return  # an operator (or an earlier run) set it: the prior does not override
+        body = {"source": source, "trust": prior, "user": source, "nonce": "producer-prior"}
+        self.engine.kb.submit("trust", body, source=source, meta={"via": "learners"})
+
+    def submit(self, feed: dict[str, Any]) -> Published:
+        from ingest.media import attach_media
+
+        parsed = attach_media(ParsedFeed(validate(feed), "native", None), self.media)
+        [sub] = submit_feeds(self.engine.kb, [parsed])
+        if self.apply:
+            self.engine.drain()
+        doc = self.engine.kb.get(sub.id)
+        status = doc.status if doc is not None else "unknown"
+        if status == "rejected":
+            raise ProducerError(f"the KB rejected feed {sub.id}: {doc.reason if doc else ''}")
+        return Published(sub.id, sub.created, (), status)
+
+
+class ClientSink:
+    """Publishes to a running server: ``POST /media`` for each npz, then ``POST /feeds``.
+
+    The server's API key needs the contribute role. Source trust is an admin action
+    (``robobrain trust`` / ``PUT /admin/trust/{source}``), so this sink leaves it alone.
+    """
+
+    def __init__(self, client: RoboBrainClient, *, wait_s: float = 60.0) -> None:
+        self.client = client
+        self.wait_s = wait_s
+
+    def put_media(self, key: str, data: bytes) -> None:
+        obj = self.client.upload_media(data, filename="parameters.npz", mime=NPZ_MIME)
+        if obj.key != key:
+            raise ProducerError(f"server stored key {obj.key} for content {key}")
+
+    def ensure_trust(self, source: str, prior: float) -> None:
+        return None
+
+    def submit(self, feed: dict[str, Any]) -> Published:
+        [doc_id] = self.client.submit_feed(feed)
+        doc = self.client.wait_feed(doc_id, timeout=self.wait_s)
+        if doc.status == "rejected":
+            raise ProducerError(f"the server rejected feed {doc_id}: {doc.reason}")
+        return Published(doc_id, True, (), doc.status)
+
+
+def publish(publication: Publication, sink: Sink) -> Published:
+    """Media first, then the producer's trust prior, then the feed; returns where it went."""
+    for key, blob in publication.media.items():
+        sink.put_media(key, blob)
+    sink.ensure_trust(publication.source, publication.trust_prior)
+    out = sink.submit(publication.feed)
+    return Published(out.feed_id, out.created, publication.handles, out.status)
+
+
+def now() -> float:
+    """Training time stamp (seconds since the epoch, millisecond precision)."""
+    return round(time.time(), 3)

@@ -1,0 +1,147 @@
+"""The learner platform: protocol checks, registry, deterministic npz, publishing through the
+KB (bad models change nothing, operator trust wins), and the ``learners`` / ``learn`` CLI."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import rql
+from api.cli import EXIT_NOT_FOUND, app
+from engine.media import open_media
+from engine.runtime import Engine
+from learners import KBSink, ProducerError, default_registry, load_npz, publish
+from learners.coactive.producer import TPPProducer
+from learners.producer import Model, ParameterSet, check_producer
+from learners.publish import build_publication, npz_bytes
+from learners.registry import Registry, UnknownProducer
+
+
+def _model(arrays: dict, *, edge: str = "HasTrajectory", metrics: dict | None = None) -> Model:
+    return Model("tpp", (ParameterSet("fragile", edge, arrays, concept_type="Attribute"),),
+                 {"algorithm": "tpp"}, {"world": "test"}, 1_797_300_000.0, metrics or {})
+
+
+def test_npz_bytes_depend_only_on_the_arrays() -> None:
+    a = {"w_E": np.arange(75, dtype=np.float64), "w_O": np.ones((6, 6, 4))}
+    first = npz_bytes(a)
+    assert npz_bytes(dict(reversed(list(a.items())))) == first  # order-independent
+    assert npz_bytes({**a, "w_E": a["w_E"] + 1e-12}) != first
+    back = load_npz(first)
+    assert all(np.array_equal(back[k], v) and back[k].dtype == v.dtype for k, v in a.items())
+    with np.load(__import__("io").BytesIO(first)) as z:  # plain numpy reads it too
+        assert sorted(z.files) == ["w_E", "w_O"]
+
+
+def test_handle_is_the_content_hash_of_the_arrays() -> None:
+    arrays = {"w": np.eye(3)}
+    pub = build_publication(TPPProducer(), _model(arrays))
+    key = hashlib.sha256(npz_bytes(arrays)).hexdigest()
+    assert pub.handles == (f"tpp.fragile@{key[:12]}",)
+    assert set(pub.media) == {key}
+    node = next(n for n in pub.feed["nodes"] if n["handle"] == pub.handles[0])
+    assert node["props"]["media_key"] == key and node["media"][0]["key"] == key
+    assert pub.feed["edges"] == [{"src": "fragile", "type": "HasTrajectory",
+                                  "dst": pub.handles[0]}]
+
+
+@pytest.mark.parametrize("model, message", [
+    (_model({"w": np.array([1.0, np.nan])}), "NaN or infinite"),
+    (_model({"w": np.ones(2)}, edge="HasTrajectorie"), "did you mean 'HasTrajectory'"),
+    (_model({"bad name": np.ones(2)}), "not an identifier"),
+    (_model({}), "no arrays"),
+    (_model({"w": np.ones(2)}, metrics={"ndcg@1": float("inf")}), "not a finite number"),
+])
+def test_a_bad_model_is_refused_before_anything_is_written(engine: Engine, model: Model,
+                                                           message: str) -> None:
+    with pytest.raises(ProducerError, match=message):
+        publish(build_publication(TPPProducer(), model), KBSink(engine, open_media(
+            engine.settings)))
+    assert engine.kb.counts() == {} and engine.kb.trust() == {}
+    assert not (Path(engine.settings.data_dir) / "media").exists()
+
+
+def test_check_producer_names_what_is_wrong() -> None:
+    class NoTrain:
+        name, version, trust_prior, description = "x", "1", 0.5, ""
+
+    with pytest.raises(ProducerError, match="missing config, train, evaluate, publish"):
+        check_producer(NoTrain())
+    bad = TPPProducer()
+    bad.trust_prior = 1.5
+    with pytest.raises(ProducerError, match=r"trust_prior must be in \[0, 1\]"):
+        check_producer(bad)
+    bad = TPPProducer()
+    bad.name = "TPP!"
+    with pytest.raises(ProducerError, match="lowercase"):
+        check_producer(bad)
+
+
+def test_registry_suggests_the_closest_name_and_refuses_duplicates() -> None:
+    with pytest.raises(UnknownProducer, match="did you mean 'tpp'"):
+        default_registry().get("tp")
+    reg = Registry()
+    reg.register("tpp", TPPProducer)
+    with pytest.raises(ProducerError, match="already registered"):
+        reg.register("tpp", TPPProducer)
+
+
+def test_an_operator_trust_is_not_overridden_by_the_prior(engine: Engine) -> None:
+    engine.kb.submit("trust", {"source": "learner:tpp", "trust": 0.2, "user": "admin",
+                               "nonce": "1"}, source="admin")
+    engine.drain()
+    publish(build_publication(TPPProducer(), _model({"w": np.ones(3)})),
+            KBSink(engine, open_media(engine.settings)))
+    assert engine.kb.trust()["learner:tpp"] == 0.2
+    [node] = rql.execute(engine.store, "fetch (v:Parameters)")["result"]
+    assert node["belief"] == pytest.approx(0.2)
+
+
+def test_bad_config_is_a_clear_error() -> None:
+    producer = TPPProducer()
+    config = {**producer.config(quick=True), "feedback": "telepathy"}
+    with pytest.raises(ProducerError, match="config.feedback must be one of"):
+        producer.train(config)
+
+
+def invoke(data: Path, *args: str):
+    return CliRunner().invoke(app, ["--data-dir", str(data), *args], catch_exceptions=False)
+
+
+def test_cli_lists_learns_and_publishes(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("ROBOBRAIN_STARTER_KNOWLEDGE", "none")
+    data = tmp_path / "data"
+    listed = invoke(data, "learners", "--json")
+    assert listed.exit_code == 0
+    assert [r["name"] for r in json.loads(listed.stdout)] == default_registry().names()
+
+    ran = invoke(data, "learn", "tpp", "--quick", "--json")
+    assert ran.exit_code == 0, ran.output
+    result = json.loads(ran.stdout)
+    assert set(result["metrics"]) >= {"ndcg@1", "ndcg@3"} and "published" not in result
+    assert json.loads(invoke(data, "feeds", "--json").stdout) == []  # nothing published
+
+    pub = invoke(data, "learn", "tpp", "--quick", "--publish", "--json")
+    assert pub.exit_code == 0, pub.output
+    handles = json.loads(pub.stdout)["published"]["handles"]
+    assert any(h.startswith("tpp.fragile@") for h in handles)
+    got = invoke(data, "query", "--json", "fetch ({handle: 'fragile'}) -> ['HasTrajectory'] "
+                 "-> (v:Parameters)")
+    assert {v["handle"] for v in json.loads(got.stdout)["result"]} == {
+        h for h in handles if h.startswith("tpp.fragile@")}
+
+    table = invoke(data, "learn", "tpp", "--quick")
+    assert table.exit_code == 0 and "ndcg@3" in table.stdout
+
+
+def test_cli_unknown_producer_and_bad_input(tmp_path: Path) -> None:
+    unknown = invoke(tmp_path / "data", "learn", "tppp", "--quick")
+    assert unknown.exit_code == EXIT_NOT_FOUND and "did you mean 'tpp'" in unknown.stderr
+    bad = invoke(tmp_path / "data", "learn", "tpp", "--quick", "--publish", "--server",
+                 "http://127.0.0.1:9")
+    assert bad.exit_code == 1 and "error" in bad.stderr

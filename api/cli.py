@@ -30,7 +30,8 @@ err = Console(stderr=True)
 out = Console()
 
 # Modules that add their own commands with ``register(app)``.
-COMMAND_MODULES: list[str] = ["api.cli_serve", "api.cli_inference", "api.cli_query"]
+COMMAND_MODULES: list[str] = ["api.cli_serve", "api.cli_inference", "api.cli_query",
+                               "api.cli_learn"]
 
 
 @app.callback()

@@ -1,13 +1,15 @@
 """RQL's lexing layer for lark: a post-lexer for significant newlines (off-side line
-continuation) and a tight-loop version of lark's basic lexer (same tokens, same errors)."""
+continuation) and a tight-loop lexer with the same tokens and errors as lark's basic lexer,
+both through lark's public hooks (``postlex=``, ``lexer=``): no private name of lark."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 from lark import Token
 from lark.exceptions import UnexpectedCharacters
-from lark.lexer import BasicLexer, UnlessCallback
+from lark.lexer import Lexer
 
 OPEN = {"LPAR", "LSQB", "LBRACE"}
 CLOSE = {"RPAR", "RSQB", "RBRACE"}
@@ -58,45 +60,76 @@ class PostLex:
             prev = kind
 
 
-class FastLexer(BasicLexer):
-    """lark's basic lexer (same terminals, same tokens, same errors) in one tight loop.
+def _may_hold_newline(regexp: str) -> bool:
+    """Whether a terminal's regexp can match a newline (lark's own test, on public data)."""
+    return ("\n" in regexp or "\\n" in regexp or "\\s" in regexp or "[^" in regexp
+            or ("(?s" in regexp and "." in regexp))
 
-    lark's own loop makes about ten Python calls a token (scanner property, match,
-    line counter, keyword callback, ...); for RQL's short programs that is a third of
-    the parse. This one matches lark's compiled scanner regex directly, looks keywords
-    up in a dict (lark's ``UnlessCallback`` for strings its NAME regex also matches) and
-    counts lines only in the terminals lark says can hold a newline. Plugged in through
-    lark's ``_plugins``; it falls back to lark's loop where its assumptions do not hold.
+
+class RQLToken(Token):
+    """A lark Token made in the lexer's loop: ``Token(...)`` goes through a deprecation
+    shim (two calls a token); this sets the public token fields itself."""
+
+    __slots__ = ()
+
+
+class RQLLexer(Lexer):
+    """RQL's lexer, plugged into lark through its public custom-lexer hook (``lexer=``).
+
+    The same tokens and errors as lark's basic lexer, built from the public terminal
+    definitions lark hands over (``lexer_conf.terminals``): terminals ordered as lark orders
+    them (priority, longest possible match, longest literal, name), one compiled regex,
+    keywords the NAME regex also matches looked up in a dict, lines counted only in the
+    terminals that can hold a newline. lark's own loop makes about ten Python calls a
+    token; this one makes two, which for RQL's short programs is a third of the parse.
     """
 
-    def lex(self, state: Any, parser_state: Any):
-        scanner = self.scanner  # built on first use; also fills self.callback
-        keywords: dict[str, dict[str, str]] = {}
-        for kind, cb in self.callback.items():
-            if type(cb) is not UnlessCallback or any(
-                    t.pattern.type != "str" or t.pattern.flags for t in cb.scanner.terminals):
-                yield from super().lex(state, parser_state)
-                return
-            keywords[kind] = {t.pattern.value: t.name for t in cb.scanner.terminals}
-        if len(scanner._mres) != 1 or self.use_bytes:
-            yield from super().lex(state, parser_state)
-            return
-        match = scanner._mres[0].match
-        # Token(...) is a deprecation shim around _future_new: call that where it exists
-        new_token = getattr(Token, "_future_new", Token)
-        ignore, newline_types = self.ignore_types, self.newline_types
-        ctr = state.line_ctr
-        text, end = state.text.text, state.text.end
-        pos, line, line_start = ctr.char_pos, ctr.line, ctr.line_start_pos
+    def __init__(self, lexer_conf: Any) -> None:
+        if lexer_conf.use_bytes:
+            raise ValueError("the RQL lexer reads text, not bytes")
+        terminals = sorted(lexer_conf.terminals, key=lambda t: (
+            -t.priority, -t.pattern.max_width, -len(t.pattern.value), t.name))
+        re_, flags = lexer_conf.re_module, lexer_conf.g_regex_flags
+        strs = [t for t in terminals if t.pattern.type == "str"]
+        # keyword -> terminal, per regex terminal that also matches it (as lark's "unless")
+        self.keywords: dict[str, dict[str, str]] = {}
+        embedded: set[str] = set()
+        for retok in terminals:
+            if retok.pattern.type != "re":
+                continue
+            regexp = retok.pattern.to_regexp()
+            for strtok in strs:
+                value = strtok.pattern.value
+                if strtok.priority != retok.priority or not re_.fullmatch(regexp, value, flags):
+                    continue
+                if strtok.pattern.flags:  # e.g. "fetch"i: a dict lookup cannot say
+                    raise ValueError(f"terminal {strtok.name}: flagged keywords are not supported")
+                self.keywords.setdefault(retok.name, {})[value] = strtok.name
+                if set(strtok.pattern.flags) <= set(retok.pattern.flags):
+                    embedded.add(strtok.name)
+        scanned = [t for t in terminals if t.name not in embedded]
+        self.match = re_.compile("|".join(
+            f"(?P<{t.name}>{t.pattern.to_regexp()})" for t in scanned), flags).match
+        self.ignore = frozenset(lexer_conf.ignore)
+        self.newline_types = frozenset(
+            t.name for t in terminals if _may_hold_newline(t.pattern.to_regexp()))
+        self.allowed = {t.name for t in scanned} - self.ignore
+        self.terminals_by_name = {t.name: t for t in lexer_conf.terminals}
+
+    def lex(self, data: Any, *_: Any) -> Iterator[Token]:  # type: ignore[override]
+        """Tokens of ``data`` (the program text); raises lark's UnexpectedCharacters."""
+        text: str = getattr(data, "text", data)  # lark >= 1.2 may hand over a TextSlice
+        match, keywords = self.match, self.keywords
+        ignore, newline_types = self.ignore, self.newline_types
+        pos, end, line, line_start = 0, len(text), 1, 0
+        last: Token | None = None
+        new = str.__new__
         while pos < end:
-            m = match(text, pos, end)
+            m = match(text, pos)
             if m is None:
-                ctr.char_pos, ctr.line, ctr.line_start_pos = pos, line, line_start
-                ctr.column = pos - line_start + 1
-                allowed = scanner.allowed_types - ignore or {"<END-OF-FILE>"}
                 raise UnexpectedCharacters(
-                    text, pos, line, pos - line_start + 1, allowed=allowed,
-                    token_history=state.last_token and [state.last_token], state=parser_state,
+                    text, pos, line, pos - line_start + 1, allowed=self.allowed or
+                    {"<END-OF-FILE>"}, token_history=last and [last],
                     terminals_by_name=self.terminals_by_name)
             kind = m.lastgroup
             stop = m.end()
@@ -114,9 +147,9 @@ class FastLexer(BasicLexer):
             value = m.group()
             if kind in keywords:
                 kind = keywords[kind].get(value, kind)
-            tok = new_token(kind, value, pos, start_line, col, line, stop - line_start + 1, stop)
+            last = tok = new(RQLToken, value)
+            tok.type, tok.value, tok.start_pos, tok.end_pos = kind, value, pos, stop
+            tok.line, tok.column, tok.end_line = start_line, col, line
+            tok.end_column = stop - line_start + 1
             pos = stop
-            state.last_token = tok
             yield tok
-        ctr.char_pos, ctr.line, ctr.line_start_pos = pos, line, line_start
-        ctr.column = pos - line_start + 1

@@ -34,7 +34,7 @@ from lark.exceptions import (
 from rql import ast as A
 from rql.builtins import SIGNATURES
 from rql.errors import RQLError, RQLLimitError, RQLSyntaxError
-from rql.lexer import CLOSE, OPEN, FastLexer, PostLex
+from rql.lexer import CLOSE, OPEN, PostLex, RQLLexer
 
 GRAMMAR_PATH = Path(__file__).with_name("grammar.lark")
 MAX_PROGRAM_CHARS = 100_000
@@ -50,12 +50,11 @@ def _lark() -> Lark:
     parser = Lark(
         GRAMMAR_PATH.read_text(encoding="utf-8"),
         parser="lalr",
-        lexer="basic",
+        lexer=RQLLexer,
         maybe_placeholders=True,
         postlex=PostLex(),
         transformer=_ToAST(),
         cache=True,
-        _plugins={"BasicLexer": FastLexer},
     )
     _check_coverage(parser)
     return parser

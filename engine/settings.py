@@ -53,6 +53,10 @@ class Settings(BaseSettings):
         0.6, ge=0.0, le=1.0, description="prior trust of a source that has none set"
     )
     builder_batch: int = Field(64, ge=1, description="feeds the graph builder applies per batch")
+    builder_batch_max_s: float = Field(
+        0.05, gt=0, description="the builder holds the graph's write lock about this long per "
+        "batch (fewer feeds when they are large), so readers get in between batches"
+    )
     snapshot_every_ops: int = Field(
         1_000_000, ge=1, description="write a memory snapshot after this many new ops"
     )
@@ -66,7 +70,23 @@ class Settings(BaseSettings):
     rql_default_limit: int = Field(1000, ge=1, description="RQL answer size unless asked")
     rql_max_limit: int = Field(100_000, ge=1, description="largest RQL answer")
     rql_max_path_length: int = Field(6, ge=1, description="longest variable-length path")
-    rql_time_budget_s: float = Field(5.0, gt=0, description="RQL evaluation time budget")
+    rql_time_budget_s: float = Field(
+        5.0, gt=0, description="RQL evaluation time budget (s); a run stops within it plus "
+        "10 % (at least 50 ms) of slack, truncated or with a limit error"
+    )
+    rql_memory_budget_bytes: int = Field(
+        64 * 1024 * 1024, ge=1024,
+        description="estimated bytes of the values one RQL run may make (lists, strings, "
+        "matches); over it the run stops with a limit error",
+    )
+    rql_max_concurrent_per_key: int = Field(
+        4, ge=1, description="RQL requests one API key (or one keyless client address) may "
+        "have running at once; more answer 429 with Retry-After"
+    )
+    rate_limit_per_s: float = Field(
+        200.0, ge=0, description="requests per second one API key (or keyless client address) "
+        "may make, with bursts of twice that; more answer 429 with Retry-After; 0: no limit"
+    )
     host: str = Field("127.0.0.1", description="address the API listens on")
     port: int = Field(8000, description="port the API listens on")
     workers: int = Field(1, ge=1, le=64, description="API server processes (serve --workers)")

@@ -3,7 +3,9 @@
 Each built-in declares the kind of each parameter. The parser uses them for
 arity-directed application (a bare function name in a ``fn`` / ``key`` slot is passed,
 not applied); the analyzer uses them for type errors; the interpreter calls ``impl(ctx,
-*args)``, where ``ctx`` offers ``call(fn, args)``, ``tick()`` and ``node(handle)``.
+*args)``, where ``ctx`` offers ``call(fn, args)``, ``node(handle)`` and the run's budget
+(rql/budget.py): ``tick(n)`` for work done in a loop, ``charge(nbytes)`` before a new list is
+made, so every built-in stays within the run's time and memory bounds.
 
 Parameter kinds: ``fn`` a function, ``key`` a function or a property name, ``list``,
 ``int``, ``any``. Lists are plain Python lists; ``null`` where a list is expected is
@@ -87,6 +89,7 @@ def _map(ctx, f, xs):
     tick = ctx.tick
     fast = _unary(f)
     call = fast if fast is not None else (lambda c, x: c.call(f, (x,)))
+    ctx.charge(56 + 8 * len(xs))
     out = []
     for x in xs:
         tick()
@@ -102,6 +105,7 @@ def _filter(ctx, p, xs):
     tick = ctx.tick
     fast = _unary(p)
     call = fast if fast is not None else (lambda c, x: c.call(p, (x,)))
+    ctx.charge(56 + 8 * len(xs))
     out = []
     for x in xs:
         tick()
@@ -121,30 +125,23 @@ def _find(ctx, p, xs):
     return None
 
 
-class _Key:
-    """Sort key: nulls last, numbers / strings / booleans compared within their kind."""
-
-    __slots__ = ("v",)
-
-    def __init__(self, v: Any) -> None:
-        self.v = v
-
-    def __lt__(self, other: _Key) -> bool:
-        a, b = self.v, other.v
-        if a is None or b is None:
-            return a is not None and b is None
-        try:
-            return a < b
-        except TypeError:
-            raise RQLTypeError(f"cannot order {describe(a)} and {describe(b)}",
-                               hint="sort keys must be all numbers or all strings") from None
-
-
-def _scalar_key(fname: str, v: Any) -> _Key:
+def _sort_key(fname: str, v: Any, kinds: dict[str, Any]) -> tuple:
+    """A key C can compare: nulls last, then numbers (booleans among them) or strings; a
+    mix of numbers and strings is an error, as it would be in a comparison."""
+    if v is None:
+        return (1, 0)
     if isinstance(v, (Node, Edge, Path, list, dict)):
         raise RQLTypeError(f"'{fname}' key gave {describe(v)}; keys must be numbers or strings",
                            hint="sort by a field, e.g. sort_by 'name' xs")
-    return _Key(v)
+    kind = "string" if isinstance(v, str) else "number" if isinstance(v, (int, float)) else None
+    if kind is None:
+        raise RQLTypeError(f"'{fname}' key gave {describe(v)}; keys must be numbers or strings")
+    kinds.setdefault(kind, v)
+    if len(kinds) > 1:
+        a, b = kinds.get("number"), kinds.get("string")
+        raise RQLTypeError(f"cannot order {describe(a)} and {describe(b)}",
+                           hint="sort keys must be all numbers or all strings")
+    return (0, v)
 
 
 @_builtin("sort_by", ("key", "list"), "list",
@@ -152,13 +149,17 @@ def _scalar_key(fname: str, v: Any) -> _Key:
           "sort_by 'name' objects")
 def _sort_by(ctx, key, xs):
     xs = _list("sort_by", xs)
-    if isinstance(key, str):
-        return sorted(xs, key=lambda x: _scalar_key("sort_by", get_attr(x, key)))
-    f = _func("sort_by", key)
+    ctx.charge(56 + 80 * len(xs))  # the keys and the sorted list
+    kinds: dict[str, Any] = {}
     keys = []
-    for x in xs:
-        ctx.tick()
-        keys.append(_scalar_key("sort_by", ctx.call(f, (x,))))
+    if isinstance(key, str):
+        ctx.tick(len(xs))
+        keys = [_sort_key("sort_by", get_attr(x, key), kinds) for x in xs]
+    else:
+        f = _func("sort_by", key)
+        for x in xs:
+            ctx.tick()
+            keys.append(_sort_key("sort_by", ctx.call(f, (x,)), kinds))
     order = sorted(range(len(xs)), key=keys.__getitem__)
     return [xs[i] for i in order]
 
@@ -175,6 +176,8 @@ def _belief_of(fname: str, x: Any) -> float:
           "product of its edge beliefs)", "take 3 (rank (fetch (h {name: 'human'})-[*1..3]->(c {name: 'cup'})))")
 def _rank(ctx, xs):
     xs = _list("rank", xs)
+    ctx.charge(56 + 40 * len(xs))
+    ctx.tick(len(xs))
     return sorted(xs, key=lambda x: -_belief_of("rank", x))
 
 
@@ -184,7 +187,9 @@ def _take(ctx, n, xs):
     if isinstance(n, bool) or not isinstance(n, int) or n < 0:
         raise RQLTypeError(f"'take' expects a whole number >= 0 first, got {describe(n)}",
                            expected=["a whole number"])
-    return _list("take", xs)[:n]
+    out = _list("take", xs)[:n]
+    ctx.charge(56 + 8 * len(out))
+    return out
 
 
 @_builtin("count", ("list",), "number", "the number of elements of a list",
@@ -197,10 +202,14 @@ def _count(ctx, xs):
           "the list without repeats (nodes by handle, edges by key), first occurrence kept",
           "distinct (flatten (map affordances objects))")
 def _distinct(ctx, xs):
+    xs = _list("distinct", xs)
+    ctx.charge(56 + 80 * len(xs))  # the set of keys and the list
     seen: set = set()
     out = []
-    for x in _list("distinct", xs):
-        k = identity(x)
+    budget = ctx.budget
+    for x in xs:
+        budget.tick()
+        k = identity(x, budget)
         if k not in seen:
             seen.add(k)
             out.append(x)
@@ -210,8 +219,11 @@ def _distinct(ctx, xs):
 @_builtin("flatten", ("list",), "list", "concatenate a list of lists (one level)",
           "flatten (map affordances objects)")
 def _flatten(ctx, xs):
+    xs = _list("flatten", xs)
+    ctx.tick(len(xs))
+    ctx.charge(56 + 8 * sum(len(x) if isinstance(x, list) else 1 for x in xs))
     out: list = []
-    for x in _list("flatten", xs):
+    for x in xs:
         if isinstance(x, list):
             out.extend(x)
         else:
@@ -221,7 +233,9 @@ def _flatten(ctx, xs):
 
 @_builtin("reverse", ("list",), "list", "the list in reverse order", "reverse (sort_by 'name' xs)")
 def _reverse(ctx, xs):
-    return list(reversed(_list("reverse", xs)))
+    xs = _list("reverse", xs)
+    ctx.charge(56 + 8 * len(xs))
+    return list(reversed(xs))
 
 
 # -- accessors -------------------------------------------------------------------------------

@@ -9,7 +9,6 @@ with the interpreter as before, so the answers are the same either way.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -18,7 +17,7 @@ from engine.model import Edge, Node
 from rql import ast as A
 from rql.cypher import Names, TemplateCypher, fetch_query, pred_param
 from rql.cypher_fuse import MapPlan, builtin_call, plan_filter, plan_map, slot_value
-from rql.errors import RQLError, RQLLimitError, RQLStoreError, RQLTypeError, RQLUnsupportedError
+from rql.errors import RQLError, RQLStoreError, RQLTypeError, RQLUnsupportedError
 from rql.matcher import FetchPlan, _pred_value
 from rql.values import Path, Record, describe
 
@@ -32,22 +31,24 @@ def runner(store: Any) -> Callable[..., list[dict]] | None:
 
 
 def query(ctx: Any, text: str, params: dict[str, Any]) -> list[dict]:
-    """One round trip, within what is left of the run's time budget."""
+    """One round trip, with what is left of the run's time budget as the server-side
+    transaction timeout (Neo4j enforces it); the rows count as work and memory of the run
+    (rql/budget.py), so a run over its bounds stops right after the round trip."""
     run = runner(ctx.store)
     assert run is not None
-    left = max(ctx.hard - time.perf_counter(), 0.001)
+    budget = ctx.budget
     try:
-        return run(text, params, timeout_s=left)
+        rows = run(text, params, timeout_s=budget.remaining_s())
     except RQLError:
         raise
     except Exception as exc:
         if "timed" in str(exc).lower() or "timeout" in type(exc).__name__.lower():
-            raise RQLLimitError(
-                f"the query took more than twice the time budget of "
-                f"{ctx.limits.time_budget_s:g} s (rql_time_budget_s)",
-                hint="narrow the templates, or take fewer results") from exc
+            raise budget.time_error() from exc
         raise RQLStoreError(f"the graph store failed: {type(exc).__name__}: {exc}",
                             hint="the program may be fine; retry, or check the store") from exc
+    budget.tick(len(rows))
+    budget.charge(56 + 8 * len(rows))
+    return rows
 
 
 # -- binding and decoding ---------------------------------------------------------------------
@@ -164,7 +165,9 @@ class CypherPlan:
         params["cap"] = cap
         rows = query(ctx, self.text(ctx.limits.max_path_length), params)
         keys = [f"c{k}" for k in range(len(tc.outputs))]
-        return [decode(tc, [row[k] for k in keys]) for row in rows]
+        out = [decode(tc, [row[k] for k in keys]) for row in rows]
+        ctx.charge_list(out)
+        return out
 
 
 # -- fused map / filter -------------------------------------------------------------------------
@@ -233,7 +236,10 @@ def _fused_map(compiler: Any, mp: MapPlan, local: frozenset[str], plain: Compile
         rows = _capped(ctx, query(ctx, texts[n], params))
         out = []
         for row in rows:
-            inner = _capped(ctx, [decode(mp.inner, v) for v in row["sub"]])
+            sub = row["sub"]
+            ctx.tick(1 + len(sub))
+            inner = _capped(ctx, [decode(mp.inner, v) for v in sub])
+            ctx.charge_list(inner)
             out.append(inner)
         return out
 
@@ -264,6 +270,8 @@ def _fused_filter(compiler: Any, e: A.Apply, local: frozenset[str], plain: Compi
         if n not in texts:
             texts[n] = fp.text(n)
         rows = _capped(ctx, query(ctx, texts[n], params))
-        return [decode(fp.tc, [row[k] for k in keys]) for row in rows]
+        out = [decode(fp.tc, [row[k] for k in keys]) for row in rows]
+        ctx.charge_list(out)
+        return out
 
     return fused

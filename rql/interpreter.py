@@ -7,13 +7,15 @@ parameters are evaluated lazily, at most once per run; functions and lambdas are
 :class:`~rql.values.Closure` values. Fetches run through :mod:`rql.matcher`.
 
 Limits (:class:`Limits`): a fetch stops at ``max_limit`` matches (the answer says it was
-cut); when the time budget is spent, fetches stop (the answer says so) and at twice the
-budget the run is aborted with :class:`~rql.errors.RQLLimitError`.
+cut). Time and memory are kept by one :class:`~rql.budget.Budget` per run, which every fetch
+backend and built-in loop reports to: when the time budget is spent, fetches stop (the
+answer says so), and at the budget plus a small slack the run is aborted with
+:class:`~rql.errors.RQLLimitError`; values the run makes (lists, strings, matches) are
+charged against the memory budget, and a run over it is aborted the same way.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -21,10 +23,11 @@ from typing import Any
 from engine.model import Edge, Node
 from rql import ast as A
 from rql.analyzer import Analysis
+from rql.budget import Budget, check_int
 from rql.builtins import BUILTINS, truthy
 from rql.cypher_run import CypherPlan, fused_apply
 from rql.errors import RQLError, RQLLimitError, RQLTypeError
-from rql.matcher import FetchPlan, _Stop, access_for
+from rql.matcher import FetchPlan, access_for
 from rql.values import (
     BuiltinFn,
     Closure,
@@ -46,6 +49,7 @@ class Limits:
     max_limit: int = 100_000
     max_path_length: int = 6
     time_budget_s: float = 5.0
+    memory_budget_bytes: int = 64 * 1024 * 1024
 
     @classmethod
     def from_settings(cls, settings: Any, **overrides: Any) -> Limits:
@@ -53,6 +57,7 @@ class Limits:
             limit=settings.rql_default_limit, max_limit=settings.rql_max_limit,
             max_path_length=settings.rql_max_path_length,
             time_budget_s=settings.rql_time_budget_s,
+            memory_budget_bytes=settings.rql_memory_budget_bytes,
         )
         return lim.replace(**overrides) if overrides else lim
 
@@ -75,10 +80,12 @@ _BUILTIN_FNS = {name: BuiltinFn(name, len(b.params), b.impl) for name, b in BUIL
 
 
 class Context:
-    """State of one run: store access, parameters, limits, memo of definitions."""
+    """State of one run: store access, parameters, limits, memo of definitions, and the
+    run's :class:`~rql.budget.Budget` (``tick`` / ``fetch_tick`` / ``charge`` are its
+    bound methods, so a loop pays one call per report)."""
 
     __slots__ = ("store", "access", "params", "limits", "memo", "program", "reasons",
-                 "soft", "hard", "steps", "t0")
+                 "budget", "tick", "fetch_tick", "charge", "charge_list")
 
     def __init__(self, store: Any, program: CompiledProgram, params: Mapping[str, Any],
                  limits: Limits) -> None:
@@ -89,33 +96,15 @@ class Context:
         self.program = program
         self.memo: dict[str, Any] = {}
         self.reasons: list[str] = []
-        self.t0 = time.perf_counter()
-        self.soft = self.t0 + limits.time_budget_s
-        self.hard = self.t0 + 2 * limits.time_budget_s
-        self.steps = 0
+        b = self.budget = Budget(limits.time_budget_s, limits.memory_budget_bytes)
+        self.tick = b.tick  # loops: aborts the run past the budget plus slack
+        self.fetch_tick = b.fetch_tick  # matching: a spent budget stops the fetch
+        self.charge = b.charge  # bytes of a value about to be made
+        self.charge_list = b.charge_list
 
     def truncate(self, reason: str) -> None:
         if reason not in self.reasons:
             self.reasons.append(reason)
-
-    def tick(self) -> None:
-        """Called in loops: aborts the run at twice the time budget."""
-        self.steps += 1
-        if not self.steps & 255 and time.perf_counter() > self.hard:
-            raise RQLLimitError(
-                f"the run took more than twice the time budget of "
-                f"{self.limits.time_budget_s:g} s (rql_time_budget_s)",
-                hint="narrow the templates, or take fewer results")
-
-    def fetch_tick(self) -> None:
-        """Called while matching: a spent budget stops the fetch (answer truncated)."""
-        self.steps += 1
-        if not self.steps & 63:
-            now = time.perf_counter()
-            if now > self.soft:
-                if now > self.hard:
-                    self.tick()
-                raise _Stop
 
     def node(self, handle: str) -> Node | None:
         return self.access.node(handle)
@@ -133,6 +122,7 @@ class Context:
 
 def call(ctx: Context, fn: Any, args: tuple | list) -> Any:
     """Apply an RQL function value to arguments (partial and over-application included)."""
+    ctx.tick()
     if type(fn) is Closure and len(args) == fn.arity:  # the common case, quickly
         env = dict(fn.env)
         env.update(zip(fn.params, args, strict=True))
@@ -205,6 +195,7 @@ class CompiledProgram:
         try:
             if self.answer_plan is not None:  # the answer is a fetch: ask for limit + 1 only
                 value = self.answer_plan.run(ctx, {}, limits.limit + 1)
+                ctx.charge_list(value)
             else:
                 value = self.answer(ctx, {})
         except RecursionError:
@@ -225,11 +216,21 @@ class _Compiler:
 
     def c_Literal(self, e: A.Literal, local: frozenset[str]) -> Compiled:
         v = e.value
+        try:
+            check_int(v)
+        except RQLError as err:
+            raise _spanned(e.span, err) from None
         return lambda ctx, env: v
 
     def c_ListExpr(self, e: A.ListExpr, local: frozenset[str]) -> Compiled:
         items = [self.expr(i, local) for i in e.items]
-        return lambda ctx, env: [f(ctx, env) for f in items]
+        size = 56 + 8 * len(items)
+
+        def list_expr(ctx: Context, env: dict) -> list:
+            ctx.charge(size)
+            return [f(ctx, env) for f in items]
+
+        return list_expr
 
     def c_Name(self, e: A.Name, local: frozenset[str]) -> Compiled:
         name = e.id
@@ -281,7 +282,10 @@ class _Compiler:
             v = o(ctx, env)
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise RQLTypeError(f"'-' needs a number, not {describe(v)}", span=span)
-            return -v
+            try:
+                return check_int(-v)
+            except RQLError as err:
+                raise _spanned(span, err) from None
 
         return neg
 
@@ -291,11 +295,20 @@ class _Compiler:
             return lambda ctx, env: truthy(left(ctx, env)) and truthy(right(ctx, env))
         if op == "or":
             return lambda ctx, env: truthy(left(ctx, env)) or truthy(right(ctx, env))
+        if op == "+":  # may make a string or a list: charged before it is made
+
+            def plus(ctx: Context, env: dict) -> Any:
+                try:
+                    return _add(ctx, left(ctx, env), right(ctx, env))
+                except RQLError as err:
+                    raise _spanned(span, err) from None
+
+            return plus
         impl = _BINOPS[op]
 
         def binop(ctx: Context, env: dict) -> Any:
             try:
-                return impl(left(ctx, env), right(ctx, env))
+                return impl(ctx, left(ctx, env), right(ctx, env))
             except RQLError as err:
                 raise _spanned(span, err) from None
 
@@ -307,6 +320,7 @@ class _Compiler:
         def fetch(ctx: Context, env: dict) -> list:
             mx = ctx.limits.max_limit
             out = plan.run(ctx, env, mx + 1)
+            ctx.charge_list(out)
             if len(out) > mx:
                 out.pop()
                 ctx.truncate(f"a fetch stopped at {mx} matches (rql_max_limit)")
@@ -368,6 +382,7 @@ class _Compiler:
                 body, params = clo.body, clo.params
 
                 def call_def(ctx: Context, env: dict) -> Any:
+                    ctx.tick()
                     try:
                         return body(ctx, dict(zip(params, [a(ctx, env) for a in args],
                                                   strict=True)))
@@ -398,6 +413,7 @@ class _Compiler:
                 take(ctx, n, [])  # validates n
                 mx = ctx.limits.max_limit
                 out = plan.run(ctx, env, min(n, mx + 1))
+                ctx.charge_list(out)
                 if len(out) > mx:
                     out.pop()
                     ctx.truncate(f"a fetch stopped at {mx} matches (rql_max_limit)")
@@ -417,37 +433,42 @@ def _num(op: str, v: Any) -> Any:
     return v
 
 
-def _add(a: Any, b: Any) -> Any:
+def _add(ctx: Context, a: Any, b: Any) -> Any:
     if isinstance(a, str) and isinstance(b, str):
+        ctx.charge(49 + len(a) + len(b))
         return a + b
     if isinstance(a, list) and isinstance(b, list):
+        ctx.charge(56 + 8 * (len(a) + len(b)))
         return a + b
-    return _num("+", a) + _num("+", b)
+    return check_int(_num("+", a) + _num("+", b))
 
 
-def _div(a: Any, b: Any) -> Any:
+def _div(ctx: Context, a: Any, b: Any) -> Any:
     if _num("/", b) == 0:
         raise RQLTypeError("division by zero")
-    return _num("/", a) / b
+    try:
+        return _num("/", a) / b
+    except OverflowError:
+        raise RQLLimitError("the quotient is too large for a decimal number") from None
 
 
-def _mod(a: Any, b: Any) -> Any:
+def _mod(ctx: Context, a: Any, b: Any) -> Any:
     if _num("%", b) == 0:
         raise RQLTypeError("division by zero")
     return _num("%", a) % b
 
 
-def _eq(a: Any, b: Any) -> bool:
+def _eq(ctx: Context, a: Any, b: Any) -> bool:
     if isinstance(a, (Node, Edge, Path, Record, list, dict)) or isinstance(
             b, (Node, Edge, Path, Record, list, dict)):
-        return identity(a) == identity(b)
+        return identity(a, ctx.budget) == identity(b, ctx.budget)
     if isinstance(a, bool) != isinstance(b, bool):
         return False
     return a == b
 
 
-def _order(op: str, cmp: Callable[[Any, Any], bool]) -> Callable[[Any, Any], bool]:
-    def f(a: Any, b: Any) -> bool:
+def _order(op: str, cmp: Callable[[Any, Any], bool]) -> Callable[[Context, Any, Any], bool]:
+    def f(ctx: Context, a: Any, b: Any) -> bool:
         if a is None or b is None:
             return False
         ok = (isinstance(a, str) and isinstance(b, str)) or (
@@ -461,10 +482,12 @@ def _order(op: str, cmp: Callable[[Any, Any], bool]) -> Callable[[Any, Any], boo
     return f
 
 
-def _in(a: Any, b: Any) -> bool:
+def _in(ctx: Context, a: Any, b: Any) -> bool:
     if isinstance(b, list):
-        k = identity(a)
-        return any(identity(x) == k for x in b)
+        budget = ctx.budget
+        k = identity(a, budget)
+        budget.tick(len(b))
+        return any(identity(x, budget) == k for x in b)
     if isinstance(b, str):
         if not isinstance(a, str):
             raise RQLTypeError(f"'in' a string needs a string on the left, not {describe(a)}")
@@ -476,18 +499,17 @@ def _in(a: Any, b: Any) -> bool:
     raise RQLTypeError(f"'in' needs a list, a string or a map on its right, not {describe(b)}")
 
 
-_BINOPS: dict[str, Callable[[Any, Any], Any]] = {
-    "+": _add,
-    "-": lambda a, b: _num("-", a) - _num("-", b),
-    "*": lambda a, b: _num("*", a) * _num("*", b),
+_BINOPS: dict[str, Callable[[Context, Any, Any], Any]] = {
+    "-": lambda ctx, a, b: check_int(_num("-", a) - _num("-", b)),
+    "*": lambda ctx, a, b: check_int(_num("*", a) * _num("*", b)),
     "/": _div,
     "%": _mod,
     "==": _eq,
-    "!=": lambda a, b: not _eq(a, b),
+    "!=": lambda ctx, a, b: not _eq(ctx, a, b),
     "<": _order("<", lambda a, b: a < b),
     "<=": _order("<=", lambda a, b: a <= b),
     ">": _order(">", lambda a, b: a > b),
     ">=": _order(">=", lambda a, b: a >= b),
     "in": _in,
-    "not in": lambda a, b: not _in(a, b),
+    "not in": lambda ctx, a, b: not _in(ctx, a, b),
 }

@@ -25,15 +25,12 @@ from typing import Any
 from engine.memory import MemoryStore
 from engine.model import Edge, Node
 from rql import ast as A
+from rql.budget import Stop as _Stop
 from rql.errors import RQLError, RQLStoreError, RQLTypeError
 from rql.values import Function, Path, Record, describe, get_attr
 
 _DIRECT = ("handle", "name", "type", "id", "belief")
 _FLIP = {"out": "in", "in": "out", "both": "both"}
-
-
-class _Stop(Exception):
-    """Internal: the soft time budget ran out in the middle of a fetch."""
 
 
 # -- store access --------------------------------------------------------------------------
@@ -367,9 +364,11 @@ class FetchPlan:
                 types = self.types[0]
                 d = self.steps[0][3]
                 expand = ctx.access.expand
+                tick = ctx.fetch_tick
                 for start in self._anchors(ctx, checks[a]):
-                    ctx.fetch_tick()
-                    for edge, other in expand(start.handle, types, d):
+                    adj = expand(start.handle, types, d)
+                    tick(1 + len(adj))  # every examined edge counts (a hub is many)
+                    for edge, other in adj:
                         if c and not _ok(other, c):
                             continue
                         out.append(emit(start, edge, other))
@@ -398,10 +397,11 @@ class FetchPlan:
             return []
         b = 1 - a
         c = self._checks(b, ctx, env) if self.dynamic[b] else self.static_checks[b]
-        ctx.fetch_tick()
         emit = self.one_hop
         out = []
-        for edge, other in acc.expand(h, self.types[0], self.steps[0][3]):
+        adj = acc.expand(h, self.types[0], self.steps[0][3])
+        ctx.fetch_tick(1 + len(adj))  # every examined edge counts (a hub is many)
+        for edge, other in adj:
             if c and not _ok(other, c):
                 continue
             out.append(emit(start, edge, other))
@@ -449,7 +449,7 @@ class FetchPlan:
             cands = acc.by_type(keys["type"])
         else:
             cands = acc.scan()
-        return (n for n in cands if _ok(n, c)) if c else cands
+        return _ticked(ctx.fetch_tick, cands, c)
 
     def _from(self, ctx: Any, start: Node, checks: list, out: list, cap: int) -> None:
         steps = self.steps
@@ -475,9 +475,10 @@ class FetchPlan:
             e = self.edges[j]
             c = checks[b]
             same = same_as[b]
-            ctx.fetch_tick()
             if not e.var_length:
-                for edge, other in acc.expand(node_at[a].handle, self.types[j], d):
+                adj = acc.expand(node_at[a].handle, self.types[j], d)
+                ctx.fetch_tick(1 + len(adj))  # every examined edge counts
+                for edge, other in adj:
                     if c and not _ok(other, c):
                         continue
                     if same is not None and node_at[same].handle != other.handle:
@@ -509,8 +510,9 @@ class FetchPlan:
                     step(k + 1)
                 if depth == hi:
                     return
-                ctx.fetch_tick()
-                for edge, other in acc.expand(cur.handle, types, d):
+                adj = acc.expand(cur.handle, types, d)
+                ctx.fetch_tick(1 + len(adj))  # every examined edge counts
+                for edge, other in adj:
                     key = edge.key
                     if key in used:
                         continue
@@ -560,6 +562,16 @@ class FetchPlan:
                 nodes.extend(seg[1][1:-1])
             nodes.append(node_at[j + 1])
         return Path(nodes, edges)
+
+
+def _ticked(tick: Callable[..., None], cands: Iterable[Node], c: list[tuple[str, Any]]
+            ) -> Iterator[Node]:
+    """The candidates that pass ``c``, each examined one reported to the budget (a scan
+    that rejects a million nodes is a million units of work)."""
+    for n in cands:
+        tick()
+        if not c or _ok(n, c):
+            yield n
 
 
 class _Enough(Exception):

@@ -182,8 +182,18 @@ def describe(value: Any) -> str:
     return "null" if k == "null" else f"a{'n' if k[0] in 'aeiou' else ''} {k}"
 
 
-def identity(value: Any) -> Any:
-    """A hashable key under which two values are "the same" (for distinct, ==, in)."""
+def identity(value: Any, budget: Any = None) -> Any:
+    """A hashable key under which two values are "the same" (for distinct, ==, in).
+
+    A list's key holds its elements' keys, so a list of N references to one list of N
+    costs N * N: with a ``budget`` (rql.budget.Budget) that work and the key's memory are
+    reported to it, so comparing such values stays within the run's bounds.
+    """
+    if isinstance(value, list):
+        if budget is not None:
+            budget.tick(len(value))
+            budget.charge(56 + 8 * len(value))
+        return ("l", tuple(identity(v, budget) for v in value))
     if isinstance(value, Node):
         return ("n", value.handle)
     if isinstance(value, Edge):
@@ -191,11 +201,10 @@ def identity(value: Any) -> Any:
     if isinstance(value, Path):
         return ("p", value.key)
     if isinstance(value, Record):
-        return ("r", value.fields, tuple(identity(v) for v in value.values))
-    if isinstance(value, list):
-        return ("l", tuple(identity(v) for v in value))
+        return ("r", value.fields, tuple(identity(v, budget) for v in value.values))
     if isinstance(value, dict):
-        return ("d", tuple(sorted((str(k), repr(identity(v))) for k, v in value.items())))
+        return ("d", tuple(sorted((str(k), repr(identity(v, budget)))
+                                  for k, v in value.items())))
     if isinstance(value, bool):
         return ("b", value)
     if isinstance(value, Function):

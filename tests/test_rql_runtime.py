@@ -51,11 +51,11 @@ def test_time_budget_cuts_a_fetch_and_says_so(dense, wrap) -> None:
     assert answer["result"] > 0
 
 
-def test_time_budget_aborts_a_run_at_twice_the_budget(dense) -> None:
+def test_time_budget_aborts_a_run_past_the_budget_and_its_slack(dense) -> None:
     with pytest.raises(RQLLimitError) as info:
         rql.execute(dense, "map (λx → x + 1) $xs", params={"xs": list(range(2_000_000))},
                     limits={"time_budget_s": 0.02})
-    assert "twice the time budget" in info.value.message
+    assert "time budget of 0.02 s (rql_time_budget_s) plus 0.05 s" in info.value.message
     assert info.value.to_dict()["http_status"] == 422
 
 

@@ -1,0 +1,171 @@
+"""The bounds of one RQL run: a time budget and a memory budget for the values it makes.
+
+Why one object: every backend (the memory matcher, the protocol-only matcher, the Cypher
+runner) and every built-in loop reports its work to the same :class:`Budget` through two
+calls, so a bound cannot be forgotten in one place:
+
+- ``tick(n)``: *n* units of work were done (an emitted match, an examined edge, a list
+  element, a function call). The clock is read every ``CHECK_EVERY`` units, so the cost is
+  an integer subtraction per call. Past the *soft* deadline (``time_budget_s``) fetches
+  stop and the answer says it was truncated (``stop_fetch`` raises :class:`Stop` for the
+  matcher); past the *hard* deadline (``time_budget_s + slack``) the run is aborted with
+  :class:`~rql.errors.RQLLimitError`.
+- ``charge(nbytes)``: a value of about *nbytes* is about to be made (a string, a list, a
+  fetch's matches). Over ``memory_bytes`` in total the run is aborted with a limit error
+  that names ``rql_memory_budget_bytes``. Sizes are estimates of CPython's (a list costs 56
+  bytes plus 8 per element; nodes and edges belong to the store and cost their reference
+  only); the total counts what the run made, so it bounds the peak from above.
+
+The slack is ``max(SLACK_MIN_S, SLACK_RATIO * time_budget_s)`` (50 ms, or 10 % of the
+budget): after the soft deadline the rest of the program still runs on what the fetches
+returned (a sort, a count), and it gets that much more time before it is aborted.
+
+Example::
+
+    >>> b = Budget(0.2, 1 << 20)
+    >>> b.charge(2 << 20)
+    Traceback (most recent call last):
+    RQLLimitError: the values of the run would take more than 1 MiB (rql_memory_budget_bytes)
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from engine.model import Edge, Node
+from rql.errors import RQLLimitError
+
+CHECK_EVERY = 64  # units of work between two reads of the clock
+SLACK_MIN_S = 0.05
+SLACK_RATIO = 0.1
+INT_BITS = 64  # integers are 64-bit, as in Cypher: larger results are an error
+
+
+class Stop(Exception):
+    """The soft time budget ran out in the middle of a fetch (caught by the fetch, which
+    returns what it has and marks the answer truncated)."""
+
+
+def slack_s(time_budget_s: float) -> float:
+    """How long past its time budget a run may go on before it is aborted."""
+    return max(SLACK_MIN_S, SLACK_RATIO * time_budget_s)
+
+
+def _mib(n: int) -> str:
+    return f"{n / (1 << 20):g} MiB"
+
+
+class Budget:
+    """Time and memory left to one run (see the module doc); not thread-safe (one run)."""
+
+    __slots__ = ("time_budget_s", "memory_bytes", "t0", "soft", "hard", "left",
+                 "mem_left", "spent")
+
+    def __init__(self, time_budget_s: float, memory_bytes: int) -> None:
+        self.time_budget_s = time_budget_s
+        self.memory_bytes = memory_bytes
+        self.t0 = time.perf_counter()
+        self.soft = self.t0 + time_budget_s
+        self.hard = self.soft + slack_s(time_budget_s)
+        self.left = CHECK_EVERY
+        self.mem_left = memory_bytes
+        self.spent = False  # the soft deadline has passed: fetches return at once
+
+    # -- time -----------------------------------------------------------------------------
+    def tick(self, n: int = 1) -> None:
+        """``n`` units of work done; aborts the run past the hard deadline."""
+        self.left -= n
+        if self.left <= 0:
+            self._check()
+
+    def fetch_tick(self, n: int = 1) -> None:
+        """``n`` units of matching work done; a spent soft budget stops the fetch (raises
+        :class:`Stop`), a spent hard budget aborts the run."""
+        self.left -= n
+        if self.left <= 0:
+            self._check()
+            if self.spent:
+                raise Stop
+
+    def _check(self) -> None:
+        now = time.perf_counter()
+        if now <= self.soft:
+            self.left = CHECK_EVERY
+            return
+        if self.spent and now > self.hard:
+            raise self.time_error()
+        # the first look past the deadline only stops the fetches (a process descheduled
+        # across both deadlines still gets a truncated answer rather than an error); from
+        # now on every call looks at the clock, so fetches stop at once
+        self.spent = True
+        self.left = 1
+
+    def remaining_s(self) -> float:
+        """Seconds until the hard deadline (at least 1 ms): the timeout of a store query."""
+        return max(self.hard - time.perf_counter(), 0.001)
+
+    def time_error(self) -> RQLLimitError:
+        return RQLLimitError(
+            f"the run took more than its time budget of {self.time_budget_s:g} s "
+            f"(rql_time_budget_s) plus {slack_s(self.time_budget_s):g} s of slack",
+            hint="narrow the templates, take fewer results, or raise rql_time_budget_s")
+
+    @property
+    def truncation_reason(self) -> str:
+        return (f"the time budget of {self.time_budget_s:g} s ran out during a fetch "
+                "(rql_time_budget_s)")
+
+    # -- memory ---------------------------------------------------------------------------
+    def charge(self, nbytes: int) -> None:
+        """About ``nbytes`` of values are made; aborts the run over the memory budget."""
+        self.mem_left -= nbytes
+        if self.mem_left < 0:
+            raise RQLLimitError(
+                f"the values of the run would take more than {_mib(self.memory_bytes)} "
+                "(rql_memory_budget_bytes)",
+                hint="take fewer results, or build smaller lists and strings")
+
+    def charge_list(self, items: list) -> None:
+        """A new list of ``items`` (their own sizes estimated from the first one)."""
+        n = len(items)
+        per = 8 + (size_of(items[0]) if n else 0)
+        self.charge(56 + n * per)
+
+    @property
+    def used_bytes(self) -> int:
+        return self.memory_bytes - self.mem_left
+
+
+def size_of(value: Any) -> int:
+    """An estimate of the bytes a value adds, beyond the reference to it (shallow for
+    lists: their elements were charged when they were made)."""
+    if value is None or isinstance(value, (bool, Node, Edge)):
+        return 0  # shared singletons, or objects the store owns
+    if isinstance(value, str):
+        return 49 + len(value)
+    if isinstance(value, int):
+        return 28 + value.bit_length() // 8
+    if isinstance(value, float):
+        return 24
+    if isinstance(value, list):
+        return 56 + 8 * len(value)
+    if isinstance(value, dict):
+        return 64 + 100 * len(value)
+    nodes = getattr(value, "nodes", None)  # a Path: two tuples of references
+    if isinstance(nodes, tuple):
+        return 56 + 40 + 8 * len(nodes) + 40 + 8 * len(value.edges)
+    values = getattr(value, "values", None)  # a Record: one tuple of values
+    if isinstance(values, tuple):
+        return 56 + 40 + sum(8 + size_of(v) for v in values)
+    return 64
+
+
+def check_int(value: Any) -> Any:
+    """Integers stay within 64 bits (as Cypher's do), so arithmetic cannot grow a number
+    without bound: a larger result is a limit error, not a multi-megabyte integer."""
+    if type(value) is int and not -(1 << (INT_BITS - 1)) <= value < (1 << (INT_BITS - 1)):
+        raise RQLLimitError("the integer result does not fit in 64 bits",
+                            hint="RQL integers are 64-bit, as Cypher's; use a decimal "
+                            "number (1.0 * x) for larger magnitudes")
+    return value

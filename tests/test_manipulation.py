@@ -1,0 +1,106 @@
+"""The manipulation world, its candidates and the features of section 2.5 (real pybullet and
+OMPL, DIRECT mode)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planners.manipulation import (
+    ATTRIBUTES,
+    DIM,
+    FEATURE_NAMES,
+    TASK_CLASSES,
+    Context,
+    attribute_feed,
+    features,
+    make_context,
+    sample_candidates,
+    split,
+    world_for,
+)
+from planners.manipulation.sampler import N_WAYPOINTS
+
+
+@pytest.fixture(scope="module")
+def scene() -> tuple[Context, list[np.ndarray]]:
+    ctx = make_context("environment", 1, held="knife")
+    return ctx, [c.joints for c in sample_candidates(world_for(ctx), 5, seed=2)]
+
+
+def test_contexts_are_deterministic_and_cover_the_three_task_classes() -> None:
+    for cls in TASK_CLASSES:
+        a, b = make_context(cls, 4), make_context(cls, 4)
+        assert a == b and a != make_context(cls, 5)
+        assert Context.from_dict(a.to_dict()) == a
+    assert make_context("human", 0).human is not None
+    assert make_context("manipulation", 0).human is None
+
+
+def test_bad_context_arguments_say_what_is_known() -> None:
+    with pytest.raises(ValueError, match="unknown task class 'kitchen'.*manipulation"):
+        make_context("kitchen", 0)
+    with pytest.raises(ValueError, match="unknown object 'sword'"):
+        make_context("human", 0, held="sword")
+    with pytest.raises(ValueError, match="unknown attribute.*'slimy'"):
+        make_context("human", 0).with_attributes({"knife": {"slimy"}})
+
+
+def test_candidates_are_collision_free_diverse_and_deterministic(scene) -> None:
+    ctx, cands = scene
+    world = world_for(ctx)
+    assert all(c.shape == (N_WAYPOINTS, 7) for c in cands)
+    assert all(world.is_valid(q) for c in cands for q in c)
+    assert np.allclose(cands[0][0], world.q_start) and np.allclose(cands[0][-1], world.q_goal)
+    spread = [np.abs(a - b).mean() for i, a in enumerate(cands) for b in cands[i + 1:]]
+    assert min(spread) > 0.01  # no two candidates are the same
+    again = [c.joints for c in sample_candidates(world, 5, seed=2)]
+    assert all(np.array_equal(a, b) for a, b in zip(cands, again, strict=True))
+
+
+def test_feature_dimensions_and_names(scene) -> None:
+    ctx, cands = scene
+    phi = features(ctx, cands[0])
+    assert phi.shape == (DIM,) == (219,) and len(FEATURE_NAMES) == DIM
+    assert len(set(FEATURE_NAMES)) == DIM and np.isfinite(phi).all()
+    phi_o, phi_e = split(phi)
+    assert phi_o.shape == (len(ATTRIBUTES), len(ATTRIBUTES), 4) and phi_e.shape == (75,)
+    blocks = [n.split(".")[1] for n in FEATURE_NAMES[144:]]
+    assert (blocks.count("robot"), blocks.count("object"), blocks.count("env")) == (27, 28, 20)
+    # a sharp knife passes a vase and a glass: only the (fragile, sharp) cell can be set
+    i = ATTRIBUTES.index
+    total = sum(split(features(ctx, y))[0] for y in cands)
+    assert total[:, [j for j in range(6) if j != i("sharp")]].sum() == 0
+    assert total[i("fragile"), i("sharp")].sum() > 0
+
+
+def test_translating_the_whole_scene_leaves_the_features_unchanged(scene) -> None:
+    ctx, cands = scene
+    moved = ctx.translated(0.7, -0.4, 0.25)
+    for y in cands[:3]:
+        a, b = features(ctx, y), features(moved, y)
+        assert np.allclose(a[:144], b[:144], atol=1e-5)
+        assert np.allclose(a[144:], b[144:], atol=1e-4)
+
+
+def test_features_are_deterministic_and_follow_the_attributes(scene) -> None:
+    ctx, cands = scene
+    assert np.array_equal(features(ctx, cands[1]), features(ctx, cands[1]))
+    # attributes from nowhere: no object-object interactions are scored
+    bare = ctx.with_attributes({})
+    assert not features(bare, cands[1])[:144].any()
+    assert np.array_equal(features(bare, cands[1])[144:], features(ctx, cands[1])[144:])
+
+
+def test_feature_input_errors(scene) -> None:
+    ctx, _ = scene
+    with pytest.raises(ValueError, match="at least 6 waypoints x 7 joint angles.*\\(4, 7\\)"):
+        features(ctx, np.zeros((4, 7)))
+
+
+def test_attribute_feed_uses_the_published_handles() -> None:
+    feed = attribute_feed()
+    edges = {(e["src"], e["dst"]) for e in feed["edges"]}
+    assert ("egg", "fragile") in edges and ("knife", "sharp") in edges
+    attrs = {n["handle"] for n in feed["nodes"] if n["type"] == "Attribute"}
+    assert attrs == set(ATTRIBUTES)

@@ -9,7 +9,7 @@ document twice changes nothing. Each change is an operation in the KB's operatio
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,6 +32,8 @@ log = logging.getLogger(__name__)
 
 Op = list[Any]
 Handler = Callable[["GraphBuilder", Document], list[Op]]
+# A kind's schema check on a queued document: raises ValueError saying which field is wrong.
+Validator = Callable[[Document], None]
 
 # kind -> how to apply it; the service and inference layers register feedback and edits.
 HANDLERS: dict[str, Handler] = {}
@@ -52,7 +54,9 @@ class BuildReport:
 
 
 class GraphBuilder:
-    """Turns KB documents into graph records. ``resolver`` is the name-resolution decision."""
+    """Turns KB documents into graph records. ``resolver`` is the name-resolution decision;
+    ``validators`` (kind -> schema check, ``ingest.documents``) vet each queued document
+    before it is applied, whatever path brought it into the KB."""
 
     def __init__(
         self,
@@ -61,11 +65,13 @@ class GraphBuilder:
         *,
         default_trust: float = 0.6,
         resolver: Resolver = resolve_by_name,
+        validators: Mapping[str, Validator] | None = None,
     ) -> None:
         self.kb = kb
         self.store = store
         self.default_trust = default_trust
         self.resolver = resolver
+        self.validators: dict[str, Validator] = dict(validators or {})
         self._doc_source: dict[str, str] = {}
         self._trust: dict[str, float] = kb.trust()
         self._prior_cache: dict[tuple[str, ...], float] = {}
@@ -88,6 +94,7 @@ class GraphBuilder:
                 break
             for doc in docs:
                 try:
+                    self.check(doc)
                     ops = self.apply(doc)
                 except BuildError as exc:
                     self.kb.mark_rejected(doc.id, str(exc))
@@ -102,6 +109,21 @@ class GraphBuilder:
                 if on_applied is not None:
                     on_applied(doc, len(ops))
         return report
+
+    def check(self, doc: Document) -> None:
+        """Raise BuildError (and change nothing) if a queued document does not match its
+        kind's schema: the API checks what it receives, but not every document came that way.
+        Replays skip this: an applied document passed it when it was first applied."""
+        if not isinstance(doc.body, dict):
+            raise BuildError(f"a '{doc.kind}' document's body must be a JSON object, "
+                             f"got {type(doc.body).__name__}")
+        validate = self.validators.get(doc.kind)
+        if validate is None:
+            return
+        try:
+            validate(doc)
+        except ValueError as exc:
+            raise BuildError(str(exc)) from None
 
     def apply(self, doc: Document) -> list[Op]:
         """Apply one document to the store; returns the operations performed."""

@@ -21,6 +21,7 @@ from engine.memory import MemoryStore
 from engine.perf import gc_paused
 from engine.settings import Settings
 from engine.store import GraphStore
+from ingest.documents import document_validators
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +58,7 @@ class Engine:
         self.store = store if store is not None else open_store(settings)
         self.builder = InferenceBuilder(
             self.kb, self.store, default_trust=settings.default_source_trust,
-            wordnet_dir=settings.wordnet_dir,
+            wordnet_dir=settings.wordnet_dir, validators=document_validators(),
         )
         self._ops_since_snapshot = 0
         self.loaded: dict[str, Any] = {}

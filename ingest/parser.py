@@ -7,15 +7,19 @@ import json
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from engine.kb import KB, Submitted, canonical_json
 from engine.perf import gc_paused
 from ingest.errors import FeedError, FeedIssue
 from ingest.legacy import is_legacy, legacy_to_native
 from ingest.schema import Feed
+
+M = TypeVar("M", bound=BaseModel)
+# In a feed document's meta: this parser validated the body (the builder need not again).
+VALIDATED = "ingest.parser"
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,8 +81,14 @@ def parse_object(obj: Any) -> ParsedFeed:
 
 def validate(obj: dict[str, Any]) -> Feed:
     """A native feed dict as a Feed, or FeedError naming each field path and problem."""
+    return validate_model(Feed, obj)
+
+
+def validate_model(model: type[M], obj: Any) -> M:
+    """``obj`` as ``model`` (a KB document schema), or FeedError naming each field and problem:
+    one rule for every document, at submission and again at the graph builder."""
     try:
-        return Feed.model_validate(obj)
+        return model.model_validate(obj)
     except ValidationError as exc:
         raise FeedError([_issue(err) for err in exc.errors()]) from None
 
@@ -123,5 +133,5 @@ def _document(item: ParsedFeed | Feed | dict[str, Any]) -> tuple:
         item = ParsedFeed(item, "native", None)
     feed = item.feed
     meta = {"format": item.format, "source_version": feed.source_version,
-            "source_url": feed.source_url, "feed_type": feed.feed_type}
+            "source_url": feed.source_url, "feed_type": feed.feed_type, "validated": VALIDATED}
     return ("feed", feed_body(feed), feed.source, meta, item.original)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from engine.builder import GraphBuilder, Op
+from engine.builder import GraphBuilder, Op, Validator
 from engine.edge_types import load_registry, registered_types
 from engine.inference.context import (
     MENTIONS,
@@ -73,8 +73,10 @@ class InferenceBuilder(GraphBuilder):
         default_trust: float = 0.6,
         wordnet_dir: Path | str = WORDNET_DIR,
         thresholds: Thresholds | None = None,
+        validators: Mapping[str, Validator] | None = None,
     ) -> None:
-        super().__init__(kb, store, default_trust=default_trust, resolver=self._resolve)
+        super().__init__(kb, store, default_trust=default_trust, resolver=self._resolve,
+                         validators=validators)
         # This process learns the types registered in this KB (queued ones too: a feed
         # submitted after a registration may use it; the builder checks at its position).
         EDGE_TYPES.update(registered_types(kb, queued=True))

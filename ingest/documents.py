@@ -1,0 +1,70 @@
+"""One schema check per kind of KB document, for the graph builder to run before applying.
+
+The API validates what it receives, but a document can reach the KB by other paths (a script
+on ``KB.submit``, an older version's queue, a partner writing the KB): the builder checks each
+queued document against the same schema (``ingest.schema``, through ``ingest.parser``), so a
+bad one is rejected with the field and the problem instead of half-applied or crashing the
+builder. ``trust`` and ``undo`` documents have no schema model: their handlers
+(``engine.inference.handlers``) are their validators and already run at the builder.
+
+One exception, for speed: a feed that ``ingest.parser.submit_feeds`` stored carries
+``meta.validated`` (the parser validated exactly this body; validating WordNet's 357k node
+specs again would cost the builder several times its own time). Every other feed is checked.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel
+
+from engine.builder import Validator
+from engine.kb import Document
+from ingest.errors import FeedError, FeedIssue
+from ingest.parser import VALIDATED, validate, validate_model
+from ingest.schema import Edit, Feedback
+
+# Shown in a rejection: where each kind's fields are described.
+SCHEMA_DOCS = {"feed": "README.md 'Feeds' (ingest/schema.py Feed)",
+               "feedback": "docs/api.md POST /feedback (ingest/schema.py Feedback)",
+               "edit": "docs/api.md POST /edits (ingest/schema.py Edit)"}
+MAX_ISSUES_SHOWN = 5
+
+
+class DocumentError(ValueError):
+    """A KB document that does not match its kind's schema: each field path and problem."""
+
+    def __init__(self, kind: str, issues: list[FeedIssue]) -> None:
+        self.kind = kind
+        self.issues = issues
+        shown = "; ".join(str(issue) for issue in issues[:MAX_ISSUES_SHOWN])
+        more = f"; ... and {len(issues) - MAX_ISSUES_SHOWN} more" if len(
+            issues) > MAX_ISSUES_SHOWN else ""
+        super().__init__(f"invalid {kind} document: {shown}{more} "
+                         f"(its fields: {SCHEMA_DOCS.get(kind, 'ingest/schema.py')})")
+
+
+def check_feed(doc: Document) -> None:
+    """Raise DocumentError unless the feed is valid (or the parser stored it, validated)."""
+    if doc.meta.get("validated") == VALIDATED:
+        return
+    try:
+        validate(doc.body)
+    except FeedError as exc:
+        raise DocumentError("feed", exc.issues) from None
+
+
+def _model(kind: str, model: type[BaseModel]) -> Validator:
+    def check(doc: Document) -> None:
+        try:
+            validate_model(model, doc.body)
+        except FeedError as exc:
+            raise DocumentError(kind, exc.issues) from None
+
+    check.__doc__ = f"Raise DocumentError unless the body is a valid {model.__name__}."
+    return check
+
+
+def document_validators() -> dict[str, Validator]:
+    """kind -> its schema check (raises DocumentError), for ``GraphBuilder(validators=...)``."""
+    return {"feed": check_feed, "feedback": _model("feedback", Feedback),
+            "edit": _model("edit", Edit)}
+

@@ -67,7 +67,7 @@ def split(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return phi[:PHI_O_DIM].reshape(M, M, len(PHI_OO)), phi[PHI_O_DIM:]
 
 
-def _z_axis(orn: tuple[float, ...]) -> np.ndarray:
+def z_axis(orn: tuple[float, ...]) -> np.ndarray:
     m = pb.getMatrixFromQuaternion(orn)
     return np.array([m[2], m[5], m[8]])
 
@@ -112,7 +112,7 @@ def _trace(world: World, context: Context, joints: np.ndarray) -> dict[str, np.n
         out["wrist"][j] = world.link_pos(WRIST_LINK)
         pose = world.held_pose()
         out["pos"][j] = pose.pos
-        out["zaxis"][j] = _z_axis(pose.orn)
+        out["zaxis"][j] = z_axis(pose.orn)
         lo, _ = world.aabb(world.held)
         c = np.array(pose.pos)
         surface = floor

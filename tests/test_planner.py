@@ -1,0 +1,118 @@
+"""The manipulation planner against a real ``robobrain serve`` process: parameters only
+through RQL (republishing changes the ranking), outcome feedback moves the belief."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fixtures_api import start_server, stop_server
+
+from api.client import RoboBrainClient
+from planners.manipulation import ATTRIBUTES, attribute_feed, make_context
+from planners.manipulation.features import FEATURE_NAMES
+from planners.manipulation.planner import ManipulationPlanner, PlannerError
+
+LAYOUT = {"attributes": list(ATTRIBUTES),
+          "phi_O": {"shape": [6, 6, 4], "axes": ["env_attribute", "object_attribute", "phi_oo"],
+                    "phi_oo": ["dx", "dy", "dz", "below"]},
+          "phi_E": {"dim": 75, "blocks": [["robot", 27], ["object", 28], ["object_env", 20]]},
+          "features": "planners.manipulation"}
+
+
+def publish_parameters(rb: RoboBrainClient, concept: str, w: np.ndarray, *,
+                       trained_at: float, source: str = "learner:tpp") -> str:
+    """Publish one TPP Parameters node the way docs/learners.md lays it out: the npz in the
+    media store by content key, then a native feed into the KB. Returns its handle."""
+    buf = io.BytesIO()
+    np.savez(buf, w_O=w[:144].reshape(6, 6, 4), w_E=w[144:])
+    data = buf.getvalue()
+    key = hashlib.sha256(data).hexdigest()
+    assert rb.upload_media(data, filename="w.npz", mime="application/x-npz").key == key
+    handle = f"tpp.{concept}@{key[:12]}"
+    concept_type = "Concept" if concept == "any_object" else "Attribute"
+    feed: dict[str, Any] = {
+        "source": source, "source_version": "1", "feed_type": "Trajectory Parameters",
+        "nodes": [{"handle": concept, "name": concept, "type": concept_type},
+                  {"handle": handle, "name": f"tpp {concept}", "type": "Parameters",
+                   "media": [{"key": key, "mime": "application/x-npz"}],
+                   "props": {"learner": "tpp", "version": "1", "concept": concept,
+                             "trained_at": trained_at, "media_key": key,
+                             "feature_layout": LAYOUT, "score": "sum_over_attributes"}}],
+        "edges": [{"src": concept, "type": "HasTrajectory", "dst": handle}]}
+    (doc,) = rb.submit_feed(feed)
+    assert rb.wait_feed(doc).status == "applied"
+    return handle
+
+
+def weights(**named: float) -> np.ndarray:
+    w = np.zeros(len(FEATURE_NAMES))
+    for name, value in named.items():
+        w[FEATURE_NAMES.index(name.replace("__", "."))] = value
+    return w
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    proc, url = start_server(Path(tmp_path_factory.mktemp("planner")) / "data")
+    try:
+        with RoboBrainClient(url) as rb:
+            (doc,) = rb.submit_feed(attribute_feed())
+            assert rb.wait_feed(doc).status == "applied"
+        yield url
+    finally:
+        stop_server(proc)
+
+
+def test_the_ranking_follows_the_parameters_republished_in_robobrain(server: str) -> None:
+    ctx = make_context("manipulation", 3, held="egg")
+    with RoboBrainClient(server) as rb:
+        planner = ManipulationPlanner(rb, n_candidates=6, seed=1)
+        # fragile things stay low: penalize the egg's height above the surface below it
+        low = weights(**{f"E__env__{t}__min_vertical_below": -1.0 for t in ("t1", "t2", "t3")})
+        h1 = publish_parameters(rb, "fragile", low, trained_at=1.0)
+        first = planner.plan(ctx)
+        assert first.knowledge.attributes["egg"] == ["fragile"]
+        assert [p.handle for p in first.knowledge.parameters] == [h1]
+        assert len(first.top) == 3
+        assert first.top[0].score >= first.top[1].score >= first.top[2].score
+        # a newer version that prefers the opposite: RQL returns it, the ranking flips
+        h2 = publish_parameters(rb, "fragile", -low, trained_at=2.0)
+        second = planner.plan(ctx)
+        assert [p.handle for p in second.knowledge.parameters] == [h2]
+        # same candidates (same seed), opposite preference: the old favourite is not on top
+        assert not np.array_equal(second.top[0].candidate.joints, first.top[0].candidate.joints)
+        firsts = {r.candidate.joints.tobytes(): r.score for r in first.top}
+        for r in second.top:
+            if r.candidate.joints.tobytes() in firsts:
+                assert r.score == pytest.approx(-firsts[r.candidate.joints.tobytes()])
+
+
+def test_a_failure_outcome_lowers_the_belief_of_the_parameters_used(server: str) -> None:
+    # a glass of water: parameters that reward tilting make the top trajectory spill
+    ctx = make_context("manipulation", 5, held="glass")
+    with RoboBrainClient(server) as rb:
+        tilt = weights(**{f"E__object__{t}__cos_max_deviation": -5.0
+                          for t in ("t1", "t2", "t3")})
+        handle = publish_parameters(rb, "liquid", tilt, trained_at=1.0)
+        planner = ManipulationPlanner(rb, n_candidates=6, seed=0)
+        result = planner.plan(ctx)
+        assert handle in [p.handle for p in result.knowledge.parameters]
+        before = rb.node(handle).node.belief
+        planner.act(result)
+        assert result.outcome is not None and not result.outcome.success
+        assert "spill" in result.outcome.reason
+        after = rb.node(handle).node.belief
+        assert after < before and result.feedback[handle] == pytest.approx(after)
+
+
+def test_no_parameters_is_a_clear_error(server: str) -> None:
+    ctx = make_context("environment", 0, held="brick")  # heavy: nothing published for it
+    with RoboBrainClient(server) as rb, \
+            pytest.raises(PlannerError, match="no trajectory parameters for 'brick'"):
+        ManipulationPlanner(rb).retrieve(ctx)

@@ -105,6 +105,21 @@ def register(app: typer.Typer) -> None:
             engine.close()
 
 
+def _print_evidence(out: Any, got: dict[str, Any]) -> None:
+    """Each edge and the documents behind it: source, back pointer, keywords."""
+    evidence = got.get("evidence", {})
+    for e in got.get("edges", []):
+        out.print(f"  edge {e['src']} -{e['type']}-> {e['dst']} (belief {e['belief']:.3f})",
+                  markup=False)
+        for d in e["sources"]:
+            ev = evidence.get(d)
+            if ev is None:
+                continue
+            kw = f"; keywords {', '.join(map(str, ev['keywords']))}" if ev["keywords"] else ""
+            url = f" <{ev['source_url']}>" if ev["source_url"] else ""
+            out.print(f"    from {ev['source']}{url} ({d[:12]}){kw}", markup=False)
+
+
 def _print_explanation(out: Any, got: dict[str, Any]) -> None:
     if not got["exists"]:
         out.print(f"[bold]{got['handle']}[/] no longer exists; its history:")
@@ -119,6 +134,7 @@ def _print_explanation(out: Any, got: dict[str, Any]) -> None:
         for m in got["mentions"]:
             out.print(f"  mention {m['ref']!r} from {m['source']} ({m['doc'][:12]}): "
                       f"context {', '.join(m['context'][:10]) or '-'}", markup=False)
+        _print_evidence(out, got)
     table = Table(title="operations")
     for col in ("doc", "op", "id", "what", "reason / score"):
         table.add_column(col)

@@ -89,6 +89,10 @@ class Neighborhood(BaseModel):
     edges: list[EdgeOut]
     neighbors: dict[str, NodeSummary] = Field(description="the other end of each edge, by handle")
     page: Page
+    evidence: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="the KB documents behind the node and this page's edges, by id: source, "
+        "source_url, feed_type, keywords (a legacy feed's source_text / source_url / keywords)")
 
 
 class SearchHitOut(BaseModel):

@@ -34,7 +34,6 @@ sys.path.insert(0, str(ROOT))
 
 from engine.builder import GraphBuilder  # noqa: E402
 from engine.inference import InferenceBuilder, Thresholds  # noqa: E402
-from engine.inference.context import MENTIONS  # noqa: E402
 from engine.inference.operations import free_handle  # noqa: E402
 from engine.kb import KB, Document  # noqa: E402
 from engine.memory import MemoryStore  # noqa: E402
@@ -164,7 +163,7 @@ class Run:
             return dict(self.recording.where)
         out: dict[Item, str] = {}
         for node in self.store.iter_nodes():
-            for doc, ref, _ in node.props.get(MENTIONS) or ():
+            for doc, ref, _ in node.mentions:
                 out[(doc, ref)] = node.handle
         return out
 

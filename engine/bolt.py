@@ -136,6 +136,7 @@ def node_row(node: Node) -> dict[str, Any]:
     row["media"] = list(node.media)
     row["sources"] = list(node.sources)
     row["props"] = _dumps(node.props)
+    row["mentions"] = json.dumps(node.mentions, separators=(",", ":"))  # the inference's
     for key, value in node.props.items():
         flat_key, flat = flat_prop_key(key), flat_value(value)
         if flat_key is not None and flat is not None:
@@ -151,7 +152,7 @@ def node_from_props(p: dict[str, Any]) -> Node:
         media=list(p.get("media") or []), sources=list(p.get("sources") or []),
         created_at=float(p.get("created_at", 0.0)), updated_at=float(p.get("updated_at", 0.0)),
         id=p.get("id", ""), approvals=int(p.get("approvals", 0)),
-        disapprovals=int(p.get("disapprovals", 0)),
+        disapprovals=int(p.get("disapprovals", 0)), mentions=json.loads(p.get("mentions") or "[]"),
     )
 
 

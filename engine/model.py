@@ -277,6 +277,10 @@ class Node:
     id: str = ""
     approvals: int = 0
     disapprovals: int = 0
+    # The inference's bookkeeping, kept out of ``props`` (what feeds say, what RQL answers
+    # show): each name-only mention the node was built from, ``[doc_id, ref, [context
+    # keys]]`` (engine.inference.context). ``explain`` shows them.
+    mentions: list[list[Any]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not self.id:
@@ -288,14 +292,14 @@ class Node:
             "belief": self.belief, "props": self.props, "media": self.media,
             "sources": self.sources, "created_at": self.created_at,
             "updated_at": self.updated_at, "approvals": self.approvals,
-            "disapprovals": self.disapprovals,
+            "disapprovals": self.disapprovals, "mentions": self.mentions,
         }
 
     def copy(self) -> Node:
         """A copy whose mutable fields can change without touching the stored record."""
         return Node(self.handle, self.name, self.type, self.belief, dict(self.props),
                     list(self.media), list(self.sources), self.created_at, self.updated_at,
-                    self.id, self.approvals, self.disapprovals)
+                    self.id, self.approvals, self.disapprovals, list(self.mentions))
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Node:
@@ -305,7 +309,7 @@ class Node:
             media=list(d.get("media") or []), sources=list(d.get("sources") or []),
             created_at=d.get("created_at", 0.0), updated_at=d.get("updated_at", 0.0),
             id=d.get("id", ""), approvals=d.get("approvals", 0),
-            disapprovals=d.get("disapprovals", 0),
+            disapprovals=d.get("disapprovals", 0), mentions=list(d.get("mentions") or []),
         )
 
 

@@ -105,13 +105,32 @@ def test_bad_trust_is_rejected(engine):
     assert doc.status == "rejected" and "[0, 1]" in doc.reason
 
 
+def test_a_feeds_own_mentions_prop_survives_and_bookkeeping_stays_out_of_answers(engine):
+    import rql
+
+    own = {"mentions": ["a user prop"], "color": "red"}
+    submit_feeds(engine.kb, [
+        feed("a", [{"ref": "cup", "name": "cup", "context": ["coffee"], "props": own}], []),
+        feed("b", [{"ref": "cup", "name": "cups", "context": ["coffee", "saucer"]}], []),
+    ])
+    engine.drain()
+    [node] = list(engine.store.iter_nodes())
+    assert node.props == own and len(node.mentions) == 2
+    [value] = rql.execute(engine.store, "fetch ({name: 'cup'})")["result"]
+    assert value["props"] == own and "mentions" not in value
+    from engine.inference.explain import explain
+
+    got = explain(engine.builder, node.handle)
+    assert [m["context"] for m in got["mentions"]] == [["coffee"], ["coffee", "saucer"]]
+
+
 # -- operations -------------------------------------------------------------------------------
 def small_graph() -> MemoryStore:
     store = MemoryStore()
     mentions = {"plant": [["d1", "p", ["tree", "leaf"]], ["d2", "p", ["factory", "worker"]]],
                 "plant.concept": [["d3", "p", ["tree", "root"]]]}
     store.put_nodes(Node(h, "plant" if h.startswith("plant") else h, sources=sources,
-                         props={"mentions": mentions.get(h, [])})
+                         mentions=mentions.get(h, []))
                     for h, sources in (("plant", ["d1", "d2"]), ("plant.concept", ["d3"]),
                                        ("tree", ["d1", "d3"]), ("leaf", ["d1"]),
                                        ("factory", ["d2"]), ("root", ["d3"])))

@@ -75,7 +75,8 @@ def test_fig_6_3_split_and_merge(engine):
     a2 = submit(engine, CUP_IMAGES, 2.0)
     # (a): 'cups' (lemma cup) had no context the graph knew: it joined Cup.
     assert {h for h, _, _ in edges(engine)} == {"cup"}
-    assert len(engine.store.get_nodes(["cup"])["cup"].props["mentions"]) == 2
+    cup = engine.store.get_nodes(["cup"])["cup"]
+    assert len(cup.mentions) == 2 and "mentions" not in cup.props
     before_b = graph_signature(engine.store)
 
     b = submit(engine, MUG, 3.0)
@@ -90,7 +91,7 @@ def test_fig_6_3_split_and_merge(engine):
         ("sitting_human", "CanUse", "mug"),
     }
     mug = engine.store.get_nodes(["mug"])["mug"]
-    assert [m[0] for m in mug.props["mentions"]] == [b, a2]
+    assert [m[0] for m in mug.mentions] == [b, a2]
     # Two independent sources now assert the mug images: the belief rose (noisy-or).
     e = engine.store.get_edges([("mug", "HasAppearance", "media:mug1.jpg")])
     edge = next(iter(e.values()))
@@ -149,9 +150,9 @@ def union_only(engine: Engine, before: tuple[list[dict], list[dict]]) -> Any:
     # the inference keeps each mention on its node; the plain builder does not
     for node in store.iter_nodes():
         if node.handle == "mug":
-            node.props["mentions"] = [[b.id, "mug", ["sitting_human", "mug1.jpg", "mug2.jpg"]]]
+            node.mentions = [[b.id, "mug", ["sitting_human", "mug1.jpg", "mug2.jpg"]]]
         if node.handle == "sitting_human":
-            node.props["mentions"] = [[b.id, "sitting_human", ["mug"]]]
+            node.mentions = [[b.id, "sitting_human", ["mug"]]]
     return graph_signature(store)
 
 

@@ -142,12 +142,14 @@ def named_edges(engine: Engine) -> set[tuple[str, str, str]]:
 
 
 def media_of(engine: Engine) -> dict[str, set[str]]:
-    """Node name -> names of the media nodes it HasMedia (or is, for a #$ hashtag)."""
-    names = {n.handle: n.name for n in engine.store.iter_nodes()}
+    """Node name -> its own media files and those of the media nodes it HasMedia."""
+    nodes = {n.handle: n for n in engine.store.iter_nodes()}
     out: dict[str, set[str]] = defaultdict(set)
+    for n in nodes.values():
+        out[n.name.capitalize()].update(n.media)
     for e in engine.store.iter_edges():
         if e.type == "HasMedia":
-            out[names[e.src].capitalize()].add(names[e.dst])
+            out[nodes[e.src].name.capitalize()].update(nodes[e.dst].media)
     return out
 
 
@@ -164,8 +166,8 @@ def test_template_series_keeps_every_edge(tmp_path):
             missing = expected - named_edges(engine)
             assert not missing, f"after feed {n} ({pose}, {obj}): {sorted(missing)}"
             media = media_of(engine)
-            assert f"{obj}_{n}_1.jpg_cr.jpg" in media[obj.capitalize()]
-            assert f"{obj}_{n}_1.jpg_cr.jpg" in media[pose.replace("_", " ").capitalize()]
+            assert f"{obj}_.jpg" in media[obj.capitalize()]
+            assert media[f"Heatmap {n}"] == {f"{obj}_{n}_1.jpg_cr.jpg"}  # the #$ node itself
     assert all(d.status == "applied" for d in engine.kb.list_documents(limit=100))
     assert_refs_distinct(engine, "after the series")
     live = graph_signature(engine.store)

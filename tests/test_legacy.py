@@ -1,14 +1,54 @@
-"""The legacy RoboBrain format, with the original documentation's example."""
+"""The legacy RoboBrain format as the original accepted it: the Client README's sample, the
+Backend's own sample (``#same_synset: #0 -> #1``, with its bookkeeping fields), type names
+with digits, dashes and dots, ``#$`` hashtags as media nodes, PlanIt-style ``nodeProps`` /
+``edgeProps``, and per-edge provenance in ``explain`` and the node panel."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
+from fastapi.testclient import TestClient
 
+import rql
+from api.app import create_app
+from engine.inference.explain import explain
+from engine.media import LocalMediaStore
 from ingest.errors import FeedError
 from ingest.legacy import legacy_to_native
+from ingest.media import attach_media
 from ingest.parser import parse_text, submit_feeds
+
+# The WordNet feed of the original Backend's queue sample (feed/queue_util.py).
+BACKEND_SAMPLE = {
+    "username": "arzav", "_id": "546e6a2f5caae434656bbc36", "feedtype": "", "mediashow": [],
+    "text": "#Simhat_Torah is a synonym of  #Rejoicing_in_the_Law",
+    "hashtags": " simhat_torah rejoicing_in_the_law", "mediatype": [],
+    "source_url": "http://wordnet.princeton.edu/", "source_text": "WordNet", "mediamap": [],
+    "media": [], "keywords": ["Simhat_Torah", "Rejoicing_in_the_Law", "synonym", "wordnet"],
+    "upvotes": 0, "graphStructure": ["#same_synset: #0 -> #1", "#same_synset: #1 -> #0"],
+}
+
+# A PlanIt feed: the activity's parameters in nodeProps / edgeProps.
+PLANIT = {
+    "feedtype": "Planning affordance", "source_text": "PlanIt",
+    "source_url": "http://planit.cs.cornell.edu/",
+    "text": "While #watching a #tv the human is distributed as #$watching_heatmap_3",
+    "keywords": ["planit", "watching"], "media": ["watching_3.png"], "mediatype": ["Image"],
+    "mediamap": ["#2"], "mediashow": ["True"],
+    "graphStructure": ["activity_params: #0 -> #2", "can_use: #0 -> #1"],
+    "nodeProps": {"2": {"paramtype": "gaussian", "mu": [0.1, 0.4], "sigma": 0.3}},
+    "edgeProps": {"0": {"paramtype": "pi", "weight": 0.7}},
+}
+
+
+def load(engine, *feeds):
+    for f in feeds:
+        submit_feeds(engine.kb, parse_text(json.dumps(f)))
+    engine.drain()
+    rejected = [d.reason for d in engine.kb.list_documents(status="rejected")]
+    assert not rejected, rejected
 
 
 def test_documentation_example_loads(engine, legacy_example):
@@ -18,10 +58,11 @@ def test_documentation_example_loads(engine, legacy_example):
     engine.drain()
     store = engine.store
     nodes = {n.handle: n for n in store.iter_nodes()}
-    assert set(nodes) == {"standing_human", "shoe", "heatmap_12", "media:shoe_.jpg",
-                          "media:shoe_12_1.jpg_cr.jpg"}
+    assert set(nodes) == {"standing_human", "shoe", "heatmap_12", "media:shoe_.jpg"}
     assert nodes["standing_human"].name == "Standing human"
-    assert nodes["heatmap_12"].type == "Media"
+    # the #$ hashtag is the media node itself, typed by mediatype (as the original did)
+    assert nodes["heatmap_12"].type == "Image"
+    assert nodes["heatmap_12"].media == ["shoe_12_1.jpg_cr.jpg"]
     assert nodes["media:shoe_.jpg"].type == "Image"
     assert nodes["media:shoe_.jpg"].media == ["shoe_.jpg"]
     edges = {e.key for e in store.iter_edges()}
@@ -30,14 +71,29 @@ def test_documentation_example_loads(engine, legacy_example):
         ("standing_human", "SpatiallyDistributedAs", "heatmap_12"),
         ("standing_human", "CanUse", "shoe"),
         ("shoe", "HasMedia", "media:shoe_.jpg"),
-        ("standing_human", "HasMedia", "media:shoe_12_1.jpg_cr.jpg"),
-        ("shoe", "HasMedia", "media:shoe_12_1.jpg_cr.jpg"),
-        ("heatmap_12", "HasMedia", "media:shoe_12_1.jpg_cr.jpg"),
     }
     doc = engine.kb.get(next(iter(nodes["shoe"].sources)))
     assert doc.source == "Hallucinating Humans"
     assert doc.meta["source_url"] == "http://pr.cs.cornell.edu/hallucinatinghumans/"
     assert doc.meta["feed_type"] == "Object Affordance"
+    live = {e.key for e in store.iter_edges()}
+    engine.rebuild()
+    assert {e.key for e in engine.store.iter_edges()} == live
+
+
+def test_hashtag_media_is_uploaded_with_its_mime_type(tmp_path, legacy_example):
+    media_dir = tmp_path / "files"
+    media_dir.mkdir()
+    jpeg = b"\xff\xd8\xff\xe0\x00\x10JFIF\x00" + b"\x00" * 32
+    for name in legacy_example["media"]:
+        (media_dir / name).write_bytes(jpeg + name.encode())
+    store = LocalMediaStore(tmp_path / "media", max_bytes=10**6)
+    [parsed] = parse_text(json.dumps(legacy_example))
+    parsed = attach_media(parsed, store, media_dir=media_dir)
+    heat = next(n for n in parsed.feed.nodes if n.ref == "heatmap_12")
+    [ref] = heat.media
+    assert ref.key and ref.uri == "shoe_12_1.jpg_cr.jpg"
+    assert store.stat(ref.key).mime == "image/jpeg"
 
 
 def test_hashtag_ends_at_space_or_period(legacy_example):
@@ -49,12 +105,47 @@ def test_hashtag_ends_at_space_or_period(legacy_example):
         ("cup", "Concept"), ("mug_handle", "Concept"), ("img_3", "Media")]
 
 
+def test_backend_sample_with_hashed_edge_type_and_bookkeeping_fields(engine):
+    load(engine, BACKEND_SAMPLE)
+    names = {n.handle: n.name for n in engine.store.iter_nodes()}
+    edges = {(names[e.src], e.type, names[e.dst]) for e in engine.store.iter_edges()}
+    assert edges == {("Simhat Torah", "IsSynonymOf", "Rejoicing in the Law"),
+                     ("Rejoicing in the Law", "IsSynonymOf", "Simhat Torah")}
+    [doc] = engine.kb.list_documents(kind="feed")
+    # nothing the feed said is dropped: the Backend's fields are kept in the feed's props
+    assert doc.body["props"]["fields"] == {
+        "username": "arzav", "_id": "546e6a2f5caae434656bbc36",
+        "hashtags": " simhat_torah rejoicing_in_the_law", "upvotes": 0}
+    e = next(iter(engine.store.iter_edges()))
+    assert e.props == {"legacy_type": "same_synset"}  # an alias keeps its own name
+
+
+@pytest.mark.parametrize("entry, expected", [
+    ("has_3dshape: #0 -> #1", "Has3DShape"),
+    ("#has_3dshape:#0->#1", "Has3DShape"),
+    ("sequence-representation: #0 ->#1", "SequenceRepresentation"),
+    ("spatially_distributed_as.activity: #0 -> #1", "SpatiallyDistributedAs"),
+    ("  can_use :  #0  ->  #1 ", "CanUse"),
+])
+def test_type_names_with_digits_dashes_and_dots(legacy_example, entry, expected):
+    native, issues = legacy_to_native(legacy_example | {"graphStructure": [entry]})
+    assert not issues
+    [edge] = [e for e in native["edges"] if e["type"] != "HasMedia"]
+    assert edge["type"] == expected
+
+
 @pytest.mark.parametrize("structure, message", [
     (["can_usee: #0 ->#1"], "did you mean 'CanUse'"),
+    (["can_usee: #0 ->#1"], "robobrain types add CanUsee --description"),
     (["can_use: #0 ->#7"], "dangling node reference #7"),
-    (["can_use #0 #1"], "expected 'edge_type: #i ->#j'"),
+    (["can_use #0 #1"], "missing ':' after the edge type"),
+    ([": #0 -> #1"], "the edge type before ':' is empty"),
+    (["can use: #0 -> #1"], "use letters, digits, '_', '-' or '.'"),
+    (["can_use: 0 -> 1"], "after 'can_use:', expected '#i -> #j'"),
+    (["can_use: #0 -> "], "after 'can_use:', expected '#i -> #j'"),
+    ([7], "expected a string 'edge_type: #i -> #j', got int"),
 ])
-def test_bad_graph_structure(engine, legacy_example, structure, message):
+def test_bad_graph_structure_says_which_part_is_wrong(legacy_example, structure, message):
     legacy_example["graphStructure"] = structure
     with pytest.raises(FeedError) as info:
         parse_text(json.dumps(legacy_example))
@@ -63,7 +154,71 @@ def test_bad_graph_structure(engine, legacy_example, structure, message):
 
 
 def test_mediamap_length_mismatch(legacy_example):
-    legacy_example["mediamap"] = ["#0"]
+    legacy_example["mediamap"] = ["#1"]
     with pytest.raises(FeedError) as info:
         parse_text(json.dumps(legacy_example))
     assert any(i.path == "mediamap" for i in info.value.issues)
+
+
+@pytest.mark.parametrize("field, value, path, message", [
+    ("nodeProps", {"9": {"a": 1}}, "nodeProps.9", "no hashtag #9"),
+    ("nodeProps", {"x": {"a": 1}}, "nodeProps.x", "no hashtag #x"),
+    ("nodeProps", {"0": 3}, "nodeProps.0", "expected an object of props"),
+    ("edgeProps", [1], "edgeProps", "expected an object"),
+    ("edgeProps", {"5": {}}, "edgeProps.5", "no graphStructure entry #5"),
+])
+def test_bad_node_and_edge_props(legacy_example, field, value, path, message):
+    legacy_example[field] = value
+    with pytest.raises(FeedError) as info:
+        parse_text(json.dumps(legacy_example))
+    [issue] = info.value.issues
+    assert issue.path == path and message in issue.message
+
+
+def test_planit_props_are_kept_and_queryable(engine):
+    load(engine, PLANIT)
+    heat = engine.store.get_nodes(["watching_heatmap_3"])["watching_heatmap_3"]
+    assert heat.props == {"paramtype": "gaussian", "mu": [0.1, 0.4], "sigma": 0.3}
+    assert heat.type == "Image" and heat.media == ["watching_3.png"]
+    key = ("watching", "HasParameters", "watching_heatmap_3")
+    edge = engine.store.get_edges([key])[key]
+    assert edge.props == {"paramtype": "pi", "weight": 0.7, "legacy_type": "activity_params"}
+    got = rql.execute(engine.store, "fetch ({name: 'watching'}) -> ['HasParameters'] -> "
+                                    "(v {paramtype: 'gaussian'})")
+    [value] = got["result"]
+    assert value["handle"] == "watching_heatmap_3" and value["props"]["sigma"] == 0.3
+
+
+def test_edge_provenance_in_explain_and_the_node_panel(engine, settings, legacy_example):
+    load(engine, legacy_example, PLANIT)
+    got = explain(engine.builder, "shoe")
+    edge = next(e for e in got["edges"] if e["type"] == "CanUse")
+    [doc] = edge["sources"]
+    ev = got["evidence"][doc]
+    assert ev["source"] == "Hallucinating Humans"
+    assert ev["source_url"] == "http://pr.cs.cornell.edu/hallucinatinghumans/"
+    assert ev["keywords"] == ["Human", "Affordance", "Object", "shoe", "Standing"]
+    with TestClient(create_app(settings, engine)) as client:
+        panel = client.get("/nodes/watching").json()
+    [e] = [e for e in panel["edges"] if e["type"] == "CanUse"]
+    ev = panel["evidence"][e["sources"][0]]
+    assert ev["source"] == "PlanIt" and ev["keywords"] == ["planit", "watching"]
+    assert ev["source_url"] == "http://planit.cs.cornell.edu/"
+
+
+def test_cli_explain_prints_edge_evidence(tmp_path: Path, monkeypatch, legacy_example):
+    from typer.testing import CliRunner
+
+    from api.cli import app
+
+    monkeypatch.setenv("ROBOBRAIN_STARTER_KNOWLEDGE", "none")
+    path = tmp_path / "f.json"
+    path.write_text(json.dumps(legacy_example))
+    base = ["--data-dir", str(tmp_path / "d")]
+    runner = CliRunner()
+    assert runner.invoke(app, [*base, "ingest", str(path)]).exit_code == 0
+    got = runner.invoke(app, [*base, "explain", "shoe"])
+    assert got.exit_code == 0, got.output
+    assert "from Hallucinating Humans <http://pr.cs.cornell.edu/hallucinatinghumans/>" in (
+        got.output)
+    assert "keywords Human, Affordance, Object, shoe, Standing" in got.output

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Path, Query
 from api.deps import Reader, ServiceDep
 from api.errors import NotFound, error_responses
 from api.schemas import EdgeOut, Neighborhood, NodeOut, NodeSummary, Page
+from engine.inference.explain import evidence_of
 
 router = APIRouter(tags=["graph"])
 
@@ -57,4 +58,6 @@ def get_node(
         return Neighborhood(
             node=NodeOut.of(node), degree=len(every), counts=counts,
             edges=[EdgeOut.of(e) for e in page], neighbors=neighbors,
-            page=Page(offset=offset, limit=limit, total=len(chosen), next_offset=nxt))
+            page=Page(offset=offset, limit=limit, total=len(chosen), next_offset=nxt),
+            evidence=evidence_of(service.engine.kb,
+                                 [*node.sources, *(d for e in page for d in e.sources)]))

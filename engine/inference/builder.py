@@ -22,7 +22,6 @@ from typing import Any
 from engine.builder import GraphBuilder, Op, Validator
 from engine.edge_types import load_registry, registered_types
 from engine.inference.context import (
-    MENTIONS,
     Mention,
     keys_of,
     mentions_of,
@@ -261,10 +260,8 @@ class InferenceBuilder(GraphBuilder):
                 live = self.store.get_nodes([handle]).get(handle)
                 if live is None:
                     continue
-                node = copies[handle] = Node.from_dict(live.to_dict())
-            ms = mentions_of(node)
-            ms.append([doc.id, ref, st.ctx.get(ref, [])])
-            node.props[MENTIONS] = ms
+                node = copies[handle] = live.copy()
+            node.mentions.append([doc.id, ref, st.ctx.get(ref, [])])
             ops.append(["=n", handle, ref, {"reason": reason, "score": score,
                                             "candidates": shown}])
         if copies:

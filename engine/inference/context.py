@@ -1,7 +1,8 @@
 """Contexts: the evidence the resolver compares. A *mention* is one feed's name-only node
 spec: its name, type, and context (the spec's ``context`` names plus the names of the nodes
-the feed connects it to). A node built from mentions keeps them in ``props['mentions']`` as
-``[doc_id, ref, [context keys]]``, so merge, split and explain can see why it exists.
+the feed connects it to). A node built from mentions keeps them in its own ``mentions``
+field (not in ``props``, which hold what feeds say) as ``[doc_id, ref, [context keys]]``, so
+merge, split and explain can see why it exists.
 
 Keys are lemmatized name keys (``Coffee cups`` -> ``coffee_cup``), so surface forms agree.
 """
@@ -15,7 +16,6 @@ from engine.inference.morphy import Morphy
 from engine.model import Node
 from engine.store import GraphStore
 
-MENTIONS = "mentions"  # node prop: [[doc_id, ref, [keys]], ...]
 MAX_CONTEXT = 64  # keys kept per mention
 MAX_NEIGHBORS = 200  # neighbors read for a profile (hubs are capped)
 
@@ -39,7 +39,8 @@ def keys_of(morphy: Morphy, names: Iterable[str], *, exclude: str = "") -> list[
 
 
 def mentions_of(node: Node) -> list[Mention]:
-    return list(node.props.get(MENTIONS) or [])
+    """A copy of the node's mentions (``Node.mentions``)."""
+    return list(node.mentions)
 
 
 def profile(

@@ -3,11 +3,13 @@ mentions it was built from, and every logged operation that touched it, newest l
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 from engine.belief import PRIOR_STRENGTH, noisy_or
 from engine.builder import GraphBuilder
 from engine.inference.context import mentions_of
+from engine.kb import KB
 
 NAMED_OPS = ("=n", "merge", "split", "undo")
 
@@ -33,6 +35,33 @@ def _summary(op: list[Any]) -> dict[str, Any]:
     if kind in ("merge", "split", "undo"):
         return {"op": kind, **{k: v for k, v in op[1].items() if k not in ("before", "after")}}
     return {"op": kind, "args": op[1:]}
+
+
+MAX_EVIDENCE_DOCS = 100
+
+
+def evidence_of(kb: KB, doc_ids: Iterable[str]) -> dict[str, dict[str, Any]]:
+    """Where each document's assertions come from: its source, back pointer (``source_url``),
+    feed type and keywords (a legacy feed's ``source_text`` / ``source_url`` / ``keywords``),
+    by document id. This is the evidence behind every node and edge the document asserted."""
+    out: dict[str, dict[str, Any]] = {}
+    for doc_id in dict.fromkeys(doc_ids):
+        if len(out) >= MAX_EVIDENCE_DOCS:
+            break
+        doc = kb.get(doc_id)
+        if doc is None:
+            continue
+        body = doc.body if isinstance(doc.body, dict) else {}
+        props = body.get("props") if isinstance(body.get("props"), dict) else {}
+        keywords = props.get("keywords")
+        out[doc_id] = {
+            "kind": doc.kind, "source": doc.source,
+            "source_url": body.get("source_url") or doc.meta.get("source_url") or "",
+            "feed_type": body.get("feed_type") or "", "format": doc.meta.get("format", ""),
+            "keywords": list(keywords) if isinstance(keywords, list) else [],
+            "received_at": doc.received_at,
+        }
+    return out
 
 
 def explain(builder: GraphBuilder, handle: str, *, max_edge_ops: int = 20) -> dict[str, Any] | None:
@@ -74,4 +103,8 @@ def explain(builder: GraphBuilder, handle: str, *, max_edge_ops: int = 20) -> di
                       "context": m[2]} for m in mentions_of(node)],
         "degree": store.degree(handle),
     })
+    edges = store.neighbors(handle, direction="both", limit=max_edge_ops)
+    out["edges"] = [{"src": e.src, "type": e.type, "dst": e.dst, "belief": e.belief,
+                     "props": e.props, "sources": e.sources} for e in edges]
+    out["evidence"] = evidence_of(kb, [*doc_ids, *(d for e in edges for d in e.sources)])
     return out

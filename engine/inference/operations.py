@@ -13,7 +13,7 @@ import json
 from collections.abc import Callable, Container, Iterable
 from typing import Any
 
-from engine.inference.context import MENTIONS, mentions_of
+from engine.inference.context import mentions_of
 from engine.model import Edge, EdgeKey, Node
 from engine.normalize import name_key
 from engine.store import GraphStore
@@ -167,9 +167,7 @@ def merge_nodes(
     tx = Tx(store)
     merged = Node.from_dict(b.to_dict())
     merged.props = {**a.props, **b.props}
-    mentions = mentions_of(b) + [m for m in mentions_of(a) if m not in mentions_of(b)]
-    if mentions:
-        merged.props[MENTIONS] = mentions
+    merged.mentions = mentions_of(b) + [m for m in mentions_of(a) if m not in mentions_of(b)]
     merged.sources = _union(b.sources, a.sources)
     merged.media = _union(b.media, a.media)
     merged.approvals += a.approvals
@@ -197,12 +195,12 @@ def split_node(
     kept_m = [m for m in mentions_of(node) if m[0] not in docs]
     part = Node(
         handle=new_handle, name=node.name, type=node.type,
-        props={**node.props, MENTIONS: moved_m},
+        props=dict(node.props), mentions=moved_m,
         sources=[d for d in node.sources if d in docs], created_at=at, updated_at=at,
     )
     part.belief = belief(part)
     rest = Node.from_dict(node.to_dict())
-    rest.props = {**node.props, MENTIONS: kept_m}
+    rest.mentions = kept_m
     rest.sources = [d for d in node.sources if d not in docs] or list(node.sources)
     rest.updated_at = at
     rest.belief = belief(rest)

@@ -87,13 +87,28 @@ class User:
     __slots__ = ("name", "_score", "_rng", "_norm", "noise")
 
     def __init__(self, name: str, weights: np.ndarray, *, noise: float = 0.3,
-                 seed: int = 0) -> None:
+                 seed: int = 0, task_specific: float = 0.0) -> None:
         w = np.array(weights, dtype=float, copy=True)
         w.setflags(write=False)
+        scale = task_specific * float(np.abs(w).max() or 1.0) / 4
+        extra: dict[str, np.ndarray] = {}
+
+        def specific(key: str) -> np.ndarray:
+            """A preference about this object or place that its attributes do not explain
+            (drawn once per key, deterministically)."""
+            if key not in extra:
+                r = np.random.default_rng([seed, *key.encode()])
+                extra[key] = r.normal(0.0, scale, w.shape[1]) * (r.uniform(0, 1, w.shape[1])
+                                                                 < 0.2)
+            return extra[key]
 
         def score(ctx: Context, phi: np.ndarray | None = None) -> np.ndarray:
             feats = ctx.phi if phi is None else np.atleast_2d(phi)
-            return feats @ (ctx.mask @ w)
+            wx = ctx.mask @ w
+            if scale:
+                wx = wx + specific("object:" + ctx.obj.name) + 0.5 * specific(
+                    "environment:" + ctx.environment)
+            return feats @ wx
 
         self.name = name
         self._norm = float(np.linalg.norm(w))
@@ -163,9 +178,11 @@ def likert(scores: np.ndarray) -> np.ndarray:
     return 1 + np.searchsorted(np.array([-0.3, 0.5, 1.2, 1.8]), z, side="right")
 
 
-def population(n_users: int, *, seed: int = 0, personal: float = 0.35, noise: float = 0.3
-               ) -> list[User]:
-    """``n_users`` users: the shared structure plus a personal perturbation each."""
+def population(n_users: int, *, seed: int = 0, personal: float = 0.35, noise: float = 0.3,
+               task_specific: float = 3.0) -> list[User]:
+    """``n_users`` users: the shared structure plus a personal perturbation each, and
+    preferences specific to objects and environments (``task_specific``: their scale
+    relative to the shared weights; what attributes alone cannot transfer to a new task)."""
     rng = np.random.default_rng(seed)
     shared = shared_structure()
     scale = np.abs(shared).max()
@@ -173,5 +190,6 @@ def population(n_users: int, *, seed: int = 0, personal: float = 0.35, noise: fl
     for u in range(n_users):
         perturb = rng.normal(0.0, personal * scale / 4, shared.shape)
         perturb *= rng.uniform(0, 1, shared.shape) < 0.25  # sparse personal quirks
-        users.append(User(f"user{u}", shared + perturb, noise=noise, seed=seed * 1000 + u))
+        users.append(User(f"user{u}", shared + perturb, noise=noise, seed=seed * 1000 + u,
+                          task_specific=task_specific))
     return users

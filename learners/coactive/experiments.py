@@ -1,0 +1,309 @@
+"""The experiments of section 2.6 as functions (the bench scripts print and plot them).
+
+Protocol (as the section's, on simulated users; docs/learners.md says where it differs):
+
+- a *task* is a (task class, object, environment); its stream is ``iterations`` contexts of
+  that task, each with freshly sampled candidates (the planner samples every time);
+- *untrained*: a learner starts from zero on the task; *pre-trained*: it first learns from the
+  same user's feedback on other tasks (other objects / environments, by the setting);
+- per iteration the ranking shown is scored with the user's expert labels (nDCG@1 / @3)
+  before the learner sees the feedback; Table 2.1 averages the 20 iterations;
+- every number is a mean over world seeds x users x tasks, with the standard error over world
+  seeds; hyper-parameters (MMP-online's and Oracle-SVM's C) are chosen on training worlds
+  (seeds disjoint from the reported ones) only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from learners.coactive.algorithms import TPP, Geometric, Manual, MMPOnline, OracleSVM, Ranker
+from learners.coactive.session import Session, ndcg, regret_bound, run_online
+from learners.coactive.users import population
+from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
+
+__all__ = ["Config", "feedback_types", "generalization", "mean_se", "oracle_crossover",
+           "crossover", "regret", "select_mmp_c", "select_oracle_c", "table21"]
+
+REPLACE_TOP = "click-one-to-replace-top"
+C_GRID = (0.01, 0.1, 1.0, 10.0)
+ALPHAS = tuple(np.round(np.linspace(0.05, 1.0, 20), 3))
+
+
+@dataclass(frozen=True)
+class Config:
+    """Sizes of an experiment (the bench defaults; tests use tiny ones)."""
+
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    users: int = 4
+    tasks_per_class: int = 3
+    iterations: int = 20
+    candidates: int = 30
+    pretrain: int = 30
+    train_seeds: tuple[int, ...] = (100, 101)
+
+
+def mean_se(per_seed: list[float] | np.ndarray) -> tuple[float, float]:
+    """Mean and standard error of per-seed means."""
+    a = np.asarray(per_seed, dtype=float)
+    se = float(a.std(ddof=1) / np.sqrt(len(a))) if len(a) > 1 else 0.0
+    return float(a.mean()), se
+
+
+def _task_stream(world: SyntheticWorld, cls: str, task: int, count: int, start: int,
+                 envs: list[int] | None = None, objects: list[str] | None = None
+                 ) -> list[Context]:
+    objs = [o for o in world.objects(cls) if objects is None or o.name in objects]
+    env_ids = envs if envs is not None else list(range(len(world.environments)))
+    obj = objs[task % len(objs)]
+    env = env_ids[(task // len(objs) + task) % len(env_ids)]
+    return [world.context(cls, obj, env, start + s) for s in range(count)]
+
+
+def _runs(cfg: Config, seeds: tuple[int, ...], **users: float):
+    for seed in seeds:
+        world = SyntheticWorld(seed, n_candidates=cfg.candidates)
+        for user in population(cfg.users, seed=seed, **users):
+            yield seed, world, user
+
+
+# -- model selection on training worlds -----------------------------------------------------
+def select_mmp_c(cfg: Config) -> float:
+    """MMP-online's C: the best mean nDCG@3 on the training worlds' tasks."""
+    best, best_c = -1.0, C_GRID[0]
+    for c in C_GRID:
+        scores = []
+        for _, world, user in _runs(cfg, cfg.train_seeds):
+            for cls in TASK_CLASSES:
+                stream = _task_stream(world, cls, 0, cfg.iterations, 50_000)
+                scores.append(run_online(MMPOnline(C=c), user, stream, REPLACE_TOP).mean()
+                              ["ndcg@3"])
+        if np.mean(scores) > best:
+            best, best_c = float(np.mean(scores)), c
+    return best_c
+
+
+def select_oracle_c(contexts: list[Context], labels: list[np.ndarray], folds: int = 3) -> float:
+    """Oracle-SVM's C by cross-validation over the training contexts (folds of contexts)."""
+    best, best_c = -1.0, C_GRID[0]
+    idx = np.arange(len(contexts))
+    for c in C_GRID:
+        scores = []
+        for f in range(folds):
+            test = idx[idx % folds == f]
+            train = idx[idx % folds != f]
+            if not len(test) or not len(train):
+                continue
+            model = OracleSVM(C=c).fit([contexts[i] for i in train], [labels[i] for i in train])
+            for i in test:
+                order = np.lexsort((np.arange(contexts[i].n), -model.scores(contexts[i])))
+                scores.append(ndcg(labels[i][order], labels[i], 3))
+        if scores and np.mean(scores) > best:
+            best, best_c = float(np.mean(scores)), c
+    return best_c
+
+
+# -- Table 2.1 ------------------------------------------------------------------------------
+def table21(cfg: Config, *, mmp_c: float | None = None,
+            progress: Callable[[int, int], None] | None = None) -> dict:
+    """nDCG@1 / @3 averaged over ``iterations`` feedbacks, untrained, per task class and
+    algorithm: ``{alg: {cls | 'mean': {'ndcg@1': (mean, se), 'ndcg@3': (mean, se)}}}``."""
+    c = select_mmp_c(cfg) if mmp_c is None else mmp_c
+    makers: dict[str, Callable[[], Ranker]] = {
+        "Geometric": Geometric, "Manual": Manual, "MMP-online": lambda: MMPOnline(C=c),
+        "TPP": TPP,
+    }
+    per: dict[str, dict[str, dict[int, list[tuple[float, float]]]]] = {
+        a: {cls: {} for cls in TASK_CLASSES} for a in makers}
+    total = len(cfg.seeds) * cfg.users * len(TASK_CLASSES)
+    done = 0
+    for seed, world, user in _runs(cfg, cfg.seeds):
+        for cls in TASK_CLASSES:
+            for task in range(cfg.tasks_per_class):
+                stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1))
+                for name, make in makers.items():
+                    m = run_online(make(), user, stream, REPLACE_TOP).mean()
+                    per[name][cls].setdefault(seed, []).append((m["ndcg@1"], m["ndcg@3"]))
+            done += 1
+            if progress is not None:
+                progress(done, total)
+    out: dict = {"mmp_c": c}
+    for name in makers:
+        row = {}
+        seed_means = {cls: {s: np.mean(v, axis=0) for s, v in per[name][cls].items()}
+                      for cls in TASK_CLASSES}
+        for cls in TASK_CLASSES:
+            vals = np.array(list(seed_means[cls].values()))
+            row[cls] = {"ndcg@1": mean_se(vals[:, 0]), "ndcg@3": mean_se(vals[:, 1])}
+        overall = np.array([np.mean([seed_means[cls][s] for cls in TASK_CLASSES], axis=0)
+                            for s in cfg.seeds])
+        row["mean"] = {"ndcg@1": mean_se(overall[:, 0]), "ndcg@3": mean_se(overall[:, 1])}
+        out[name] = row
+    return out
+
+
+# -- Fig. 2.10: generalization --------------------------------------------------------------
+SETTINGS = ("new object", "new environment", "new object and environment")
+
+
+def _split(world: SyntheticWorld, cls: str, setting: str) -> tuple[dict, dict]:
+    """(train, test) restrictions {objects, envs} for a generalization setting."""
+    objs = [o.name for o in world.objects(cls)]
+    envs = list(range(len(world.environments)))
+    held_obj, held_env = objs[-1:], envs[-2:]
+    train = {"objects": objs, "envs": envs}
+    test = {"objects": objs, "envs": envs}
+    if setting in ("new object", "new object and environment"):
+        train["objects"], test["objects"] = objs[:-1], held_obj
+    if setting in ("new environment", "new object and environment"):
+        train["envs"], test["envs"] = envs[:-2], held_env
+    return train, test
+
+
+def _pretrain_stream(world: SyntheticWorld, train: dict, count: int, start: int
+                     ) -> list[Context]:
+    stream: list[Context] = []
+    for i in range(count):
+        cls = TASK_CLASSES[i % len(TASK_CLASSES)]
+        objs = [o for o in world.objects(cls) if o.name in train["objects"]] or list(
+            world.objects(cls))
+        stream.extend(world.contexts(cls, 1, start=start + i, objects=[objs[i % len(objs)].name],
+                                     envs=train["envs"]))
+    return stream
+
+
+def generalization(cfg: Config, *, mmp_c: float = 1.0) -> dict:
+    """nDCG@3 per iteration on new tasks, pre-trained vs untrained TPP / MMP-online and
+    Manual: ``{setting: {alg: {'mean': [...], 'se': [...]}}}``."""
+    algs = ("TPP pre-trained", "TPP untrained", "MMP-online pre-trained",
+            "MMP-online untrained", "Manual")
+    out: dict = {}
+    for setting in SETTINGS:
+        per: dict[str, dict[int, list[list[float]]]] = {a: {} for a in algs}
+        for seed, world, user in _runs(cfg, cfg.seeds):
+            for cls in TASK_CLASSES:
+                train, test = _split(world, cls, setting)
+                pre = _pretrain_stream(world, train, cfg.pretrain, 70_000)
+                tpp, mmp = TPP(), MMPOnline(C=mmp_c)
+                run_online(tpp, user, pre, REPLACE_TOP)
+                run_online(mmp, user, pre, REPLACE_TOP)
+                stream = _task_stream(world, cls, 0, cfg.iterations, 80_000,
+                                      envs=test["envs"], objects=test["objects"])
+                for name, learner in (("TPP pre-trained", tpp), ("TPP untrained", TPP()),
+                                      ("MMP-online pre-trained", mmp),
+                                      ("MMP-online untrained", MMPOnline(C=mmp_c)),
+                                      ("Manual", Manual())):
+                    per[name].setdefault(seed, []).append(
+                        run_online(learner, user, stream, REPLACE_TOP).ndcg3)
+        out[setting] = _curves(per)
+    return out
+
+
+def _curves(per: dict[str, dict[int, list[list[float]]]]) -> dict:
+    res = {}
+    for name, by_seed in per.items():
+        seed_curves = np.array([np.mean(v, axis=0) for v in by_seed.values()])
+        mean = seed_curves.mean(axis=0)
+        se = (seed_curves.std(axis=0, ddof=1) / np.sqrt(len(seed_curves))
+              if len(seed_curves) > 1 else np.zeros_like(mean))
+        res[name] = {"mean": mean.tolist(), "se": se.tolist()}
+    return res
+
+
+# -- Fig. 2.11: feedback types --------------------------------------------------------------
+def feedback_types(cfg: Config, kinds: tuple[str, ...] = (
+        REPLACE_TOP, "click-one-from-5", "approximate-argmax", "waypoint-correction")) -> dict:
+    """nDCG@1 per iteration of untrained TPP for each feedback kind, with the measured
+    alpha: ``{kind: {'mean', 'se', 'alpha', 'slack'}}``."""
+    per: dict[str, dict[int, list[list[float]]]] = {k: {} for k in kinds}
+    alphas: dict[str, list[float]] = {k: [] for k in kinds}
+    slacks: dict[str, list[float]] = {k: [] for k in kinds}
+    for seed, world, user in _runs(cfg, cfg.seeds):
+        for cls in TASK_CLASSES:
+            for task in range(cfg.tasks_per_class):
+                stream = _task_stream(world, cls, task, cfg.iterations, 20_000 * (task + 1))
+                for kind in kinds:
+                    s = run_online(TPP(), user, stream, kind)
+                    per[kind].setdefault(seed, []).append(s.ndcg1)
+                    a, xi = s.alpha_slack()
+                    alphas[kind].append(a)
+                    slacks[kind].append(float(np.mean(xi)))
+    curves = _curves(per)
+    for kind in kinds:
+        curves[kind]["alpha"] = float(np.mean(alphas[kind]))
+        curves[kind]["slack"] = float(np.mean(slacks[kind]))
+    return curves
+
+
+# -- Fig. 2.12: Oracle-SVM ------------------------------------------------------------------
+def oracle_crossover(cfg: Config) -> dict:
+    """nDCG@1 per iteration on new tasks: Oracle-SVM (trained once on expert labels of other
+    tasks, C by cross-validation on them) vs TPP untrained and pre-trained."""
+    per: dict[str, dict[int, list[list[float]]]] = {"Oracle-SVM": {}, "TPP untrained": {},
+                                                     "TPP pre-trained": {}}
+    chosen: list[float] = []
+    for seed, world, user in _runs(cfg, cfg.seeds):
+        for cls in TASK_CLASSES:
+            train, test = _split(world, cls, "new object and environment")
+            pre = _pretrain_stream(world, train, cfg.pretrain, 60_000)
+            labels = [user.labels(ctx) for ctx in pre]
+            c = select_oracle_c(pre, labels)
+            chosen.append(c)
+            oracle = OracleSVM(C=c, seed=seed).fit(pre, labels)
+            tpp_pre = TPP()
+            run_online(tpp_pre, user, pre, REPLACE_TOP)
+            stream = _task_stream(world, cls, 0, cfg.iterations, 65_000, envs=test["envs"],
+                                  objects=test["objects"])
+            per["Oracle-SVM"].setdefault(seed, []).append(
+                run_online(oracle, user, stream, REPLACE_TOP, update=False).ndcg1)
+            per["TPP untrained"].setdefault(seed, []).append(
+                run_online(TPP(), user, stream, REPLACE_TOP).ndcg1)
+            per["TPP pre-trained"].setdefault(seed, []).append(
+                run_online(tpp_pre, user, stream, REPLACE_TOP).ndcg1)
+    curves = _curves(per)
+    level = float(np.mean(curves["Oracle-SVM"]["mean"]))
+    for name in ("TPP untrained", "TPP pre-trained"):
+        curves[name]["crossover"] = crossover(curves[name]["mean"], level)
+    curves["oracle_c"] = chosen
+    return curves
+
+
+def crossover(curve: list[float], level: float, window: int = 3) -> int | None:
+    """The first iteration (1-based) from which the moving average of ``curve`` over
+    ``window`` iterations stays at or above ``level``; None if it never does."""
+    c = np.asarray(curve, dtype=float)
+    if len(c) < window:
+        return None
+    avg = np.convolve(c, np.ones(window) / window, mode="valid")
+    for i in range(len(avg)):
+        if (avg[i:] >= level).all():
+            return i + 1
+    return None
+
+
+# -- regret against eq. A.2 -----------------------------------------------------------------
+def regret(cfg: Config, *, T: int = 100, kinds: tuple[str, ...] = (
+        REPLACE_TOP, "click-one-from-5", "approximate-argmax", "waypoint-correction")) -> dict:
+    """Average regret REG_T of TPP over a mixed stream of T contexts and the bound of eq.
+    A.2 with the measured alpha, slacks xi_t, C = max ||phi|| and ||w*||. The appendix
+    assumes one w* for every round, so these users have no task-specific preferences."""
+    out: dict = {}
+    for kind in kinds:
+        regs, bounds = [], []
+        for _seed, world, user in _runs(cfg, cfg.seeds, task_specific=0.0):
+            stream = [c for i in range(T) for c in world.contexts(
+                TASK_CLASSES[i % 3], 1, start=40_000 + i)]
+            s: Session = run_online(TPP(), user, stream, kind)
+            reg = np.cumsum(s.regret) / np.arange(1, T + 1)
+            # the bound holds for every alpha in (0, 1] with its slacks: take the tightest
+            slack = {a: s.alpha_slack(a)[1] for a in ALPHAS}
+            bound = [min(regret_bound(t, a, s.feature_norm, user.weight_norm(), slack[a])
+                         for a in ALPHAS) for t in range(1, T + 1)]
+            regs.append(reg)
+            bounds.append(bound)
+        out[kind] = {"regret": np.mean(regs, axis=0).tolist(),
+                     "bound": np.mean(bounds, axis=0).tolist()}
+    return out

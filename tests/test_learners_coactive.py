@@ -1,0 +1,179 @@
+"""Coactive learning (chapter 2) on tiny configurations: features, hidden users, feedback,
+TPP / MMP-online / Oracle-SVM / baselines, nDCG, regret against eq. A.2, the experiments."""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+import pytest
+
+from learners.coactive import experiments as ex
+from learners.coactive.algorithms import TPP, Geometric, Manual, MMPOnline, OracleSVM, ranking
+from learners.coactive.session import evaluate_ranker, ndcg, run_online
+from learners.coactive.users import FEEDBACK_KINDS, Feedback, User, likert, population
+from learners.coactive.world import CONCEPTS, N_E, N_O, SyntheticWorld, attribute_mask
+
+TINY = ex.Config(seeds=(0, 1), users=1, tasks_per_class=1, iterations=4, candidates=8,
+                 pretrain=4, train_seeds=(100,))
+
+
+@pytest.fixture(scope="module")
+def world() -> SyntheticWorld:
+    return SyntheticWorld(0, n_candidates=12)
+
+
+def test_features_have_the_dimensions_of_section_2_5(world: SyntheticWorld) -> None:
+    ctx = world.context("human", "knife", 1, 0)
+    assert ctx.phi_O.shape == (12, 6, 6, 4) and ctx.phi_E.shape == (12, N_E) == (12, 75)
+    assert ctx.phi.shape == (12, N_O + N_E) and ctx.expanded().shape == (12, 7 * 219)
+    # phi_O[p, q] is zero unless the held object has attribute q (eq. 2.3): a knife is sharp
+    sharp = 2
+    assert not np.delete(ctx.phi_O, sharp, axis=2).any()
+    # the expanded map scores sum_a w_a . phi over the object's concepts
+    W = np.random.default_rng(0).normal(size=(7, 219))
+    assert np.allclose(ctx.expanded() @ W.ravel(), ctx.phi @ (ctx.mask @ W))
+
+
+def test_contexts_are_deterministic_and_samples_differ(world: SyntheticWorld) -> None:
+    a = world.context("environment", "egg", 2, 5)
+    b = SyntheticWorld(0, n_candidates=12).context("environment", "egg", 2, 5)
+    c = world.context("environment", "egg", 2, 6)
+    assert np.array_equal(a.phi, b.phi) and not np.array_equal(a.phi, c.phi)
+
+
+def test_bad_world_input_names_the_choices(world: SyntheticWorld) -> None:
+    with pytest.raises(ValueError, match="unknown task class 'kitchen'"):
+        world.context("kitchen", "egg", 0, 0)
+    with pytest.raises(ValueError, match="no object 'anvil' in task class 'human'"):
+        world.context("human", "anvil", 0, 0)
+    with pytest.raises(ValueError, match="unknown attribute"):
+        attribute_mask(["squishy"])
+
+
+def test_ndcg_matches_the_definition() -> None:
+    labels = np.array([3, 2, 3, 1, 2])
+    ranked = labels[[0, 1, 2]]  # shown order: 3, 2, 3
+    dcg = 3 + 2 / np.log2(3) + 3 / np.log2(4)
+    idcg = 3 + 3 / np.log2(3) + 2 / np.log2(4)
+    assert ndcg(ranked, labels, 3) == pytest.approx(dcg / idcg)
+    assert ndcg(labels[[3]], labels, 1) == pytest.approx(1 / 3)
+    assert ndcg(np.sort(labels)[::-1], labels, 3) == pytest.approx(1.0)
+
+
+def test_likert_labels_are_1_to_5_and_follow_the_scores() -> None:
+    s = np.sort(np.random.default_rng(0).normal(size=500))
+    lab = likert(s)
+    assert lab.min() == 1 and lab.max() == 5 and (np.diff(lab) >= 0).all()
+
+
+def test_users_weights_are_not_reachable_through_the_object() -> None:
+    [user] = population(1, seed=0)
+    for name in User.__slots__:
+        assert not isinstance(getattr(user, name), np.ndarray), name
+    assert not hasattr(user, "__dict__")
+    # learners' API takes a context and feedback, never a user
+    for cls in (TPP, MMPOnline):
+        params = inspect.signature(cls.update).parameters
+        assert list(params) == ["self", "ctx", "shown", "feedback"]
+
+
+@pytest.mark.parametrize("kind", FEEDBACK_KINDS)
+def test_feedback_is_alpha_informative_in_expectation(world: SyntheticWorld, kind: str) -> None:
+    [user] = population(1, seed=3, task_specific=0.0)
+    rng = np.random.default_rng(0)
+    rooms, gains = [], []
+    for i in range(60):
+        ctx = world.context("manipulation", "mug", i % 6, 100 + i)
+        order = rng.permutation(ctx.n)
+        fb = user.feedback(ctx, order, kind)
+        room, gain, _ = user.regret_terms(ctx, int(order[0]), fb)
+        rooms.append(room)
+        gains.append(gain)
+    rooms, gains = np.array(rooms), np.array(gains)
+    assert gains.mean() > 0.05 * rooms.mean()  # E[s*(ybar)] - s*(y) >= alpha (room) - xi
+    assert (gains <= rooms + 1e-9).all()  # nobody improves past the best candidate
+
+
+def test_unknown_feedback_kind_is_refused(world: SyntheticWorld) -> None:
+    [user] = population(1)
+    ctx = world.context("manipulation", "mug", 0, 0)
+    with pytest.raises(ValueError, match="unknown feedback kind 'wink'"):
+        user.feedback(ctx, np.arange(ctx.n), "wink")
+
+
+def test_tpp_update_is_algorithm_1(world: SyntheticWorld) -> None:
+    ctx = world.context("environment", "pan", 0, 1)
+    tpp = TPP()
+    tpp.update(ctx, 0, Feedback("click-one-to-replace-top", 3))
+    assert np.allclose(tpp.W, np.outer(ctx.mask, ctx.phi[3] - ctx.phi[0]))
+    before = tpp.W.copy()
+    tpp.update(ctx, 3, Feedback("click-one-to-replace-top", None))  # top kept: no update
+    assert np.array_equal(tpp.W, before)
+    corrected = ctx.phi[0] + 0.5
+    tpp.update(ctx, 0, Feedback("waypoint-correction", None, corrected))
+    assert np.allclose(tpp.W - before, np.outer(ctx.mask, corrected - ctx.phi[0]))
+    rows = tpp.rows()
+    assert list(rows) == list(CONCEPTS)
+    assert rows["fragile"][0].shape == (6, 6, 4) and rows["fragile"][1].shape == (75,)
+
+
+def test_tpp_learns_a_task_and_beats_geometric(world: SyntheticWorld) -> None:
+    [user] = population(1, seed=1)
+    stream = [world.context("human", "knife", 2, s) for s in range(40)]
+    session = run_online(TPP(), user, stream, "click-one-to-replace-top")
+    geometric = run_online(Geometric(), user, stream, "click-one-to-replace-top")
+    assert np.mean(session.ndcg3[-15:]) > np.mean(session.ndcg3[:3])
+    assert np.mean(session.ndcg3[-15:]) > np.mean(geometric.ndcg3[-15:])
+    assert session.feedbacks > 0
+
+
+def test_mmp_online_trains_on_all_feedback(world: SyntheticWorld) -> None:
+    [user] = population(1, seed=2)
+    stream = [world.context("environment", "egg", 0, s) for s in range(6)]
+    mmp = MMPOnline(C=1.0)
+    run_online(mmp, user, stream, "click-one-from-5")
+    assert len(mmp.examples) == 6 and np.abs(mmp.W).sum() > 0
+
+
+def test_oracle_svm_ranks_what_it_was_labelled_on(world: SyntheticWorld) -> None:
+    [user] = population(1, seed=4)
+    contexts = world.contexts("manipulation", 8)
+    oracle = OracleSVM(C=1.0).fit(contexts, [user.labels(c) for c in contexts])
+    assert evaluate_ranker(oracle, contexts, user)["ndcg@3"] > 0.8
+    flat = [np.full(c.n, 3) for c in contexts]
+    with pytest.raises(ValueError, match="different labels"):
+        OracleSVM().fit(contexts, flat)
+
+
+def test_baselines_rank_by_their_rules(world: SyntheticWorld) -> None:
+    ctx = world.context("manipulation", "bottle", 0, 0)
+    assert ranking(Geometric(), ctx)[0] == int(np.argmin(ctx.length))
+    assert Manual().scores(ctx).shape == (ctx.n,)
+
+
+def test_regret_stays_under_the_bound_of_eq_a2() -> None:
+    out = ex.regret(ex.Config(seeds=(0,), users=1, candidates=10), T=15,
+                    kinds=("click-one-to-replace-top",))
+    r = out["click-one-to-replace-top"]
+    assert all(a <= b for a, b in zip(r["regret"], r["bound"], strict=True))
+
+
+def test_experiments_run_on_a_tiny_configuration() -> None:
+    table = ex.table21(TINY, mmp_c=1.0)
+    for alg in ("Geometric", "Manual", "MMP-online", "TPP"):
+        for cls in ("manipulation", "environment", "human", "mean"):
+            (m1, se1), (m3, _) = table[alg][cls]["ndcg@1"], table[alg][cls]["ndcg@3"]
+            assert 0 <= m1 <= 1 and 0 <= m3 <= 1 and se1 >= 0
+    gen = ex.generalization(TINY)
+    assert set(gen) == set(ex.SETTINGS)
+    assert len(gen["new object"]["TPP pre-trained"]["mean"]) == TINY.iterations
+    fb = ex.feedback_types(TINY, kinds=("click-one-to-replace-top", "approximate-argmax"))
+    assert 0 < fb["click-one-to-replace-top"]["alpha"] <= 1
+    oracle = ex.oracle_crossover(TINY)
+    assert len(oracle["Oracle-SVM"]["mean"]) == TINY.iterations
+
+
+def test_crossover_is_the_first_iteration_staying_ahead() -> None:
+    assert ex.crossover([0.1, 0.2, 0.9, 0.9, 0.9, 0.9], 0.6) == 2
+    assert ex.crossover([0.9, 0.1, 0.1, 0.1], 0.5) is None

@@ -161,6 +161,10 @@ def edge_row(edge: Edge) -> dict[str, Any]:
     row: dict[str, Any] = {f: getattr(edge, f) for f in EDGE_FIELDS}
     row["sources"] = list(edge.sources)
     row["props"] = _dumps(edge.props)
+    for key, value in edge.props.items():  # as node_row: RQL's edge conditions compare these
+        flat_key, flat = flat_prop_key(key), flat_value(value)
+        if flat_key is not None and flat is not None:
+            row[flat_key] = flat
     return row
 
 

@@ -203,6 +203,12 @@ class _Scoper:
                     fresh.append(v)
                 node_vars.add(v)
             else:
+                keys = set()
+                for p in part.props:
+                    if p.key in keys:
+                        raise RQLAnalysisError(f"property '{p.key}' is given twice", span=p.span)
+                    keys.add(p.key)
+                    self.pred_value(p.value, local, template_vars - outer)
                 v = part.var
                 if v is None:
                     continue

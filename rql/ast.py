@@ -24,7 +24,7 @@ exactly these classes::
     Template(nodes, edges, path_var)    nodes[i] -edges[i]- nodes[i+1]
     NodePattern(var, type, props)       (v:Type {key: expr, ...})
     PropPred(key, value)                key: expr
-    EdgePattern(var, types, direction, min_hops, max_hops, var_length)
+    EdgePattern(var, types, direction, min_hops, max_hops, var_length, props)
 
 Edges of a template are stored left to right in the order written; ``direction`` is
 relative to that order: ``"out"`` for ``(a) -> (b)``, ``"in"`` for ``(a) <- (b)``,
@@ -182,9 +182,10 @@ class NodePattern(Node):
 
 @dataclass(frozen=True, slots=True)
 class EdgePattern(Node):
-    """``-[var:'T1'|'T2' *min..max]->``.
+    """``-[var:'T1'|'T2' *min..max {key: value, ...}]->``.
 
-    ``types`` empty means any type. ``var_length`` is True for the ``*`` form; then
+    ``types`` empty means any type; ``props`` are conditions on the edge (on every edge of a
+    variable-length one), as node patterns have. ``var_length`` is True for the ``*`` form; then
     ``max_hops`` None means "up to the configured maximum path length". A single hop has
     ``min_hops == max_hops == 1`` and ``var_length`` False. A variable on a
     variable-length edge binds a path; on a single hop, an edge.
@@ -196,6 +197,7 @@ class EdgePattern(Node):
     min_hops: int = 1
     max_hops: int | None = 1
     var_length: bool = False
+    props: tuple[PropPred, ...] = ()
     var_span: Span = field(default=NO_SPAN, compare=False, repr=False, kw_only=True)
     type_spans: tuple[Span, ...] = field(default=(), compare=False, repr=False, kw_only=True)
 
@@ -284,6 +286,8 @@ def children(node: Node) -> tuple[Node, ...]:
                 out += [e, n]
             return tuple(out)
         case NodePattern(props=props):
+            return props
+        case EdgePattern(props=props):
             return props
         case PropPred(value=v):
             return (v,)

@@ -36,9 +36,9 @@ from typing import Any
 from engine.bolt import flat_prop_key, flat_value, rel_type, type_match
 from rql import ast as A
 from rql.errors import RQLUnsupportedError
+from rql.fetch import EDGE_FIELDS, NODE_FIELDS, STR_FIELDS, FetchSemantics
 
-STR_FIELDS = ("handle", "name", "type", "id")
-DIRECT = (*STR_FIELDS, "belief")
+DIRECT = NODE_FIELDS
 _INT64 = (-(2**63), 2**63 - 1)
 _REL = "[type({0}), startNode({0}).handle, endNode({0}).handle, properties({0})]"
 _SEG = ("[[x IN nodes({0}) | properties(x)], [x IN relationships({0}) | "
@@ -89,6 +89,16 @@ def pred_param(key: str, value: Any) -> Any:
                       hint="null matches nodes without the key; the interpreter does that")
 
 
+def edge_cond_text(var: str, key: str, param: str, var_length: bool) -> str:
+    """Edge ``var``'s ``key`` compared with ``$param``: ``belief`` is the field, other keys
+    props; on a variable-length edge, every edge of the segment."""
+    if var_length:
+        return f"all(x IN relationships({var}) WHERE {edge_cond_text('x', key, param, False)})"
+    if key in EDGE_FIELDS:
+        return f"{var}.{key} IN ${param}"
+    return cond_text(var, key, param)
+
+
 def cond_text(var: str, key: str, param: str) -> str:
     """``var``'s ``key`` compared with ``$param`` (see pred_param)."""
     if key in STR_FIELDS:
@@ -106,7 +116,8 @@ def cond_text(var: str, key: str, param: str) -> str:
 @dataclass(frozen=True)
 class Cond:
     """One condition on a node position. ``source``: ``("pred", k)`` the k-th predicate of the
-    node pattern, ``("type",)`` its type, ``("bound", var)`` a node bound outside."""
+    node pattern, ``("type",)`` its type, ``("bound", var)`` a node bound outside;
+    ``("edge", k)`` the k-th predicate of edge pattern ``pos``."""
 
     pos: int
     key: str
@@ -142,6 +153,7 @@ class TemplateCypher:
 
     def __post_init__(self) -> None:
         t = self.fetch.template
+        self.sem = FetchSemantics(self.fetch, self.fresh, self.bound)
         pn, pr, ps = self.prefix
         first: dict[str, int] = {}
         self.node_var: list[str] = []
@@ -181,21 +193,30 @@ class TemplateCypher:
                 p = self.names.new()
                 self.conds.append(Cond(i, "handle", ("bound", np.var), p,
                                        cond_text(v, "handle", p)))
+        for j, e in enumerate(t.edges):
+            for k, pred in enumerate(e.props):
+                p = self.names.new()
+                self.conds.append(Cond(j, pred.key, ("edge", k), p,
+                                       edge_cond_text(self.edge_var[j], pred.key, p,
+                                                      e.var_length)))
         self._outputs()
-        self.anchor = self._anchor()
+        self.anchor = self.sem.anchor
 
-    def _anchor(self) -> int:
-        """The node the matcher starts from (rql.matcher.FetchPlan's choice): answers come
-        ordered by its handle, as on the memory store, so a cut keeps the same ones."""
-        best, best_score = 0, 99
-        for i, np in enumerate(self.fetch.template.nodes):
-            keys = {p.key for p in np.props}
-            score = (0 if np.var is not None and np.var in self.bound else
-                     1 if "handle" in keys else 2 if "name" in keys else
-                     3 if np.type is not None or "type" in keys else 4 if keys else 5)
-            if score < best_score:
-                best, best_score = i, score
-        return best
+    def order_keys(self) -> list[str]:
+        """The answer order of rql/fetch.py as Cypher expressions: the anchor's handle,
+        then each step's edge key (a list of keys for a variable-length step, in walk
+        order; Cypher orders lists element by element, a prefix first)."""
+        t = self.fetch.template
+        keys = [f"{self.node_var[self.anchor]}.handle"]
+        for s in self.sem.steps:
+            v = self.edge_var[s.edge]
+            if t.edges[s.edge].var_length:
+                seg = f"[x IN relationships({v}) | [type(x), startNode(x).handle, " \
+                      "endNode(x).handle]]"
+                keys.append(seg if s.forward else f"reverse({seg})")
+            else:
+                keys.append(f"[type({v}), startNode({v}).handle, endNode({v}).handle]")
+        return keys
 
     # -- text ---------------------------------------------------------------------------
     def pattern(self, max_len: int) -> str:
@@ -246,9 +267,9 @@ class TemplateCypher:
 
     def _outputs(self) -> None:
         t = self.fetch.template
-        getters = A.output_slots(t, self.fresh)
+        getters = self.sem.getters
         self.getters = getters
-        self.record = len(self.fresh) > 1
+        self.record = self.sem.record
         need_nodes: set[int] = set()
         need_segs: set[int] = set()
         for kind, i in getters:
@@ -279,26 +300,36 @@ class TemplateCypher:
         return None
 
 
+def _order_cols(keys: list[str], prefix: str) -> tuple[str, str]:
+    """``k AS o0, ...`` and ``o0, ...``: the order keys as returned columns and their names."""
+    names = [f"{prefix}{k}" for k in range(len(keys))]
+    return (", ".join(f"{k} AS {n}" for k, n in zip(keys, names, strict=True)),
+            ", ".join(names))
+
+
 def fetch_query(tc: TemplateCypher, max_len: int, more_where: Iterable[str] = ()) -> str:
-    """``MATCH ... WHERE ... RETURN <columns> ORDER BY <anchor handle> LIMIT $cap``."""
+    """``MATCH ... WHERE ... RETURN <columns>, <order keys> ORDER BY <order keys> LIMIT
+    $cap``: the answer order of rql/fetch.py."""
     lines = [f"MATCH {tc.pattern(max_len)}"]
     where = tc.where(more_where)
     if where:
         lines.append("WHERE " + " AND ".join(where))
     cols = ", ".join(f"{o.expr} AS c{k}" for k, o in enumerate(tc.outputs))
-    lines.append(f"RETURN {cols}, {tc.node_var[tc.anchor]}.handle AS anchor")
-    lines.append("ORDER BY anchor LIMIT $cap")
+    ocols, onames = _order_cols(tc.order_keys(), "o")
+    lines.append(f"RETURN {cols}, {ocols}")
+    lines.append(f"ORDER BY {onames} LIMIT $cap")
     return "\n".join(lines)
 
 
 def map_query(outer: TemplateCypher, inner: TemplateCypher, max_len: int) -> str:
     """The fused ``map f (fetch ...)``: one row per outer match with its inner answers."""
     keys = ", ".join(outer.variables())
+    okeys = outer.order_keys()
     lines = [f"MATCH {outer.pattern(max_len)}"]
     where = outer.where()
     if where:
         lines.append("WHERE " + " AND ".join(where))
-    lines.append(f"WITH {keys} ORDER BY {outer.node_var[outer.anchor]}.handle LIMIT $cap")
+    lines.append(f"WITH {keys} ORDER BY {', '.join(okeys)} LIMIT $cap")
     lines.append(f"OPTIONAL MATCH {inner.pattern(max_len)}")
     where = inner.where()
     if where:
@@ -308,10 +339,17 @@ def map_query(outer: TemplateCypher, inner: TemplateCypher, max_len: int) -> str
         raise unsupported("the mapped fetch introduces no variable of its own")
     cols = ", ".join(o.expr for o in inner.outputs)
     # OPTIONAL MATCH gives nulls when the inner template does not match: collect none then.
-    lines.append(f"WITH {keys}, collect(CASE WHEN {new[0]} IS NULL THEN null ELSE [{cols}] "
-                 "END) AS sub")
+    # The rows are sorted before collect (which keeps row order): each inner list comes in
+    # the inner fetch's own order.
+    icols, inames = _order_cols(inner.order_keys(), "i")
+    lines.append(f"WITH {keys}, CASE WHEN {new[0]} IS NULL THEN null ELSE [{cols}] END AS row, "
+                 f"{icols}")
+    lines.append(f"ORDER BY {', '.join(okeys)}, {inames}")
+    lines.append(f"WITH {keys}, collect(row) AS sub")
     outs = ", ".join(f"{o.expr} AS c{k}" for k, o in enumerate(outer.outputs))
-    lines.append(f"RETURN {outs}, sub[..$inner_cap] AS sub")
+    ocols, onames = _order_cols(okeys, "o")
+    lines.append(f"RETURN {outs}, sub[..$inner_cap] AS sub, {ocols}")
+    lines.append(f"ORDER BY {onames}")
     return "\n".join(lines)
 
 
@@ -355,6 +393,8 @@ def static_params(tc: TemplateCypher, params: dict[str, Any] | None) -> dict[str
                 value = nodes[c.pos].type
             elif c.source[0] == "pred":
                 value = _static(nodes[c.pos].props[c.source[1]].value, params)
+            elif c.source[0] == "edge":
+                value = _static(tc.fetch.template.edges[c.pos].props[c.source[1]].value, params)
             else:
                 raise LookupError
             out[c.param] = pred_param(c.key, value)
@@ -387,7 +427,7 @@ def to_cypher(program: Any, params: dict[str, Any] | None = None, *,
     given ``$params``) are filled in; the rest show as ``<run time>``.
 
     >>> to_cypher("fetch ({name: 'Human'}) -> ['CanUse'] -> (v)")[0].text
-    'MATCH (n0:Node)-[r0:`CanUse`]->(n1:Node)\\nWHERE n0.name = $p0\\nRETURN properties(n1) AS c0, n0.handle AS anchor\\nORDER BY anchor LIMIT $cap'
+    'MATCH (n0:Node)-[r0:`CanUse`]->(n1:Node)\\nWHERE n0.name = $p0\\nRETURN properties(n1) AS c0, n0.handle AS o0, [type(r0), startNode(r0).handle, endNode(r0).handle] AS o1\\nORDER BY o0, o1 LIMIT $cap'
     """
     import rql
     from rql.cypher_fuse import builtin_call, plan_filter, plan_map, slot_value

@@ -1,10 +1,12 @@
-"""RQL on a Bolt store through the Cypher generator: what the interpreter dispatches to.
+"""The Cypher fetch backend: RQL on a Bolt store through the Cypher generator.
 
-The interpreter compiles a program once for every store. Where the store it runs on offers
-``run_cypher`` (engine.bolt.BoltStore), each fetch runs as the one query of rql/cypher.py
-instead of the matcher's index walk over the protocol, and ``map`` / ``filter`` over a
-fetch run as one fused query. Anything the generator refuses (RQLUnsupportedError) runs
-with the interpreter as before, so the answers are the same either way.
+Chosen once per run for stores that offer ``run_cypher`` (engine.bolt.BoltStore; see
+``rql.interpreter.backend_for``), and compiled once per program: each fetch runs as the one
+query of rql/cypher.py, and ``map`` / ``filter`` over a fetch as one fused query. A fetch
+the generator refuses when the program is compiled (RQLUnsupportedError) runs with the
+protocol matcher instead; one refused at run time (a value Cypher cannot compare exactly)
+falls back for that call. The rows decode through rql/fetch.py, so the answers, order
+included, are the matcher's.
 """
 
 from __future__ import annotations
@@ -17,11 +19,9 @@ from engine.model import Edge, Node
 from rql import ast as A
 from rql.cypher import Names, TemplateCypher, fetch_query, pred_param
 from rql.cypher_fuse import MapPlan, builtin_call, plan_filter, plan_map, slot_value
-from rql.errors import RQLError, RQLStoreError, RQLTypeError, RQLUnsupportedError
-from rql.matcher import FetchPlan, _pred_value
-from rql.values import Path, Record, describe
-
-Compiled = Callable[[Any, dict], Any]
+from rql.errors import RQLError, RQLStoreError, RQLUnsupportedError
+from rql.fetch import Compiled, FetchRunner, FetchSpec, capped
+from rql.matcher import PROTOCOL, ProtocolAccess
 
 
 def runner(store: Any) -> Callable[..., list[dict]] | None:
@@ -52,7 +52,7 @@ def query(ctx: Any, text: str, params: dict[str, Any]) -> list[dict]:
 
 
 # -- binding and decoding ---------------------------------------------------------------------
-def bind(tc: TemplateCypher, plan: FetchPlan, ctx: Any, env: dict) -> dict[str, Any]:
+def bind(tc: TemplateCypher, spec: FetchSpec, ctx: Any, env: dict) -> dict[str, Any]:
     """The parameters of ``tc``'s conditions from the values the program computes."""
     params: dict[str, Any] = {}
     nodes = tc.fetch.template.nodes
@@ -61,17 +61,11 @@ def bind(tc: TemplateCypher, plan: FetchPlan, ctx: Any, env: dict) -> dict[str, 
         if kind == "type":
             value: Any = nodes[c.pos].type
         elif kind == "pred":
-            key, fn, span = plan.pred_fns[c.pos][c.source[1]]
-            value = _pred_value(key, fn(ctx, env), span)
+            value = spec.pred(c.pos, c.source[1], ctx, env)
+        elif kind == "edge":
+            value = spec.edge_pred(c.pos, c.source[1], ctx, env)
         else:
-            var = c.source[1]
-            n = plan.bound_fns[var](ctx, env)
-            if not isinstance(n, Node):
-                np = nodes[c.pos]
-                raise RQLTypeError(
-                    f"'({var})' anchors the template at a node, but '{var}' is {describe(n)}",
-                    span=np.var_span or np.span, hint=f"to match by value write ({{handle: {var}}})")
-            value = n.handle
+            value = spec.bound_at(c.source[1], c.pos, ctx, env)
         params[c.param] = pred_param(c.key, value)
     return params
 
@@ -81,7 +75,7 @@ def _edge(v: list) -> Edge:
 
 
 def decode(tc: TemplateCypher, vals: list) -> Any:
-    """One returned row as the matcher would have produced it (value, record or path)."""
+    """One returned row as the fetch's value (rql.fetch.FetchSemantics.value)."""
     t = tc.fetch.template
     by_var: dict[str, Node] = {}
     seg_at: list[Any] = [None] * len(t.edges)
@@ -92,88 +86,77 @@ def decode(tc: TemplateCypher, vals: list) -> Any:
             seg_at[out.index] = _edge(v)
         else:
             seg_at[out.index] = ([_edge(x) for x in v[1]], [node_from_props(x) for x in v[0]])
-    node_at = [by_var.get(v) for v in tc.node_var]
-    values = []
-    for kind, i in tc.getters:
-        if kind == "node":
-            values.append(node_at[i])
-        elif kind == "edge":
-            seg = seg_at[i]
-            values.append(seg if isinstance(seg, Edge) else Path(seg[1], seg[0]))
-        else:
-            values.append(_path(node_at, seg_at))
-    return Record(tc.fresh, values) if tc.record else values[0]
-
-
-def _path(node_at: list, seg_at: list) -> Path:
-    nodes = [node_at[0]]
-    edges: list[Edge] = []
-    for j, seg in enumerate(seg_at):
-        if isinstance(seg, Edge):
-            edges.append(seg)
-        else:
-            edges.extend(seg[0])
-            nodes.extend(seg[1][1:-1])
-        nodes.append(node_at[j + 1])
-    return Path(nodes, edges)
+    return tc.sem.value([by_var.get(v) for v in tc.node_var], seg_at)
 
 
 # -- a fetch ------------------------------------------------------------------------------------
-class CypherPlan:
-    """A FetchPlan that runs as one Cypher query on stores with ``run_cypher``."""
+class CypherFetch:
+    """One fetch as one Cypher query (its text made once per maximum path length)."""
 
-    def __init__(self, plan: FetchPlan, analysis: Any) -> None:
-        self.plan = plan
-        self.analysis = analysis
-        self._tc: TemplateCypher | None = None
-        self._refused: RQLUnsupportedError | None = None
+    def __init__(self, spec: FetchSpec, tc: TemplateCypher, fallback: FetchRunner) -> None:
+        self.spec = spec
+        self.tc = tc
+        self.fallback = fallback
+        self.keys = [f"c{k}" for k in range(len(tc.outputs))]
         self._texts: dict[int, str] = {}
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.plan, name)
-
-    def describe(self) -> str:
-        return self.plan.describe()
-
-    def template(self) -> TemplateCypher:
-        if self._refused is not None:
-            raise self._refused
-        if self._tc is None:
-            try:
-                self._tc = TemplateCypher(self.plan.fetch, self.plan.fresh,
-                                          tuple(self.plan.bound_fns), Names())
-            except RQLUnsupportedError as err:
-                self._refused = err
-                raise
-        return self._tc
 
     def text(self, max_len: int) -> str:
         if max_len not in self._texts:
-            self._texts[max_len] = fetch_query(self.template(), max_len)
+            self._texts[max_len] = fetch_query(self.tc, max_len)
         return self._texts[max_len]
 
     def run(self, ctx: Any, env: dict, cap: int) -> list:
-        if runner(ctx.store) is None:
-            return self.plan.run(ctx, env, cap)
         try:
-            tc = self.template()
-            params = bind(tc, self.plan, ctx, env)
+            params = bind(self.tc, self.spec, ctx, env)
         except RQLUnsupportedError:
-            return self.plan.run(ctx, env, cap)
+            return self.fallback(ctx, env, cap)
         if cap <= 0:
             return []
         params["cap"] = cap
         rows = query(ctx, self.text(ctx.limits.max_path_length), params)
-        keys = [f"c{k}" for k in range(len(tc.outputs))]
+        keys, tc = self.keys, self.tc
         out = [decode(tc, [row[k] for k in keys]) for row in rows]
         ctx.charge_list(out)
         return out
 
 
+class CypherBackend:
+    """The fetch backend of stores that speak Cypher (rql.fetch.FetchBackend)."""
+
+    name = "cypher"
+
+    def access(self, store: Any) -> ProtocolAccess:
+        return ProtocolAccess(store)
+
+    def fetch(self, spec: FetchSpec) -> FetchRunner:
+        fallback = PROTOCOL.fetch(spec)
+        try:
+            tc = TemplateCypher(spec.fetch, spec.fresh, spec.bound, Names())
+        except RQLUnsupportedError:
+            return fallback
+        return CypherFetch(spec, tc, fallback).run
+
+    def fuse(self, compiler: Any, e: A.Apply, local: frozenset[str],
+             plain: Compiled) -> Compiled:
+        """``plain`` (the interpreter's own closure for ``e``), or, for a ``map`` /
+        ``filter`` over a fetch that fuses, a closure that runs one query."""
+        an = compiler.an
+        try:
+            if builtin_call(e, "map", local, an.definitions):
+                return _fused_map(compiler, plan_map(an, e, local), local, plain)
+            if builtin_call(e, "filter", local, an.definitions):
+                return _fused_filter(compiler, e, local, plain)
+        except RQLUnsupportedError:
+            pass
+        return plain
+
+
+CYPHER = CypherBackend()
+
+
 # -- fused map / filter -------------------------------------------------------------------------
-def _fetch_plan(compiler: Any, fetch: A.Fetch) -> FetchPlan | None:
-    plan = compiler.prog._plan_of.get(id(fetch))
-    return getattr(plan, "plan", plan)
+def _fetch_spec(compiler: Any, fetch: A.Fetch) -> FetchSpec | None:
+    return compiler.prog._spec_of.get(id(fetch))
 
 
 def _env_of(compiler: Any, args: tuple | None, local: frozenset[str], skip: frozenset[str] = frozenset()
@@ -185,32 +168,10 @@ def _env_of(compiler: Any, args: tuple | None, local: frozenset[str], skip: froz
     return lambda ctx, env: {p: fn(ctx, env) for p, fn in fns}
 
 
-def _capped(ctx: Any, rows: list) -> list:
-    mx = ctx.limits.max_limit
-    if len(rows) > mx:
-        del rows[mx:]
-        ctx.truncate(f"a fetch stopped at {mx} matches (rql_max_limit)")
-    return rows
-
-
-def fused_apply(compiler: Any, e: A.Apply, local: frozenset[str], plain: Compiled) -> Compiled:
-    """``plain`` (the interpreter's own closure for ``e``), or, for a ``map`` / ``filter``
-    over a fetch that fuses, a closure that runs one query on Cypher stores."""
-    an = compiler.an
-    try:
-        if builtin_call(e, "map", local, an.definitions):
-            return _fused_map(compiler, plan_map(an, e, local), local, plain)
-        if builtin_call(e, "filter", local, an.definitions):
-            return _fused_filter(compiler, e, local, plain)
-    except RQLUnsupportedError:
-        pass
-    return plain
-
-
 def _fused_map(compiler: Any, mp: MapPlan, local: frozenset[str], plain: Compiled) -> Compiled:
-    outer_plan = _fetch_plan(compiler, mp.source.fetch)
-    inner_plan = _fetch_plan(compiler, mp.mapped.source.fetch)
-    if outer_plan is None or inner_plan is None:
+    outer_spec = _fetch_spec(compiler, mp.source.fetch)
+    inner_spec = _fetch_spec(compiler, mp.mapped.source.fetch)
+    if outer_spec is None or inner_spec is None:
         return plain
     outer_env = _env_of(compiler, mp.source.args, local)
     m = mp.mapped
@@ -221,11 +182,9 @@ def _fused_map(compiler: Any, mp: MapPlan, local: frozenset[str], plain: Compile
     texts: dict[int, str] = {}
 
     def fused(ctx: Any, env: dict) -> Any:
-        if runner(ctx.store) is None:
-            return plain(ctx, env)
         try:
-            params = bind(mp.outer, outer_plan, ctx, outer_env(ctx, env))
-            params.update(bind(mp.inner, inner_plan, ctx, inner_env(ctx, env)))
+            params = bind(mp.outer, outer_spec, ctx, outer_env(ctx, env))
+            params.update(bind(mp.inner, inner_spec, ctx, inner_env(ctx, env)))
         except RQLUnsupportedError:
             return plain(ctx, env)
         mx = ctx.limits.max_limit
@@ -233,12 +192,12 @@ def _fused_map(compiler: Any, mp: MapPlan, local: frozenset[str], plain: Compile
         n = ctx.limits.max_path_length
         if n not in texts:
             texts[n] = mp.text(n)
-        rows = _capped(ctx, query(ctx, texts[n], params))
+        rows = capped(ctx, query(ctx, texts[n], params))
         out = []
         for row in rows:
             sub = row["sub"]
             ctx.tick(1 + len(sub))
-            inner = _capped(ctx, [decode(mp.inner, v) for v in sub])
+            inner = capped(ctx, [decode(mp.inner, v) for v in sub])
             ctx.charge_list(inner)
             out.append(inner)
         return out
@@ -248,8 +207,8 @@ def _fused_map(compiler: Any, mp: MapPlan, local: frozenset[str], plain: Compile
 
 def _fused_filter(compiler: Any, e: A.Apply, local: frozenset[str], plain: Compiled) -> Compiled:
     fp = plan_filter(compiler.an, e, local)
-    plan = _fetch_plan(compiler, fp.source.fetch)
-    if plan is None:
+    spec = _fetch_spec(compiler, fp.source.fetch)
+    if spec is None:
         return plain
     src_env = _env_of(compiler, fp.source.args, local)
     slots = [(s, compiler.expr(s.expr, local)) for s in fp.slots]
@@ -257,10 +216,8 @@ def _fused_filter(compiler: Any, e: A.Apply, local: frozenset[str], plain: Compi
     texts: dict[int, str] = {}
 
     def fused(ctx: Any, env: dict) -> Any:
-        if runner(ctx.store) is None:
-            return plain(ctx, env)
         try:
-            params = bind(fp.tc, plan, ctx, src_env(ctx, env))
+            params = bind(fp.tc, spec, ctx, src_env(ctx, env))
             for s, fn in slots:
                 params[s.param] = slot_value(s, fn(ctx, env))
         except RQLUnsupportedError:
@@ -269,7 +226,7 @@ def _fused_filter(compiler: Any, e: A.Apply, local: frozenset[str], plain: Compi
         n = ctx.limits.max_path_length
         if n not in texts:
             texts[n] = fp.text(n)
-        rows = _capped(ctx, query(ctx, texts[n], params))
+        rows = capped(ctx, query(ctx, texts[n], params))
         out = [decode(fp.tc, [row[k] for k in keys]) for row in rows]
         ctx.charge_list(out)
         return out

@@ -4,7 +4,9 @@ An analyzed program is compiled once into Python closures (``fn(ctx, env) -> val
 one per AST node, so running it costs a few calls per node and no tree walking; the
 compiled program is cached with its analysis (see ``rql.prepare``). Definitions without
 parameters are evaluated lazily, at most once per run; functions and lambdas are
-:class:`~rql.values.Closure` values. Fetches run through :mod:`rql.matcher`.
+:class:`~rql.values.Closure` values. Fetches mean what rql/fetch.py says; the backend that
+runs them (the matcher, natively or through the protocol, or Cypher) is chosen once per
+store kind, and the program is compiled once per backend.
 
 Limits (:class:`Limits`): a fetch stops at ``max_limit`` matches (the answer says it was
 cut). Time and memory are kept by one :class:`~rql.budget.Budget` per run, which every fetch
@@ -20,14 +22,16 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from engine.memory import MemoryStore
 from engine.model import Edge, Node
 from rql import ast as A
 from rql.analyzer import Analysis
 from rql.budget import Budget, check_int
 from rql.builtins import BUILTINS, truthy
-from rql.cypher_run import CypherPlan, fused_apply
+from rql.cypher_run import CYPHER, runner
 from rql.errors import RQLError, RQLLimitError, RQLTypeError
-from rql.matcher import FetchPlan, access_for
+from rql.fetch import FetchBackend, FetchRunner, FetchSpec, stopped_at
+from rql.matcher import MEMORY, PROTOCOL
 from rql.values import (
     BuiltinFn,
     Closure,
@@ -87,10 +91,10 @@ class Context:
     __slots__ = ("store", "access", "params", "limits", "memo", "program", "reasons",
                  "budget", "tick", "fetch_tick", "charge", "charge_list")
 
-    def __init__(self, store: Any, program: CompiledProgram, params: Mapping[str, Any],
-                 limits: Limits) -> None:
+    def __init__(self, store: Any, program: Code, params: Mapping[str, Any],
+                 limits: Limits, backend: FetchBackend = MEMORY) -> None:
         self.store = store
-        self.access = access_for(store)
+        self.access = backend.access(store)
         self.params = params
         self.limits = limits
         self.program = program
@@ -162,15 +166,27 @@ def _spanned(span: A.Span, err: RQLError) -> RQLError:
     return err
 
 
-class CompiledProgram:
-    """An analyzed program turned into closures; reusable across runs and stores."""
+def backend_for(store: Any) -> FetchBackend:
+    """How fetches run on ``store``: natively on the memory store, as Cypher where the store
+    offers ``run_cypher`` (Bolt), through the GraphStore protocol elsewhere."""
+    if type(store) is MemoryStore:
+        return MEMORY
+    if runner(store) is not None:
+        return CYPHER
+    return PROTOCOL
 
-    def __init__(self, analysis: Analysis) -> None:
+
+class Code:
+    """A program's closures for one fetch backend (compiled once per backend)."""
+
+    def __init__(self, analysis: Analysis, backend: FetchBackend) -> None:
         self.analysis = analysis
+        self.backend = backend
         self.values: dict[str, Compiled] = {}
         self.functions: dict[str, Closure] = {}
-        self.plans: list[FetchPlan] = []
-        self._plan_of: dict[int, FetchPlan] = {}
+        self.plans: list[FetchSpec] = []
+        self._plan_of: dict[int, FetchRunner] = {}
+        self._spec_of: dict[int, FetchSpec] = {}
         c = _Compiler(self)
         for st in analysis.program.statements:
             if isinstance(st, A.Define):
@@ -180,7 +196,7 @@ class CompiledProgram:
                 else:
                     self.values[st.name] = c.expr(st.body, frozenset())
         assert analysis.answer is not None
-        self.answer_plan: FetchPlan | None = None
+        self.answer_plan: FetchRunner | None = None
         target = analysis.answer
         if isinstance(target, A.Name) and target.id in self.values:
             target = analysis.definitions[target.id].body  # the last line defines the answer
@@ -189,24 +205,45 @@ class CompiledProgram:
             self.answer_plan = self._plan_of[id(target)]
         self.answer = c.expr(analysis.answer, frozenset())
 
+
+class CompiledProgram:
+    """An analyzed program turned into closures; reusable across runs and stores. The
+    fetch backend is chosen once per run from the store (:func:`backend_for`), and the
+    program is compiled once per backend."""
+
+    def __init__(self, analysis: Analysis) -> None:
+        self.analysis = analysis
+        self._code: dict[str, Code] = {MEMORY.name: Code(analysis, MEMORY)}
+        self.plans: list[FetchSpec] = self._code[MEMORY.name].plans  # for explain
+
+    def code(self, backend: FetchBackend) -> Code:
+        """The program's closures for ``backend``."""
+        code = self._code.get(backend.name)
+        if code is None:
+            code = self._code[backend.name] = Code(self.analysis, backend)
+        return code
+
     def run(self, store: Any, params: Mapping[str, Any], limits: Limits) -> tuple[Any, Context]:
         """Evaluate the answer; returns it and the run's context (truncation reasons)."""
-        ctx = Context(store, self, params, limits)
+        backend = backend_for(store)
+        code = self.code(backend)
+        ctx = Context(store, code, params, limits, backend)
         try:
-            if self.answer_plan is not None:  # the answer is a fetch: ask for limit + 1 only
-                value = self.answer_plan.run(ctx, {}, limits.limit + 1)
+            if code.answer_plan is not None:  # the answer is a fetch: ask for limit + 1 only
+                value = code.answer_plan(ctx, {}, limits.limit + 1)
                 ctx.charge_list(value)
             else:
-                value = self.answer(ctx, {})
+                value = code.answer(ctx, {})
         except RecursionError:
             raise RQLLimitError("the program nests too deeply to evaluate") from None
         return value, ctx
 
 
 class _Compiler:
-    def __init__(self, prog: CompiledProgram) -> None:
+    def __init__(self, prog: Code) -> None:
         self.prog = prog
         self.an = prog.analysis
+        self.backend = prog.backend
 
     def expr(self, e: A.Expr, local: frozenset[str]) -> Compiled:
         method = getattr(self, "c_" + type(e).__name__, None)
@@ -315,37 +352,42 @@ class _Compiler:
         return binop
 
     def c_Fetch(self, e: A.Fetch, local: frozenset[str]) -> Compiled:
-        plan = self._plan_of_fetch(e, local)
+        run = self._plan_of_fetch(e, local)
 
         def fetch(ctx: Context, env: dict) -> list:
             mx = ctx.limits.max_limit
-            out = plan.run(ctx, env, mx + 1)
+            out = run(ctx, env, mx + 1)
             ctx.charge_list(out)
             if len(out) > mx:
                 out.pop()
-                ctx.truncate(f"a fetch stopped at {mx} matches (rql_max_limit)")
+                ctx.truncate(stopped_at(mx))
             return out
 
         return fetch
 
-    def _plan_of_fetch(self, e: A.Fetch, local: frozenset[str]) -> FetchPlan:
+    def _plan_of_fetch(self, e: A.Fetch, local: frozenset[str]) -> FetchRunner:
+        """The backend's runner of fetch ``e`` (made once; rql/fetch.py's semantics)."""
         if id(e) in self.prog._plan_of:
             return self.prog._plan_of[id(e)]
         an = self.an
         fresh = an.fresh_vars.get(id(e), ())
         bound = an.bound_vars.get(id(e), ())
+        t = e.template
         pred_fns = [[(p.key, self.expr(p.value, local), p.value.span) for p in n.props]
-                    for n in e.template.nodes]
+                    for n in t.nodes]
+        edge_fns = [[(p.key, self.expr(p.value, local), p.value.span) for p in ep.props]
+                    for ep in t.edges]
         bound_fns = {v: self.expr(A.Name(v, span=e.span), local) for v in bound}
-        # one Cypher query on stores that offer run_cypher (Bolt); the matcher elsewhere
-        plan = CypherPlan(FetchPlan(e, fresh, bound, pred_fns, bound_fns), an)
-        self.prog._plan_of[id(e)] = plan
-        self.prog.plans.append(plan)
-        return plan
+        spec = FetchSpec(e, fresh, bound, pred_fns, edge_fns, bound_fns)
+        run = self.backend.fetch(spec)
+        self.prog._plan_of[id(e)] = run
+        self.prog._spec_of[id(e)] = spec
+        self.prog.plans.append(spec)
+        return run
 
     def c_Apply(self, e: A.Apply, local: frozenset[str]) -> Compiled:
-        # map / filter over a fetch run as one fused Cypher query on Bolt stores
-        return fused_apply(self, e, local, self._apply(e, local))
+        # the backend may run a map / filter over a fetch as one operation (Cypher: one query)
+        return self.backend.fuse(self, e, local, self._apply(e, local))
 
     def _apply(self, e: A.Apply, local: frozenset[str]) -> Compiled:
         span = e.span
@@ -403,7 +445,7 @@ class _Compiler:
     def _take_fetch(self, e: A.Apply, n_fn: Compiled, fetch: A.Fetch,
                     local: frozenset[str]) -> Compiled:
         """``take n (fetch ...)``: ask the matcher for n matches only."""
-        plan = self._plan_of_fetch(fetch, local)
+        run = self._plan_of_fetch(fetch, local)
         take = BUILTINS["take"].impl
         span = e.span
 
@@ -412,11 +454,11 @@ class _Compiler:
                 n = n_fn(ctx, env)
                 take(ctx, n, [])  # validates n
                 mx = ctx.limits.max_limit
-                out = plan.run(ctx, env, min(n, mx + 1))
+                out = run(ctx, env, min(n, mx + 1))
                 ctx.charge_list(out)
                 if len(out) > mx:
                     out.pop()
-                    ctx.truncate(f"a fetch stopped at {mx} matches (rql_max_limit)")
+                    ctx.truncate(stopped_at(mx))
                 return out
             except RQLError as err:
                 raise _spanned(span, err) from None

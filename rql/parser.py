@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -404,13 +404,13 @@ class _ToAST(Transformer):
         return A.EdgePattern(
             spec.get("var"), tuple(spec.get("types", ())), direction,
             spec.get("min", 1), spec.get("max", 1), spec.get("var_length", False),
-            span=span, var_span=spec.get("var_span", A.NO_SPAN),
+            spec.get("props", ()), span=span, var_span=spec.get("var_span", A.NO_SPAN),
             type_spans=tuple(spec.get("type_spans", ())),
         )
 
     def edge_spec(self, ch):
-        _, var, types, var_len, _ = ch
-        spec: dict[str, Any] = {}
+        _, var, types, var_len, props, _ = ch
+        spec: dict[str, Any] = {"props": props or ()}
         if var is not None:
             spec["var"] = str(var)
             spec["var_span"] = _tok_span(var)
@@ -557,7 +557,7 @@ class _Resolver:
         return e
 
     def template(self, t: A.Template, local: dict[str, _Sig]) -> A.Template:
-        if all(type(p.value) in _LEAVES for n in t.nodes for p in n.props):
+        if all(type(p.value) in _LEAVES for n in (*t.nodes, *t.edges) for p in n.props):
             return t  # nothing to resolve (the usual case: literals and names)
         nodes = tuple(
             A.NodePattern(
@@ -567,7 +567,11 @@ class _Resolver:
             )
             for n in t.nodes
         )
-        return A.Template(nodes, t.edges, t.path_var, span=t.span)
+        edges = tuple(  # edge conditions (B: -[:T {k: v}]->)
+            replace(e, props=tuple(
+                A.PropPred(p.key, self.expr(p.value, local), span=p.span) for p in e.props))
+            if e.props else e for e in t.edges)
+        return A.Template(nodes, edges, t.path_var, span=t.span)
 
     def juxt(self, items: tuple[A.Expr, ...], local: dict[str, _Sig]) -> A.Expr:
         pos = 0

@@ -136,6 +136,9 @@ class _Printer:
                 spec += f"*{e.min_hops}"
             else:
                 spec += f"*{e.min_hops}..{e.max_hops}"
+        if e.props:
+            props = ", ".join(f"{_label(p.key)}: {self.expr(p.value, 0)}" for p in e.props)
+            spec += (" " if spec else "") + "{" + props + "}"
         left, right = {"out": ("-", self.arrow), "in": (self.larrow, "-"),
                        "both": ("-", "-")}[e.direction]
         if not spec:

@@ -26,8 +26,9 @@ def test_paper_fetch() -> None:
     text, params = only("fetch(({name: 'Human'}) -> ['CanUse'] -> (v))", "fetch")
     assert text == ("MATCH (n0:Node)-[r0:`CanUse`]->(n1:Node)\n"
                     "WHERE n0.name = $p0\n"
-                    "RETURN properties(n1) AS c0, n0.handle AS anchor\n"
-                    "ORDER BY anchor LIMIT $cap")
+"RETURN properties(n1) AS c0, n0.handle AS o0, "
+                    "[type(r0), startNode(r0).handle, endNode(r0).handle] AS o1\n"
+                    "ORDER BY o0, o1 LIMIT $cap")
     assert params == {"p0": "Human", "cap": RUNTIME}
 
 
@@ -46,12 +47,17 @@ def test_paper_map_fuses_into_one_query() -> None:
     assert text == (
         "MATCH (n0:Node)-[r0:`CanUse`]->(n1:Node)\n"
         "WHERE n0.name = $p0\n"
-        "WITH n0, n1, r0 ORDER BY n0.handle LIMIT $cap\n"
+        "WITH n0, n1, r0 ORDER BY n0.handle, [type(r0), startNode(r0).handle, "
+        "endNode(r0).handle] LIMIT $cap\n"
         "OPTIONAL MATCH (m0:Node)-[q0:`HasAffordance`]->(m1:Node)\n"
         "WHERE m0.name = n1.name\n"
-        "WITH n0, n1, r0, collect(CASE WHEN m0 IS NULL THEN null ELSE [properties(m1)] END) "
-        "AS sub\n"
-        "RETURN properties(n1) AS c0, sub[..$inner_cap] AS sub")
+        "WITH n0, n1, r0, CASE WHEN m0 IS NULL THEN null ELSE [properties(m1)] END AS row, "
+        "m0.handle AS i0, [type(q0), startNode(q0).handle, endNode(q0).handle] AS i1\n"
+        "ORDER BY n0.handle, [type(r0), startNode(r0).handle, endNode(r0).handle], i0, i1\n"
+        "WITH n0, n1, r0, collect(row) AS sub\n"
+        "RETURN properties(n1) AS c0, sub[..$inner_cap] AS sub, n0.handle AS o0, "
+        "[type(r0), startNode(r0).handle, endNode(r0).handle] AS o1\n"
+        "ORDER BY o0, o1")
     assert params == {"p0": "Human", "cap": RUNTIME, "inner_cap": RUNTIME}
 
 
@@ -78,8 +84,9 @@ def test_filter_goes_into_where() -> None:
     assert text == ("MATCH (n0:Node)-[r0:`CanUse`]->(n1:Node)\n"
                     "WHERE n0.name = $p0 AND (n1.belief > $p1 AND "
                     "(NOT coalesce(n1.handle IN $p2, false)))\n"
-                    "RETURN properties(n1) AS c0, n0.handle AS anchor\n"
-                    "ORDER BY anchor LIMIT $cap")
+"RETURN properties(n1) AS c0, n0.handle AS o0, "
+                    "[type(r0), startNode(r0).handle, endNode(r0).handle] AS o1\n"
+                    "ORDER BY o0, o1 LIMIT $cap")
     assert params == {"p0": "Human", "p1": 0.5, "p2": ["cup"], "cap": RUNTIME}
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import typer.main
@@ -24,6 +25,22 @@ def test_every_setting_is_documented() -> None:
     missing = [f"ROBOBRAIN_{name.upper()}" for name in Settings.model_fields
                if f"ROBOBRAIN_{name.upper()}" not in DOCS]
     assert not missing, f"settings missing from README.md / docs/: {missing}"
+
+
+def test_the_readme_settings_table_is_generated_from_settings() -> None:
+    """Defaults come from the Settings fields themselves (a default_factory is called), so
+    no table shows pydantic's ``PydanticUndefined`` placeholder again."""
+    spec = importlib.util.spec_from_file_location("settings_table",
+                                                  ROOT / "tools" / "settings_table.py")
+    assert spec is not None and spec.loader is not None
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    table = tool.render()
+    assert "PydanticUndefined" not in table and "PydanticUndefined" not in DOCS
+    assert "`ROBOBRAIN_API_KEYS` | `{}` |" in table and "`ROBOBRAIN_CORS_ORIGINS` | `[]` |" in table
+    assert table in README, (
+        "README.md's settings table differs from engine/settings.py: run "
+        "`.venv/bin/python tools/settings_table.py --write`")
 
 
 def test_every_setting_has_a_description() -> None:

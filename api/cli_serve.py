@@ -111,12 +111,19 @@ def register(app: typer.Typer) -> None:
         import uvicorn
 
         from api.app import create_app
-        from api.cli import err, open_engine, settings_of
+        from api.cli import EXIT_FAILURE, err, open_engine, settings_of
 
         base = settings_of(ctx)
         overrides = {k: v for k, v in (("host", host), ("port", port), ("workers", workers))
                      if v is not None}
         settings = base.model_copy(update=overrides)
+        try:  # before anything is loaded: one clear error and exit code, however many workers
+            probe_port(settings.host, settings.port)
+        except OSError as exc:
+            err.print(f"[red]error:[/] cannot listen on {settings.host}:{settings.port}: "
+                      f"{exc.strerror or exc}; stop the process that holds it or choose "
+                      "another --port", markup=True, highlight=False)
+            raise typer.Exit(EXIT_FAILURE) from None
         engine = open_engine(ctx)
         try:
             load_starter_knowledge(engine, settings)
@@ -150,6 +157,15 @@ def register(app: typer.Typer) -> None:
                                log_level=log_level, access_log=access_log)
         if code:
             raise typer.Exit(code)
+
+
+def probe_port(host: str, port: int) -> None:
+    """Bind the address and let it go: OSError if a process listens there. Without
+    SO_REUSEPORT, so another server's workers (which set it) count as taking the port too."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host, port))
 
 
 def _listen(host: str, port: int) -> socket.socket:

@@ -95,13 +95,16 @@ def test_feed_json_lines_and_legacy(client: TestClient, legacy_example: dict) ->
                       for i in range(3))
     r = client.post("/feeds", content=lines, headers={"content-type": "application/x-ndjson"})
     assert r.status_code == 202 and len(r.json()["ids"]) == 3
+    line_ids = r.json()["ids"]
+    assert len(set(line_ids)) == 3  # one KB document per line
+    for i, doc_id in enumerate(line_ids):
+        doc = wait_status(client, doc_id)
+        assert doc["meta"]["format"] == "native" and doc["source"] == "jl"
+        assert client.get(f"/nodes/jl{i}").status_code == 200
     r = client.post("/feeds", json=legacy_example)
     assert r.status_code == 202
     doc = wait_status(client, r.json()["id"])
     assert doc["meta"]["format"] == "legacy"
-    for i in range(3):
-        wait_status(client, r.json()["id"])
-        assert client.get(f"/nodes/jl{i}").status_code == 200
 
 
 def test_bad_feed_is_rejected_whole_with_field_paths(client: TestClient) -> None:

@@ -12,6 +12,7 @@ import httpx
 import pytest
 from fixtures_api import KEYS, seed, start_server, stop_server
 
+from api.cli import EXIT_FAILURE
 from api.cli_serve import STARTER_META, load_starter_knowledge
 from api.client import (
     AuthError,
@@ -199,6 +200,11 @@ def test_serve_exits_when_the_port_is_taken(tmp_path: Path) -> None:
                 [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')",
                  "serve", "--port", str(port), "--workers", workers, "--log-level", "warning"],
                 env=env, capture_output=True, text=True, timeout=120)
-            assert proc.returncode != 0, (workers, proc.stdout, proc.stderr)
+            said = " ".join(proc.stderr.split())  # the console wraps long lines
+            assert proc.returncode == EXIT_FAILURE, (workers, proc.returncode, said)
+            assert said.startswith(f"error: cannot listen on 127.0.0.1:{port}: Address already "
+                                   "in use; stop the process that holds it or choose another "
+                                   "--port"), (workers, said)
+            assert "serving" not in said  # nothing was loaded or started
     finally:
         taken.close()

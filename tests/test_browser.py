@@ -26,6 +26,7 @@ from browser_support import (
 )
 
 HIGHLIGHT = (0xE8, 0x17, 0x5D)  # ui/src/graphview.js HIGHLIGHT
+OBJECT_COLOR = (0x86, 0xBC, 0xB6)  # ui/src/graphview.js typeColor('Object')
 pytestmark = pytest.mark.timeout(180)
 
 
@@ -78,11 +79,27 @@ def search_and_open(pg: Any, query: str, handle: str) -> None:
     settle(pg)
 
 
+# True once the camera has stopped and the node is drawn where it was on the frame before
+# (polled once per animation frame; wait_for_function does not await a promise).
+CAMERA_STILL = """h => {
+  const cam = robobrain.app.view.sigma.getCamera();
+  const p = robobrain.screenPosition(h), last = window.__rbLastPos;
+  window.__rbLastPos = p;
+  return !cam.isAnimated() && p !== null && last != null && last.x === p.x && last.y === p.y;
+}"""
+
+
+def camera_still(pg: Any, handle: str) -> dict[str, float]:
+    """Wait until the camera animation has ended (not a fixed sleep); where ``handle`` is."""
+    assert pg.evaluate(f"robobrain.hasNode('{handle}')"), f"{handle} is not in the graph"
+    pg.evaluate("window.__rbLastPos = null")
+    pg.wait_for_function(CAMERA_STILL, arg=handle, polling="raf")
+    return pg.evaluate(f"robobrain.screenPosition('{handle}')")
+
+
 def click_node(pg: Any, handle: str) -> None:
     """A real mouse click where sigma draws the node (its WebGL picking decides the hit)."""
-    pg.wait_for_timeout(400)  # the camera animation to the node ends
-    pos = pg.evaluate(f"robobrain.screenPosition('{handle}')")
-    assert pos is not None, f"{handle} is not in the graph"
+    pos = camera_still(pg, handle)
     pg.mouse.click(pos["x"], pos["y"])
 
 
@@ -90,9 +107,11 @@ def edge_row(pg: Any, src: str, type_: str, dst: str) -> Any:
     return pg.locator(f"#edge-list li[data-src='{src}'][data-type='{type_}'][data-dst='{dst}']")
 
 
-def rql_works(base: str) -> bool:
+def assert_rql_answers(base: str) -> None:
+    """RQL is part of the API: an answer other than 200 (a 503 from a store failure, too) is
+    a failure of the test, never a skip."""
     r = httpx.post(f"{base}/rql", json={"program": "fetch({handle: 'mug'})"}, timeout=10)
-    return r.status_code != 503
+    assert r.status_code == 200, f"POST /rql answered {r.status_code}: {r.text[:500]}"
 
 
 def test_search_expand_approve_and_rql(page: Any, server: dict[str, Any]) -> None:
@@ -140,14 +159,12 @@ def test_search_expand_approve_and_rql(page: Any, server: dict[str, Any]) -> Non
     assert abs(graph_belief - edge["belief"]) < 1e-9
 
     # the RQL console: the answer shows as a table and is highlighted in the graph
-    if not rql_works(server["base"]):
-        pg.screenshot(path=str(ARTIFACTS / "ui-explore.png"))
-        pytest.skip("POST /rql answers 503: the RQL interpreter is not wired into the API yet")
+    assert_rql_answers(server["base"])
     pg.fill("#rql-program", "fetch({handle: 'mug'}) -> ['HasAttribute'] -> (v)")
     pg.click("#rql-run")
     pg.wait_for_function("(document.body.dataset.highlighted || '') !== ''")
     settle(pg)
-    pg.wait_for_timeout(400)  # camera animation to the answer
+    camera_still(pg, "fragile")  # the camera moves to the answer
     rows = pg.locator("#rql-table tbody tr")
     assert rows.count() == 2
     assert sorted(pg.locator("#rql-table tbody .node-ref").all_text_contents()) == [
@@ -159,8 +176,7 @@ def test_search_expand_approve_and_rql(page: Any, server: dict[str, Any]) -> Non
 
 def test_rql_records_and_errors(page: Any, server: dict[str, Any]) -> None:
     pg = page
-    if not rql_works(server["base"]):
-        pytest.skip("POST /rql answers 503: the RQL interpreter is not wired into the API yet")
+    assert_rql_answers(server["base"])
     # a record per match: columns per variable; nodes and edges of the answer are highlighted
     pg.fill("#rql-program", "fetch(({handle: 'human'}) -> [e] -> (v))")
     pg.keyboard.press("Control+Enter")  # the console runs on Ctrl+Enter too
@@ -228,16 +244,31 @@ def test_overview(page: Any, server: dict[str, Any]) -> None:
     size = pg.evaluate("robobrain.graphSize()")
     stats = httpx.get(server["base"] + "/stats", timeout=10).json()
     assert size == {"nodes": stats["nodes"], "edges": stats["edges"]}, size
-    assert "overview:" in pg.text_content("#status")
+    assert pg.text_content("#status").startswith(
+        f"overview: {stats['nodes']} nodes, {stats['edges']} edges · layout ")
+    # every node sits where the server's layout put it, with its type
+    ov = httpx.get(server["base"] + "/graph/overview", timeout=10).json()
+    drawn = pg.evaluate("""() => { const g = robobrain.app.view.overviewGraph; const out = {};
+        g.forEachNode((h, a) => { out[h] = [a.x, a.y, a.kind]; }); return out; }""")
+    n = ov["nodes"]
+    expected = {h: [n["x"][i], -n["y"][i], ov["node_types"][n["type"][i]]]
+                for i, h in enumerate(n["handle"])}
+    assert drawn == expected
+    # and the canvas shows them: the 'Object' color (ui/src/graphview.js PALETTE[10]) is drawn
+    shot = pg.screenshot(path=str(ARTIFACTS / "ui-overview.png"))
+    assert count_color(shot, OBJECT_COLOR, tolerance=12) > 50, "no Object node was drawn"
     # clicking a node in the overview opens its panel, and "Explore from here" expands it
     click_node(pg, "kitchen")
     pg.wait_for_function("document.getElementById('node-handle')?.textContent === 'kitchen'")
     pg.click("#explore-here")
     pg.wait_for_function("(document.body.dataset.expanded || '').split(' ').includes('kitchen')")
     assert pg.evaluate("robobrain.mode()") == "explore"
+    assert pg.evaluate("robobrain.graphSize()")["nodes"] < stats["nodes"]
+    # back to the overview: the same whole graph again
     pg.click("#mode-overview")
     settle(pg)
-    pg.screenshot(path=str(ARTIFACTS / "ui-overview.png"))
+    assert pg.evaluate("robobrain.mode()") == "overview"
+    assert pg.evaluate("robobrain.graphSize()") == size
 
 
 def test_ui_is_served(server: dict[str, Any]) -> None:

@@ -7,7 +7,9 @@ A case file (``tests/rql_cases/*.yaml``) is::
       - name: paper 6.6.1 (ASCII)
         program: fetch(({name: 'Human'}) -> ['CanUse'] -> (v))
         expect: ['@cup', '@mug']       # compact form, see ``compact``
-        ordered: false                 # default: compare lists as multisets (deep)
+        ordered: true                  # default: compare in order (a fetch's answers have
+                                       # one order on every backend, docs/rql.md); false:
+                                       # lists as multisets (deep)
         params: {x: 1}                 # optional
         limits: {limit: 2}             # optional overrides of the rql_* settings
         truncated: true                # optional; default false when `expect` is given
@@ -49,7 +51,7 @@ class Case:
     program: str
     expect: Any = None
     has_expect: bool = False
-    ordered: bool = False
+    ordered: bool = True
     params: dict[str, Any] = field(default_factory=dict)
     limits: dict[str, Any] = field(default_factory=dict)
     truncated: bool | None = None
@@ -81,7 +83,7 @@ def load_cases(pattern: str = "*.yaml") -> list[Case]:
                 file=path.stem, name=c["name"],
                 graph=_graph(c["graph"]) if "graph" in c else graph,
                 program=c["program"], expect=c.get("expect"), has_expect="expect" in c,
-                ordered=c.get("ordered", False), params=c.get("params") or {},
+                ordered=c.get("ordered", True), params=c.get("params") or {},
                 limits=c.get("limits") or {}, truncated=c.get("truncated"),
                 reason=c.get("reason"), error=c.get("error"),
             ))

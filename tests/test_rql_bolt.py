@@ -1,5 +1,5 @@
 """RQL on the Bolt store (ArcadeDB) through the Cypher generator: a differential check that
-every conformance case's whole answer equals the memory store's (the expectations
+every conformance case's whole answer, in order, equals the memory store's (the expectations
 themselves run on bolt in test_rql_conformance.py), and the round trips it takes."""
 
 from __future__ import annotations
@@ -66,14 +66,14 @@ def _answer(store: Any, case: Case) -> Any:
     except rql.RQLError as err:
         d = err.to_dict()
         return {"error": {k: d[k] for k in ("kind", "message", "line", "column")}}
-    return {"result": canonical(compact(a["result"])), "truncated": a["truncated"],
-            "reason": a["reason"]}
+    return {"result": compact(a["result"]), "truncated": a["truncated"], "reason": a["reason"]}
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_bolt_answer_equals_memory(_bolt_session_store: BoltStore, loaded: dict[str, Any],
                                    case: Case) -> None:
-    """Answer, truncation and reason (or error kind, message and position) are the same."""
+    """Answer (order included: rql/fetch.py defines it), truncation and reason (or error
+    kind, message and position) are the same."""
     key = json.dumps(case.graph, sort_keys=True, default=str)
     if loaded["key"] != key:
         _bolt_session_store.clear()
@@ -83,11 +83,7 @@ def test_bolt_answer_equals_memory(_bolt_session_store: BoltStore, loaded: dict[
     bolt = Preloaded(_bolt_session_store)
     memory = MemoryStore()
     build_graph(memory, case.graph)
-    got, want = _answer(bolt, case), _answer(memory, case)
-    if want.get("truncated") and isinstance(want["result"], list):
-        # which values a cut keeps depends on each store's order: compare how many
-        got["result"], want["result"] = len(got["result"]), len(want["result"])
-    assert got == want
+    assert _answer(bolt, case) == _answer(memory, case)
 
 
 PAPER = {"nodes": [["human", "Human"], ["cup", "cup"], ["mug", "mug"], ["egg", "egg"],

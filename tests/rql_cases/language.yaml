@@ -184,3 +184,30 @@ cases:
     program: "[fetch ({name: 3}), fetch ({handle: true}) -> ()]"
     ordered: true
     expect: [[], []]
+  # -- edge conditions (the original PlanIt feeds kept their parameters' kind on the edge)
+  - name: an edge property filter
+    graph:
+      nodes: [[driver, driver], [p1, p1, Parameters], [p2, p2, Parameters], [p3, p3, Parameters]]
+      edges:
+        - {src: driver, type: HasParameters, dst: p1, props: {paramtype: pi}}
+        - {src: driver, type: HasParameters, dst: p2, props: {paramtype: theta}}
+        - {src: driver, type: HasParameters, dst: p3, belief: 0.9, props: {paramtype: pi}}
+    program: "fetch ({name: 'driver'}) -[:HasParameters {paramtype: 'pi'}]-> (v)"
+    expect: ['@p1', '@p3']
+  - name: edge conditions in paper style, with a parameter and the belief field
+    graph:
+      nodes: [[driver, driver], [p1, p1, Parameters], [p3, p3, Parameters]]
+      edges:
+        - {src: driver, type: HasParameters, dst: p1, props: {paramtype: pi}}
+        - {src: driver, type: HasParameters, dst: p3, belief: 0.9, props: {paramtype: pi}}
+    program: "fetch ({name: 'driver'}) -> ['HasParameters' {paramtype: $t, belief: 0.9}] -> (v)"
+    params: {t: pi}
+    expect: ['@p3']
+  - name: an edge condition holds for every edge of a variable-length segment
+    graph:
+      nodes: [[a, a], [b, b], [c, c]]
+      edges:
+        - {src: a, type: HasPart, dst: b, props: {k: 1}}
+        - {src: b, type: HasPart, dst: c, props: {k: 2}}
+    program: "map (λp → map handle (nodes p)) (fetch ({name: 'a'}) -[s*1..2 {k: 1}]-> ())"
+    expect: [[a, b]]

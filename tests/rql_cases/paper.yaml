@@ -66,26 +66,26 @@ cases:
       attributes n := fetch({name: n}) -> ['HasAttribute'] -> (v)
       trajectories a := fetch({handle: a}) -> ['HasTrajectory'] -> (v)
       trajectory_parameters := map(λa → trajectories a) attributes 'egg'
-    expect: [['@fragile_traj'], ['@food_traj']]
+    expect: [['@food_traj'], ['@fragile_traj']]  # by the attribute's handle
   - name: 6.7.1 unicode (as printed)
     program: |
       attributes n := fetch ({name : n})→ [‘HasAttribute′]→ (v)
       trajectories a := fetch ({handle : a})→ [‘HasTrajectory′]→ (v)
       trajectory_parameters := map(λa→ trajectories a) attributes ‘egg′
-    expect: [['@fragile_traj'], ['@food_traj']]
+    expect: [['@food_traj'], ['@fragile_traj']]  # by the attribute's handle
   - name: 6.7.1 backslash lambdas
     program: |
       attributes n := fetch({name: n}) -> ['HasAttribute'] -> (v)
       trajectories a := fetch({handle: a}) -> ['HasTrajectory'] -> (v)
       trajectory_parameters := map(\a -> trajectories a) attributes 'egg'
-    expect: [['@fragile_traj'], ['@food_traj']]
+    expect: [['@food_traj'], ['@fragile_traj']]  # by the attribute's handle
   - name: 6.7.1 the parameters the planner reads
     program: |
       attributes n := fetch({name: n}) -> ['HasAttribute'] -> (v)
       trajectories a := fetch({handle: a}) -> ['HasTrajectory'] -> (v)
       trajectory_parameters := map(λa → trajectories a) attributes 'egg'
       map (λt → t.props.weights) (flatten trajectory_parameters)
-    expect: [[0.7, 0.1, 0.2], [0.2, 0.5, 0.3]]
+    expect: [[0.2, 0.5, 0.3], [0.7, 0.1, 0.2]]  # food's, then fragile's
   - name: 6.7.1 egg carton by parameter
     program: |
       attributes n := fetch({name: n}) -> ['HasAttribute'] -> (v)

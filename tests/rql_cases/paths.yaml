@@ -61,3 +61,33 @@ cases:
   - name: a cycle through a repeated variable
     program: "fetch (x {name: 'human'}) -[:CanUse]-> (m) -[:SimilarTo]-> () <-[:CanUse]- (x)"
     expect: [{x: '@human', m: '@mug'}]
+  # -- the answer order of a fetch (docs/rql.md): anchor handle, then each step's edges by
+  #    key (type, src, dst), a path before its extensions; the same on every backend
+  - name: paths come in walk order, a path before its extensions
+    program: "fetch ({name: 'human'}) -[*1..2]-> ()"
+    expect:
+      - {path: human -CanPerformAction-> drinking, belief: 0.9}
+      - {path: human -CanPerformAction-> pouring, belief: 0.4}
+      - {path: human -CanUse-> cup, belief: 0.5}
+      - {path: human -CanUse-> cup -HasAffordance-> drinking, belief: 0.35}
+      - {path: human -CanUse-> cup -HasAffordance-> pouring, belief: 0.3}
+      - {path: human -CanUse-> cup -HasLocation-> table, belief: 0.45}
+      - {path: human -CanUse-> kettle, belief: 0.7}
+      - {path: human -CanUse-> kettle -HasAffordance-> pouring, belief: 0.63}
+      - {path: human -CanUse-> mug, belief: 0.9}
+      - {path: human -CanUse-> mug -SimilarTo-> cup, belief: 0.72}
+  - name: a cut keeps the first paths in that order
+    program: "fetch ({name: 'human'}) -[*1..2]-> ()"
+    limits: {limit: 3}
+    truncated: true
+    reason: result limit of 3 values
+    expect:
+      - {path: human -CanPerformAction-> drinking, belief: 0.9}
+      - {path: human -CanPerformAction-> pouring, belief: 0.4}
+      - {path: human -CanUse-> cup, belief: 0.5}
+  - name: a zero-hop path is the node alone
+    program: "fetch ({name: 'cup'}) -[*0..0]- ()"
+    expect: [{path: cup, belief: 1.0}]
+  - name: zero hops then one, backwards
+    program: "fetch ({name: 'cup'}) -[*0..1]- (x) <-[:CanUse]- (h)"
+    expect: [{x: '@cup', h: '@human'}, {x: '@mug', h: '@human'}]

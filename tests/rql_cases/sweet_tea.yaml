@@ -4,7 +4,7 @@ graph: sweet_tea
 cases:
   - name: where sweet tea is kept
     program: "fetch ({name: 'sweet tea'}) -> ['HasLocation'] -> (place)"
-    expect: ['@table', '@refrigerator']
+    expect: ['@refrigerator', '@table']
   - name: most likely place first
     program: |
       places := fetch ({name: 'sweet tea'})-[k:HasLocation]->(place)
@@ -16,12 +16,12 @@ cases:
       places := fetch ({name: 'sweet tea'}) -> ['HasLocation'] -> (p)
       in_kitchen p := count (fetch (p) -> ['HasLocation'] -> ({name: 'kitchen'})) > 0
       filter in_kitchen places
-    expect: ['@table', '@refrigerator']
+    expect: ['@refrigerator', '@table']
   - name: what to look for at each place
     program: |
       places := fetch ({name: 'sweet tea'}) -> ['HasLocation'] -> (p)
       map (λp → [p.name, map handle (fetch (p) -> ['HasAppearance'] -> (i))]) places
-    expect: [[table, [img_table]], [refrigerator, [img_fridge]]]
+    expect: [[refrigerator, [img_fridge]], [table, [img_table]]]
   - name: how to grasp the bottle (two hops, a record per match)
     program: "fetch ({name: 'sweet tea'}) -> ['HasPart'] -> (b) -> ['HasAffordance'] -> (a) -> ['UsesFeature'] -> (f)"
     expect: [{b: '@bottle', a: '@grasping', f: '@grasp_feature'}]

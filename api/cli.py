@@ -119,7 +119,7 @@ def ingest(
         new = sum(1 for s in submitted if s.created)
         err.print(f"{len(submitted)} feed(s) in the KB, {new} new, "
                   f"{len(submitted) - new} already there")
-        if apply and engine.kb.queue_length():
+        if apply and engine.kb.queue_length() and _builder_or_say(engine):
             report = build_with_progress(engine)
             err.print(f"applied {report.applied} feed(s), rejected {report.rejected}; "
                       f"graph: {engine.store.count_nodes():,} nodes, "
@@ -227,11 +227,33 @@ def stats(ctx: typer.Context,
 
 
 # -- rebuild / worker -----------------------------------------------------------------------
+def _builder_or_say(engine: Engine) -> bool:
+    """Take the KB's builder lease for this command, or say who builds (the feeds stay
+    queued for that process) and return False."""
+    from engine.lease import BuilderBusy, take_builder_role
+
+    try:
+        take_builder_role(engine)
+    except BuilderBusy as exc:
+        err.print(f"queued: {exc.lease.describe()} is the builder and applies them",
+                  markup=False, highlight=False)
+        return False
+    return True
+
+
 @app.command()
 def rebuild(ctx: typer.Context) -> None:
     """Drop the graph and rebuild it from the KB (the single source of truth)."""
+    from engine.lease import BuilderBusy, take_builder_role
+
     engine = open_engine(ctx)
     try:
+        try:
+            take_builder_role(engine)
+        except BuilderBusy as exc:
+            err.print(f"error: cannot rebuild while another process builds: {exc}",
+                      markup=False, highlight=False)
+            raise typer.Exit(EXIT_FAILURE) from None
         total = engine.kb.counts().get("applied", 0)
         with progress_bar() as bar:
             task = bar.add_task("rebuilding", total=total, info="")
@@ -247,12 +269,26 @@ def worker(
     ctx: typer.Context,
     forever: Annotated[bool, typer.Option("--forever", help="keep polling for new feeds")] = False,
     poll: Annotated[float, typer.Option(help="seconds between polls with --forever")] = 1.0,
+    wait: Annotated[bool, typer.Option("--wait", help="if another process is the KB's "
+                                       "builder, wait for it instead of exiting")] = False,
 ) -> None:
-    """Apply queued feeds to the graph; exits when the queue is empty unless --forever."""
+    """Apply queued feeds to the graph; exits when the queue is empty unless --forever.
+
+    Only one process builds a KB (its builder lease): a second worker exits with status 1
+    and says who builds, or with --wait waits until that process stops."""
     import time
+
+    from engine.lease import BuilderBusy, LeaseError, take_builder_role
 
     engine = open_engine(ctx)
     try:
+        try:
+            take_builder_role(engine, wait=wait, on_wait=lambda lease: err.print(
+                f"waiting: {lease.describe()} is the builder of this KB", markup=False,
+                highlight=False))
+        except BuilderBusy as exc:
+            err.print(f"error: {exc}", markup=False, highlight=False)
+            raise typer.Exit(EXIT_FAILURE) from None
         while True:
             if engine.kb.queue_length():
                 # A polling worker snapshots by the ops threshold and on exit, not per poll.
@@ -263,6 +299,9 @@ def worker(
                 break
             time.sleep(poll)
         engine.save_snapshot()
+    except LeaseError as exc:  # lost the lease mid-build: the new builder goes on
+        err.print(f"error: {exc}", markup=False, highlight=False)
+        raise typer.Exit(EXIT_FAILURE) from None
     finally:
         engine.close()
 

@@ -6,13 +6,13 @@ First start: when the KB has never loaded its starter knowledge and
 applied under progress bars, and the KB remembers it (meta ``starter_knowledge``), so later
 starts only load the graph. With 'none' the server starts with what the data dir holds.
 Only a process that may build applies it (and any queue left over from an earlier run): with
-``builder_mode`` 'external', or while another process holds ``data_dir/builder.lock``, the
-feeds are only queued and the builder's graph reaches this server through the KB.
+``builder_mode`` 'external', or while another process holds the KB's builder lease
+(``engine.lease``: a worker, another server), the feeds are only queued and the builder's graph
+reaches this server through the KB.
 """
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import signal
@@ -26,6 +26,8 @@ from typing import Annotated
 
 import typer
 
+from engine.lease import BuilderBusy, catch_up, take_builder_role
+from engine.runtime import Engine
 from engine.settings import Settings
 
 STARTER_META = "starter_knowledge"
@@ -34,11 +36,12 @@ STARTER_META = "starter_knowledge"
 def load_starter_knowledge(engine, settings: Settings) -> str | None:
     """Load the starter knowledge once per KB; returns what was loaded now (or None)."""
     from api.cli import _submit_wordnet, build_with_progress, err
+    from api.cli_output import error
 
     choice = settings.starter_knowledge.strip().lower()
     if choice not in ("wordnet", "none"):
-        err.print(f"[red]error:[/] ROBOBRAIN_STARTER_KNOWLEDGE must be 'wordnet' or 'none', "
-                  f"not {settings.starter_knowledge!r}")
+        error(f"ROBOBRAIN_STARTER_KNOWLEDGE must be 'wordnet' or 'none', "
+              f"not {settings.starter_knowledge!r}")
         raise typer.Exit(2)
     if choice == "none" or engine.kb.get_meta(STARTER_META):
         return None
@@ -46,10 +49,10 @@ def load_starter_knowledge(engine, settings: Settings) -> str | None:
               "this")
     _submit_wordnet(engine, settings, names_only=False, limit=settings.starter_wordnet_limit)
     engine.kb.set_meta(STARTER_META, "wordnet")  # in the KB now: nothing accepted is lost
-    with builder_role(settings) as builder:
+    with builder_role(engine, settings) as builder:
         if not builder:
             err.print("the starter knowledge is queued; the builder (robobrain worker, or the "
-                      "server that holds data_dir/builder.lock) applies it")
+                      "server that holds the KB's builder lease) applies it")
             return "wordnet"
         if engine.kb.queue_length():
             build_with_progress(engine, "building the WordNet graph")
@@ -60,24 +63,20 @@ def load_starter_knowledge(engine, settings: Settings) -> str | None:
 
 
 @contextmanager
-def builder_role(settings: Settings) -> Iterator[bool]:
-    """Whether this process may apply the queue now: builder_mode 'auto' and no other
-    process holds ``data_dir/builder.lock`` (the lock is held for the block)."""
+def builder_role(engine: Engine, settings: Settings) -> Iterator[bool]:
+    """Whether this process may apply the queue now: builder_mode 'auto' and the KB's builder
+    lease is free. The lease stays with the engine after the block (its KB renews it), so a
+    server handed this engine goes on as the builder without a gap; ``engine.close()`` gives
+    it back."""
     if settings.builder_mode != "auto":
         yield False
         return
-    path = Path(settings.data_dir) / "builder.lock"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            yield False
-            return
-        yield True
-    finally:
-        os.close(fd)
+        take_builder_role(engine)
+    except BuilderBusy:
+        yield False
+        return
+    yield True
 
 
 def _export_settings(settings: Settings) -> None:
@@ -111,7 +110,8 @@ def register(app: typer.Typer) -> None:
         import uvicorn
 
         from api.app import create_app
-        from api.cli import EXIT_FAILURE, err, open_engine, settings_of
+        from api.cli import EXIT_FAILURE, open_engine, settings_of
+        from api.cli_output import err, error
 
         base = settings_of(ctx)
         overrides = {k: v for k, v in (("host", host), ("port", port), ("workers", workers))
@@ -120,18 +120,19 @@ def register(app: typer.Typer) -> None:
         try:  # before anything is loaded: one clear error and exit code, however many workers
             probe_port(settings.host, settings.port)
         except OSError as exc:
-            err.print(f"[red]error:[/] cannot listen on {settings.host}:{settings.port}: "
-                      f"{exc.strerror or exc}; stop the process that holds it or choose "
-                      "another --port", markup=True, highlight=False)
+            error(f"cannot listen on {settings.host}:{settings.port}: {exc.strerror or exc}; "
+                  "stop the process that holds it or choose another --port")
             raise typer.Exit(EXIT_FAILURE) from None
         engine = open_engine(ctx)
         try:
             load_starter_knowledge(engine, settings)
-            with builder_role(settings) as builder:
+            with builder_role(engine, settings) as builder:
                 if builder and engine.kb.queue_length():
                     from api.cli import build_with_progress
 
                     build_with_progress(engine, "applying queued feeds")
+            if not builder:  # another process builds: start from all it applied so far
+                catch_up(engine)
         except BaseException:
             engine.close()
             raise
@@ -145,7 +146,8 @@ def register(app: typer.Typer) -> None:
                         log_level=log_level, access_log=access_log, loop="auto", http="auto")
             engine.close()
             return
-        engine.save_snapshot()  # the workers start from it instead of replaying the KB
+        if engine.kb.holds_builder:  # only the builder writes snapshots
+            engine.save_snapshot()  # the workers start from it instead of replaying the KB
         engine.close()
         _export_settings(settings)
         if not hasattr(socket, "SO_REUSEPORT"):  # not Linux / BSD: uvicorn's own workers

@@ -2,15 +2,14 @@
 search index, the saved-definitions library, and the thread that keeps the graph current.
 
 Why a sync thread: the memory store lives in each process, the KB is shared. One process
-(elected by a file lock on ``data_dir/builder.lock``, unless ``builder_mode`` is 'external')
-applies the queue; every process replays, from the KB, the documents applied by others. The
+(the holder of the KB's builder lease, ``engine.lease``, unless ``builder_mode`` is
+'external') applies the queue; every process replays, from the KB, the documents applied by others. The
 builder is deterministic, so every process holds the same graph. Feedback and edit requests
 wait (``apply_wait_s``) until their document is applied here, so the answer shows the result.
 """
 
 from __future__ import annotations
 
-import fcntl
 import gc
 import logging
 import os
@@ -19,7 +18,6 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from engine.builder import BuildError
@@ -147,7 +145,6 @@ class Service:
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._builder_lock_fd: int | None = None
         self._sync_mutex = threading.Lock()
         # Snapshots are a cache of the KB (a restart replays what came after): written after
         # snapshot_every_ops operations and on shutdown, never per small write, which would
@@ -182,14 +179,13 @@ class Service:
         self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout=30)
-        if self._builder_lock_fd is not None:
+        if self.engine.kb.holds_builder:
             if self._ops_since_snapshot:
                 try:
                     self.snapshot()
                 except Exception:  # the KB has it all; the next start replays
                     log.exception("snapshot at shutdown failed")
-            os.close(self._builder_lock_fd)
-            self._builder_lock_fd = None
+            self.engine.kb.release_builder()
         self.definitions.close()
         if self.owns_engine:
             self.engine.close()
@@ -211,16 +207,15 @@ class Service:
     def is_builder(self) -> bool:
         if self.settings.builder_mode == "external":
             return False
-        if self._builder_lock_fd is None:
-            path = Path(self.settings.data_dir) / "builder.lock"
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                os.close(fd)
-                return False
-            self._builder_lock_fd = fd
-            log.info("process %d applies the queue (builder)", os.getpid())
+        kb = self.engine.kb
+        if kb.holds_builder:
+            return True  # its heartbeat renews it; the KB's fence checks every write
+        held = kb.builder_lease()
+        if held is not None and not held.mine:
+            return False  # a read, not a write transaction, on every sync of a follower
+        if not kb.acquire_builder().mine:
+            return False
+        log.info("process %d applies the queue (builder)", os.getpid())
         return True
 
     def notify(self) -> None:
@@ -248,10 +243,13 @@ class Service:
         releasing the write lock between batches so reads go on."""
         kb = self.engine.kb
         with self._sync_mutex:
+            # The lease first, then the replay: whatever the previous builder applied is
+            # replayed here before this process applies anything.
+            builder = self.is_builder
             if kb.last_applied_order() > self.position:  # others applied: replay it here
                 with self.lock.write():
                     self._follow()
-            if not self.is_builder or not kb.queue_length():
+            if not builder or not kb.queue_length():
                 return  # nothing to do: do not hold up readers for the write lock
             while True:
                 with self.lock.write():

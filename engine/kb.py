@@ -12,11 +12,15 @@ import sqlite3
 import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import orjson
+
+from engine import lease as _lease
+from engine.lease import Lease
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS documents (
@@ -92,22 +96,86 @@ class Submitted:
 
 class KB:
     """One SQLite file. Safe to share between threads of a process (one connection, a lock);
-    several processes coordinate through SQLite's own locking."""
+    several processes coordinate through SQLite's own locking, and the builder's writes through
+    the builder lease (``engine.lease``): one KB object at a time may mark documents."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, lease_s: float = _lease.DEFAULT_TTL_S) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.lease_s = lease_s
+        self.holder = _lease.new_holder_id()
+        self._holding = False
+        self._heartbeat: _lease.Heartbeat | None = None
         self._lock = threading.RLock()
         self._db = sqlite3.connect(
             self.path, check_same_thread=False, isolation_level=None, timeout=30.0
         )
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
-        self._db.executescript(SCHEMA)
+        self._db.executescript(SCHEMA + _lease.LEASE_SCHEMA)
 
     def close(self) -> None:
         with self._lock:
+            if self._holding:
+                try:
+                    self.release_builder()
+                except sqlite3.Error:  # closing anyway: the lease expires by itself
+                    pass
             self._db.close()
+
+    # -- the builder lease ----------------------------------------------------------------
+    def acquire_builder(self) -> Lease:
+        """Try to become this KB's one builder (or renew); ``.mine`` says whether it worked,
+        else the lease names the holder."""
+        with self._lock:
+            with self._tx() as db:
+                lease = _lease.acquire(db, self.holder, self.lease_s)
+            if lease.mine:
+                self._hold()
+            else:
+                self._unhold()
+            return lease
+
+    def release_builder(self) -> None:
+        """Give the builder lease back (a waiting worker or server takes it at once)."""
+        with self._lock:
+            with self._tx() as db:
+                _lease.release(db, self.holder)
+            self._unhold()
+
+    def builder_lease(self) -> Lease | None:
+        """Who holds the builder lease now (None: nobody, or a lease free to take: expired,
+        or its holder's process is gone)."""
+        with self._lock:
+            lease = _lease.read(self._db, self.holder)
+        if lease is None or (not lease.mine and _lease.is_free(lease, time.time())):
+            return None
+        return lease
+
+    @property
+    def holds_builder(self) -> bool:
+        """Whether this KB object holds the builder lease (as far as its heartbeat knows)."""
+        return self._holding and not (self._heartbeat is not None and self._heartbeat.lost)
+
+    def _hold(self) -> None:
+        self._holding = True
+        if self._heartbeat is None:
+            self._heartbeat = _lease.Heartbeat(str(self.path), self.holder, self.lease_s)
+
+    def _unhold(self) -> None:
+        self._holding = False
+        if self._heartbeat is not None:
+            self._heartbeat.stop()
+            self._heartbeat = None
+
+    @contextmanager
+    def _builder_tx(self) -> Iterator[sqlite3.Connection]:
+        """A write transaction of the builder: fenced by the lease (taken here if free)."""
+        with self._lock:
+            with self._tx() as db:
+                _lease.fence(db, self.holder, self._holding, self.lease_s)
+                yield db
+            self._hold()
 
     # -- writing --------------------------------------------------------------------------
     def submit(
@@ -154,7 +222,9 @@ class KB:
     def mark_applied(self, doc_id: str, ops: list[Any]) -> None:
         """Record the builder's operations and dequeue, in one transaction."""
         now = time.time()
-        with self._lock, self._tx() as db:
+        with self._builder_tx() as db:
+            if db.execute("DELETE FROM outbox WHERE id=?", (doc_id,)).rowcount != 1:
+                raise ValueError(f"document {doc_id} is not queued: it cannot be applied again")
             order = db.execute(
                 "SELECT COALESCE(MAX(applied_order), 0) + 1 FROM status"
             ).fetchone()[0]
@@ -168,11 +238,10 @@ class KB:
                     "INSERT INTO ops (doc_id, at, ops) VALUES (?, ?, ?)",
                     (doc_id, now, orjson.dumps(ops).decode()),
                 )
-            db.execute("DELETE FROM outbox WHERE id=?", (doc_id,))
 
     def mark_rejected(self, doc_id: str, reason: str) -> None:
         """A document the builder cannot apply stays in the KB, marked with the reason."""
-        with self._lock, self._tx() as db:
+        with self._builder_tx() as db:
             db.execute(
                 "UPDATE status SET status='rejected', reason=?, updated_at=? WHERE id=?",
                 (reason, time.time(), doc_id),
@@ -183,7 +252,7 @@ class KB:
         """Replace the whole operations log (after a rebuild), in one transaction."""
         now = time.time()
         n = 0
-        with self._lock, self._tx() as db:
+        with self._builder_tx() as db:
             db.execute("DELETE FROM ops")
             for doc_id, ops in ops_by_doc:
                 if ops:

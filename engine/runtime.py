@@ -8,6 +8,8 @@ builder takes the queue from there. ``rebuild`` drops the graph and rebuilds it 
 from __future__ import annotations
 
 import logging
+import os
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -17,6 +19,7 @@ from engine import feedback  # noqa: F401  (registers the feedback and edit hand
 from engine.builder import BuildReport
 from engine.inference import InferenceBuilder
 from engine.kb import KB, Document
+from engine.lease import loaded_position, take_builder_role
 from engine.memory import MemoryStore
 from engine.perf import gc_paused
 from engine.settings import Settings
@@ -54,7 +57,7 @@ class Engine:
         self.settings = settings
         self.data_dir = Path(settings.data_dir)
         self.data_dir.mkdir(parents=True, exist_ok=True)
-        self.kb = KB(self.data_dir / KB_FILE)
+        self.kb = KB(self.data_dir / KB_FILE, lease_s=settings.builder_lease_s)
         self.store = store if store is not None else open_store(settings)
         self.builder = InferenceBuilder(
             self.kb, self.store, default_trust=settings.default_source_trust,
@@ -95,17 +98,28 @@ class Engine:
     def save_snapshot(self) -> None:
         """Write the memory graph with the KB position it reflects (no-op on other stores)."""
         if isinstance(self.store, MemoryStore):
+            # A name of this process and thread first, then one atomic rename: two writers
+            # never share a temp file (a shared 'graph.tmp' once vanished under the other).
+            mine = self.snapshot_path.with_name(
+                f"{SNAPSHOT_FILE}.{os.getpid()}-{threading.get_ident()}.part")
+            # The builder's graph has all that is applied; another process's graph has what
+            # it loaded (a snapshot claiming more would skip documents on the next load).
+            order = (self.kb.last_applied_order() if self.kb.holds_builder
+                     else loaded_position(self))
             with gc_paused():
-                self.store.save_snapshot(
-                    self.snapshot_path, {"applied_order": self.kb.last_applied_order()}
-                )
+                self.store.save_snapshot(mine, {"applied_order": order})
+            mine.replace(self.snapshot_path)
             self._ops_since_snapshot = 0
 
     # -- building -------------------------------------------------------------------------
     def drain(self, *, max_docs: int | None = None, progress: Progress | None = None,
               snapshot_when_idle: bool = True) -> BuildReport:
         """Apply the queued documents; snapshot the memory graph when enough has changed, and
-        (unless ``snapshot_when_idle`` is off, as for a polling worker) when the queue is empty."""
+        (unless ``snapshot_when_idle`` is off, as for a polling worker) when the queue is empty.
+        Takes the KB's builder lease first (``BuilderBusy`` if another process builds) and
+        catches the graph up with what the previous builder applied."""
+        if not self.kb.holds_builder:
+            take_builder_role(self)
 
         def applied(doc: Document, n_ops: int) -> None:
             self._ops_since_snapshot += n_ops

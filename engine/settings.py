@@ -113,6 +113,12 @@ class Settings(BaseSettings):
         description="'auto': one API process applies the queue in a background thread; "
         "'external': a separate `robobrain worker --forever` does",
     )
+    builder_lease_s: float = Field(
+        30.0, ge=1, le=3600,
+        description="the KB's builder lease lasts this long unless renewed (a heartbeat "
+        "renews it every third of it); a crashed builder's lease is free at once on its own "
+        "host, after this elsewhere",
+    )
     sync_interval_s: float = Field(
         0.25, gt=0, le=60, description="how often API processes pick up newly applied documents"
     )

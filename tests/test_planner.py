@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -12,7 +13,9 @@ from typing import Any
 import numpy as np
 import pytest
 from fixtures_api import start_server, stop_server
+from typer.testing import CliRunner
 
+from api.cli import app
 from api.client import RoboBrainClient
 from planners.manipulation import ATTRIBUTES, attribute_feed, make_context
 from planners.manipulation.features import FEATURE_NAMES
@@ -116,3 +119,41 @@ def test_no_parameters_is_a_clear_error(server: str) -> None:
     with RoboBrainClient(server) as rb, \
             pytest.raises(PlannerError, match="no trajectory parameters for 'brick'"):
         ManipulationPlanner(rb).retrieve(ctx)
+
+
+def test_cli_prints_the_top_three_writes_the_png_and_reports_feedback(server: str,
+                                                                       tmp_path: Path) -> None:
+    with RoboBrainClient(server) as rb:
+        publish_parameters(rb, "sharp", weights(E__env__t2__min_horizontal=1.0), trained_at=1.0)
+    png = tmp_path / "knife.png"
+    runner = CliRunner()
+    got = runner.invoke(app, ["plan", "manipulation", "--object", "knife", "--task", "human",
+                              "--seed", "2", "--candidates", "4", "--server", server,
+                              "--png", str(png), "--json"], catch_exceptions=False)
+    assert got.exit_code == 0, got.output
+    summary = json.loads(got.stdout)
+    assert [r["rank"] for r in summary["top"]] == [1, 2, 3]
+    assert summary["attributes"]["knife"] == ["sharp"]
+    assert summary["attributes"]["human"] == ["fragile"]
+    assert summary["outcome"]["reason"] and list(summary["feedback"]) == \
+        [p["handle"] for p in summary["parameters"]]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and summary["png"] == str(png)
+    text = runner.invoke(app, ["plan", "manipulation", "--object", "knife", "--task", "human",
+                               "--seed", "2", "--candidates", "4", "--server", server,
+                               "--png", str(png), "--no-execute"], catch_exceptions=False)
+    assert text.exit_code == 0 and "top three of 4 candidates" in text.stdout
+    assert "feedback" not in text.stdout
+
+
+def test_cli_input_errors_exit_with_what_is_known(server: str) -> None:
+    runner = CliRunner()
+    bad = runner.invoke(app, ["plan", "manipulation", "--object", "sword", "--server", server])
+    assert bad.exit_code == 2 and "unknown object 'sword'" in bad.stderr
+    assert "egg" in bad.stderr
+    bad = runner.invoke(app, ["plan", "manipulation", "--task", "kitchen", "--server", server])
+    assert bad.exit_code == 2 and "unknown task class 'kitchen'" in bad.stderr
+    none = runner.invoke(app, ["plan", "manipulation", "--object", "brick", "--task",
+                               "environment", "--server", server])
+    assert none.exit_code == 4 and "no trajectory parameters for 'brick'" in none.stderr
+    down = runner.invoke(app, ["plan", "manipulation", "--server", "http://127.0.0.1:9"])
+    assert down.exit_code == 1 and "unreachable" in down.stderr

@@ -36,6 +36,8 @@ trajectory_parameters := map(λa → trajectories a) attributes $object
 #: The concept whose parameters every object uses (docs/learners.md).
 BASE_CONCEPT = "any_object"
 TOP = 3
+#: What ``feature_layout.features`` says for weights learned on this module's features.
+FEATURES_ID = "planners.manipulation"
 
 
 class PlannerError(RuntimeError):
@@ -52,6 +54,9 @@ class Parameters:
     trained_at: float
     w_O: np.ndarray
     w_E: np.ndarray
+    #: the feature generator the weights were learned on (``feature_layout.features``);
+    #: weights learned on another one (e.g. ``synthetic``) rank, but mean less here
+    features: str = FEATURES_ID
 
 
 @dataclass(frozen=True)
@@ -93,8 +98,8 @@ class PlanResult:
         return {"object": self.context.held, "task_class": self.context.task_class,
                 "task": self.context.task, "seed": self.context.seed,
                 "attributes": self.knowledge.attributes,
-                "parameters": [{"handle": p.handle, "concept": p.concept, "belief": p.belief}
-                               for p in self.knowledge.parameters],
+                "parameters": [{"handle": p.handle, "concept": p.concept, "belief": p.belief,
+                                "features": p.features} for p in self.knowledge.parameters],
                 "candidates": self.n_candidates,
                 "top": [{"rank": r.rank, "score": round(r.score, 4),
                          "method": r.candidate.method} for r in self.top],
@@ -174,7 +179,8 @@ class ManipulationPlanner:
             self._arrays[key] = (w_o, w_e)
         w_o, w_e = self._arrays[key]
         return Parameters(node["handle"], concept, float(node["belief"]),
-                          float(props.get("trained_at", 0.0)), w_o, w_e)
+                          float(props.get("trained_at", 0.0)), w_o, w_e,
+                          str(layout.get("features", FEATURES_ID)))
 
     # -- planning ---------------------------------------------------------------------------
     def plan(self, context: Context, knowledge: Knowledge | None = None) -> PlanResult:

@@ -4,7 +4,7 @@ OMPL's RRT-Connect (and RRT with a random goal bias) searches the arm's 7-D join
 pybullet validity checker (:meth:`World.is_valid`) rejects configurations where the arm or
 the held object touches the table, an object, the human or a temporary obstacle. Diversity,
 as the section describes: temporary obstacles in the scene and on waypoints of already
-sampled candidates, and randomized planner settings. Every candidate is resampled to ``N_WAYPOINTS``
+sampled candidates, and a randomly initialized goal-sample bias. Every candidate is resampled to ``N_WAYPOINTS``
 waypoints equally spaced in joint space. Deterministic under a seed: OMPL's generator is
 reseeded per candidate and planning stops after a fixed number of iterations, never on a
 clock.
@@ -26,9 +26,15 @@ N_WAYPOINTS = 30
 #: Joint-space distance between two collision checks along a motion (rad, L2).
 CHECK_STEP = 0.05
 #: Planner iterations before the first candidate is given up (deterministic, unlike a
-#: timeout), and before a diversity try is (they succeed within ~10 or block the way).
+#: timeout), and before a diversity try is (RRT-Connect succeeds within ~10 or the way is
+#: blocked; single-tree RRT gets 5 times as many).
 MAX_ITERATIONS = 4000
 DIVERSITY_ITERATIONS = 60
+
+
+#: The search box: start and goal joint angles widened by this much (rad), within limits.
+#: Without it RRT wanders the whole joint space and the held object flies a metre high.
+JOINT_MARGIN = 0.6
 
 
 class PlanningError(RuntimeError):
@@ -54,15 +60,25 @@ def resample(path: np.ndarray, n: int = N_WAYPOINTS) -> np.ndarray:
     return np.stack([np.interp(t, s, path[:, j]) for j in range(path.shape[1])], axis=1)
 
 
-def _plan_once(world: World, seed: int, *, range_fraction: float | None,
+def search_box(world: World) -> tuple[np.ndarray, np.ndarray]:
+    """Joint bounds of the search: the box spanned by start and goal, widened by
+    ``JOINT_MARGIN`` and clipped to the arm's limits."""
+    lo = np.minimum(world.q_start, world.q_goal) - JOINT_MARGIN
+    hi = np.maximum(world.q_start, world.q_goal) + JOINT_MARGIN
+    return np.maximum(lo, world.lower), np.minimum(hi, world.upper)
+
+
+def _plan_once(world: World, seed: int, *, goal_bias: float | None,
                max_iterations: int) -> np.ndarray | None:
-    """One OMPL RRT-Connect query from the world's start to its goal configuration."""
+    """One OMPL query from the world's start to its goal configuration: RRT-Connect, or RRT
+    with ``goal_bias``."""
     ou.RNG.setSeed(seed)
     space = ob.RealVectorStateSpace(DOF)
     bounds = ob.RealVectorBounds(DOF)
+    lo, hi = search_box(world)
     for j in range(DOF):
-        bounds.setLow(j, float(world.lower[j]))
-        bounds.setHigh(j, float(world.upper[j]))
+        bounds.setLow(j, float(lo[j]))
+        bounds.setHigh(j, float(hi[j]))
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(lambda s: world.is_valid([s[j] for j in range(DOF)]))
@@ -73,9 +89,11 @@ def _plan_once(world: World, seed: int, *, range_fraction: float | None,
         start[j] = float(world.q_start[j])
         goal[j] = float(world.q_goal[j])
     setup.setStartAndGoalStates(start, goal)
-    planner = og.RRTConnect(si)
-    if range_fraction is not None:
-        planner.setRange(range_fraction * space.getMaximumExtent())
+    if goal_bias is None:
+        planner = og.RRTConnect(si)
+    else:
+        planner = og.RRT(si)
+        planner.setGoalBias(goal_bias)
     setup.setPlanner(planner)
     left = [max_iterations]
 
@@ -93,7 +111,7 @@ def _plan_once(world: World, seed: int, *, range_fraction: float | None,
 
 
 #: Diversity methods, cycled after a plain first candidate (section 2.5.3).
-MODES = ("blocked-waypoints", "random-obstacles", "random-range")
+MODES = ("blocked-waypoints", "random-obstacles", "goal-bias")
 
 
 def _add_obstacles(world: World, mode: str, earlier: list[Candidate],
@@ -126,10 +144,8 @@ def sample_candidates(world: World, n: int = 10, *, seed: int = 0,
 
     Candidate 0 is plain RRT-Connect; the next cycle through :data:`MODES`: temporary
     spheres blocking the held object's positions at middle waypoints of earlier candidates,
-    temporary spheres at random points between start and goal, and a random step range.
-    (Single-tree RRT with a random goal bias, the section's other method, took up to 10 s
-    per candidate on these scenes; the bidirectional planner its footnote 4 switches to is
-    used throughout.) Raises :class:`PlanningError` when the
+    temporary spheres at random points between start and goal (both RRT-Connect), and RRT
+    with a goal bias drawn uniformly from [0.05, 0.5]. Raises :class:`PlanningError` when the
     start or goal configuration is in collision or nothing could be planned.
 
     Cost: about ``n`` OMPL queries of a few hundred validity checks (~0.1 ms each).
@@ -149,13 +165,13 @@ def sample_candidates(world: World, n: int = 10, *, seed: int = 0,
             if len(out) == n:
                 break
             mode = "rrt-connect" if i == 0 else MODES[i % len(MODES)]
-            fraction = float(rng.uniform(0.05, 0.3)) if mode == "random-range" else None
+            bias = float(rng.uniform(0.05, 0.5)) if mode == "goal-bias" else None
             try:
                 _add_obstacles(world, mode, out, rng)
-                budget = max_iterations if i == 0 else min(max_iterations,
-                                                           DIVERSITY_ITERATIONS)
-                path = _plan_once(world, int(rng.integers(1, 2**31 - 1)),
-                                  range_fraction=fraction, max_iterations=budget)
+                budget = max_iterations if i == 0 else min(
+                    max_iterations, DIVERSITY_ITERATIONS * (5 if bias is not None else 1))
+                path = _plan_once(world, int(rng.integers(1, 2**31 - 1)), goal_bias=bias,
+                                  max_iterations=budget)
             finally:
                 world.clear_temporary()
             if path is not None:

@@ -31,7 +31,7 @@ out = Console()
 
 # Modules that add their own commands with ``register(app)``.
 COMMAND_MODULES: list[str] = ["api.cli_serve", "api.cli_inference", "api.cli_query",
-                               "api.cli_learn", "api.cli_plan"]
+                               "api.cli_learn", "api.cli_plan", "api.cli_types"]
 
 
 @app.callback()

@@ -122,3 +122,77 @@ def test_every_legacy_name_maps_to_a_built_in_type(legacy, expected):
     assert legacy_edge_type("#" + legacy) == expected  # as the Backend's sample wrote them
     assert expected in BUILTIN_EDGE_TYPES
     assert LEGACY_EDGE_TYPES[legacy] == expected
+
+
+# -- API and CLI ------------------------------------------------------------------------------
+def test_api_types_register_list_and_use(client):
+    from fixtures_api import ADMIN, assert_envelope
+
+    listing = client.get("/types").json()
+    assert {"name": "CanUse", "description": BUILTIN_EDGE_TYPES["CanUse"],
+            "builtin": True} in listing["types"]
+    assert listing["legacy"]["has_3dshape"] == "Has3DShape"
+    item = {"name": "HasWeightsApi", "description": "src has the learned weights dst"}
+    assert_envelope(client.post("/types", json=item), 401)  # anonymous contributes, no admin
+    assert_envelope(client.post("/types", json=item, headers={"X-API-Key": "contrib-key"}), 403)
+    bad = assert_envelope(client.post("/types", json={**item, "name": "has weights"},
+                                      headers=ADMIN), 422)
+    assert "CamelCase" in bad["message"]
+    assert "is built in" in assert_envelope(client.post(
+        "/types", json={**item, "name": "HasPart"}, headers=ADMIN), 422)["message"]
+    r = client.post("/types", json=item, headers=ADMIN)
+    assert r.status_code == 201, r.text
+    assert {**item, "builtin": False} in r.json()["types"]
+    assert {**item, "builtin": False} in client.get("/types").json()["types"]
+    feed_body = {"source": "api-test", "nodes": [{"handle": "net"}, {"handle": "w1"}],
+                 "edges": [{"src": "net", "type": "HasWeightsApi", "dst": "w1"}]}
+    r = client.post("/feeds", json=feed_body)
+    assert r.status_code in (201, 202), r.text
+
+
+def test_api_unknown_type_names_the_register_command(client):
+    body = {"source": "api-test", "nodes": [{"handle": "net"}, {"handle": "w1"}],
+            "edges": [{"src": "net", "type": "HasWeightsNope", "dst": "w1"}]}
+    r = client.post("/feeds", json=body)
+    assert r.status_code == 422
+    assert "robobrain types add HasWeightsNope --description" in r.text
+
+
+def test_cli_types_add_and_list(tmp_path, monkeypatch):
+    import json
+
+    from typer.testing import CliRunner
+
+    from api.cli import app
+
+    monkeypatch.setenv("ROBOBRAIN_STARTER_KNOWLEDGE", "none")
+    base = ["--data-dir", str(tmp_path / "d")]
+    runner = CliRunner()
+    got = runner.invoke(app, [*base, "types", "add", "HasWeightsCli", "--description",
+                              "src has the learned weights dst"])
+    assert got.exit_code == 0, got.output
+    assert "registered: HasWeightsCli" in got.output
+    got = runner.invoke(app, [*base, "types", "--json"])
+    assert got.exit_code == 0, got.output
+    types = {t["name"]: t for t in json.loads(got.stdout)["types"]}
+    assert types["HasWeightsCli"] == {"name": "HasWeightsCli", "builtin": False,
+                                      "description": "src has the learned weights dst"}
+    got = runner.invoke(app, [*base, "types", "add", "has_weights", "-d", "x"])
+    assert got.exit_code == 3 and "must be CamelCase" in got.output
+    feed = tmp_path / "f.json"
+    feed.write_text(json.dumps({"source": "cli", "nodes": [{"handle": "a"}, {"handle": "b"}],
+                                "edges": [{"src": "a", "type": "HasWeightsCli", "dst": "b"}]}))
+    got = runner.invoke(app, [*base, "ingest", str(feed)])
+    assert got.exit_code == 0, got.output
+    assert "applied 1 feed(s), rejected 0" in got.output
+    got = runner.invoke(app, [*base, "types"])
+    assert got.exit_code == 0 and "HasWeightsCli" in got.output and "has_3dshape" in got.output
+
+
+def test_docs_list_every_legacy_name():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "legacy.md").read_text()
+    missing = [f"| `{k}` | `{v}`" for k, v in LEGACY_EDGE_TYPES.items()
+               if f"| `{k}` | `{v}`" not in doc]
+    assert not missing, f"docs/legacy.md lacks: {missing}"

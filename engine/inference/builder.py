@@ -31,7 +31,7 @@ from engine.inference.context import (
 from engine.inference.morphy import WORDNET_DIR, Morphy, get_morphy
 from engine.inference.operations import free_handle, merge_nodes, op_id, split_node
 from engine.kb import KB, Document
-from engine.model import EDGE_TYPES, Node, add_edge_type_source
+from engine.model import EDGE_TYPES, EdgeTypes, Node, add_edge_type_source
 from engine.normalize import display_name, name_key
 from engine.resolve import DEFAULT_NODE_TYPE, resolve_by_name
 from engine.store import GraphStore
@@ -95,6 +95,7 @@ class InferenceBuilder(GraphBuilder):
         self.cannot_link: set[frozenset[str]] = set()
         self.pinned: set[str] = set()
         self.edge_types.reset()
+        self._registry_loaded = False
         self._constraints_loaded = False
 
     @property
@@ -135,15 +136,26 @@ class InferenceBuilder(GraphBuilder):
         return [got[h] for h in handles
                 if h in got and got[h].type == type_ and self.lemma(got[h].name) == lemma]
 
+    def registry(self) -> EdgeTypes:
+        """The edge-type registry as of the last document applied here (after a snapshot
+        start, the registrations before the snapshot are loaded on this first need)."""
+        self._ensure_registry(None)
+        return self.edge_types
+
+    def _ensure_registry(self, before_order: int | None) -> None:
+        if not self._registry_loaded:
+            self._registry_loaded = True
+            load_registry(self.edge_types, self.kb, before_order=before_order)
+
     def _ensure_constraints(self, doc: Document) -> None:
         """Constraints from undo documents, and the edge types registered, before ``doc``
         (after a snapshot start, those documents are not replayed)."""
+        self._ensure_registry(doc.applied_order)
         if self._constraints_loaded:
             return
         self._constraints_loaded = True
         from engine.inference.handlers import constraint_of
 
-        load_registry(self.edge_types, self.kb, before_order=doc.applied_order)
         limit = doc.applied_order if doc.applied_order is not None else float("inf")
         for undo in self.kb.list_documents(kind="undo", status="applied", limit=10**9):
             if undo.applied_order is not None and undo.applied_order < limit:

@@ -149,7 +149,8 @@ class OracleSVM(LinearModel):
                 ys.append(sign)
         if len(set(ys)) < 2:
             raise ValueError("Oracle-SVM needs pairs of trajectories with different labels")
-        svm = LinearSVC(C=self.C, fit_intercept=False, max_iter=5000)
+        svm = LinearSVC(C=self.C, fit_intercept=False, dual=len(rows) <= len(rows[0]),
+                        max_iter=20000)
         svm.fit(np.asarray(rows), np.asarray(ys))
         self.W = svm.coef_.reshape(self.W.shape)
         return self

@@ -71,7 +71,7 @@ def _runs(cfg: Config, seeds: tuple[int, ...], **users: float):
 
 
 # -- model selection on training worlds -----------------------------------------------------
-def select_mmp_c(cfg: Config) -> float:
+def select_mmp_c(cfg: Config, kind: str = REPLACE_TOP) -> float:
     """MMP-online's C: the best mean nDCG@3 on the training worlds' tasks."""
     best, best_c = -1.0, C_GRID[0]
     for c in C_GRID:
@@ -79,8 +79,7 @@ def select_mmp_c(cfg: Config) -> float:
         for _, world, user in _runs(cfg, cfg.train_seeds):
             for cls in TASK_CLASSES:
                 stream = _task_stream(world, cls, 0, cfg.iterations, 50_000)
-                scores.append(run_online(MMPOnline(C=c), user, stream, REPLACE_TOP).mean()
-                              ["ndcg@3"])
+                scores.append(run_online(MMPOnline(C=c), user, stream, kind).mean()["ndcg@3"])
         if np.mean(scores) > best:
             best, best_c = float(np.mean(scores)), c
     return best_c
@@ -107,15 +106,18 @@ def select_oracle_c(contexts: list[Context], labels: list[np.ndarray], folds: in
 
 
 # -- Table 2.1 ------------------------------------------------------------------------------
-def table21(cfg: Config, *, mmp_c: float | None = None,
+def table21(cfg: Config, *, mmp_c: float | None = None, kind: str = REPLACE_TOP,
+            algorithms: tuple[str, ...] = ("Geometric", "Manual", "MMP-online", "TPP"),
             progress: Callable[[int, int], None] | None = None) -> dict:
-    """nDCG@1 / @3 averaged over ``iterations`` feedbacks, untrained, per task class and
-    algorithm: ``{alg: {cls | 'mean': {'ndcg@1': (mean, se), 'ndcg@3': (mean, se)}}}``."""
-    c = select_mmp_c(cfg) if mmp_c is None else mmp_c
-    makers: dict[str, Callable[[], Ranker]] = {
+    """nDCG@1 / @3 averaged over ``iterations`` feedbacks of ``kind``, untrained, per task
+    class and algorithm: ``{alg: {cls | 'mean': {'ndcg@1': (mean, se), 'ndcg@3': ...}}}``."""
+    c = (select_mmp_c(cfg, kind) if "MMP-online" in algorithms else 1.0) if mmp_c is None \
+        else mmp_c
+    every: dict[str, Callable[[], Ranker]] = {
         "Geometric": Geometric, "Manual": Manual, "MMP-online": lambda: MMPOnline(C=c),
         "TPP": TPP,
     }
+    makers = {a: every[a] for a in algorithms}
     per: dict[str, dict[str, dict[int, list[tuple[float, float]]]]] = {
         a: {cls: {} for cls in TASK_CLASSES} for a in makers}
     total = len(cfg.seeds) * cfg.users * len(TASK_CLASSES)
@@ -125,7 +127,7 @@ def table21(cfg: Config, *, mmp_c: float | None = None,
             for task in range(cfg.tasks_per_class):
                 stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1))
                 for name, make in makers.items():
-                    m = run_online(make(), user, stream, REPLACE_TOP).mean()
+                    m = run_online(make(), user, stream, kind).mean()
                     per[name][cls].setdefault(seed, []).append((m["ndcg@1"], m["ndcg@3"]))
             done += 1
             if progress is not None:

@@ -1,0 +1,148 @@
+"""Figs. 2.10, 2.11, 2.12 analogues and TPP's regret against the bound of eq. A.2, as PNG.
+
+- Fig. 2.10: nDCG@3 per feedback on new tasks (new object / new environment / both),
+  pre-trained vs untrained TPP and MMP-online, and Manual.
+- Fig. 2.11: nDCG@1 per feedback of untrained TPP for each feedback kind (with the measured
+  alpha: the more informative, the faster).
+- Fig. 2.12: TPP (untrained, pre-trained) vs Oracle-SVM (SVM-rank on expert labels of other
+  tasks, C by cross-validation on them; it does not learn from feedback): the crossover.
+- Regret: TPP's average regret REG_T and eq. A.2's bound (tightest alpha, measured slacks).
+
+Means over world seeds x users x task classes, shaded standard errors over seeds.
+
+    .venv/bin/python bench/coactive_figures.py            # writes bench/results/coactive_*.png
+    .venv/bin/python bench/coactive_figures.py --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from learners.coactive import experiments as ex  # noqa: E402
+
+OUT = ROOT / "bench" / "results"
+
+
+def _plot(ax, curves: dict, names: list[str] | None = None, styles: dict | None = None) -> None:
+    for name in names or [k for k in curves if isinstance(curves[k], dict)]:
+        c = curves[name]
+        m, s = np.array(c["mean"]), np.array(c["se"])
+        x = np.arange(1, len(m) + 1)
+        label = name + (f" (alpha {c['alpha']:.2f})" if "alpha" in c else "")
+        ax.plot(x, m, (styles or {}).get(name, "-"), label=label)
+        ax.fill_between(x, m - s, m + s, alpha=0.15)
+    ax.set_xlabel("# feedbacks")
+    ax.grid(alpha=0.3)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", type=Path, default=OUT)
+    args = ap.parse_args()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cfg = (ex.Config(seeds=(0, 1), users=1, tasks_per_class=1, pretrain=20)
+           if args.quick else ex.Config(seeds=(0, 1, 2, 3), users=2, tasks_per_class=2))
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    times: dict[str, float] = {}
+
+    t = time.perf_counter()
+    mmp_c = ex.select_mmp_c(cfg)
+    gen = ex.generalization(cfg, mmp_c=mmp_c)
+    times["fig 2.10"] = time.perf_counter() - t
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4), sharey=True)
+    styles = {"TPP pre-trained": "b-", "TPP untrained": "b--", "MMP-online pre-trained": "g-",
+              "MMP-online untrained": "g--", "Manual": "k:"}
+    for ax, setting in zip(axes, ex.SETTINGS, strict=True):
+        _plot(ax, gen[setting], list(styles), styles)
+        ax.set_title(setting)
+    axes[0].set_ylabel("nDCG@3")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Fig. 2.10 analogue: generalization to new tasks (simulated users)")
+    fig.tight_layout()
+    fig.savefig(args.out / "coactive_fig2_10.png", dpi=110)
+    plt.close(fig)
+    print("Fig. 2.10 (nDCG@3 at feedback 1 / mean over 20):")
+    for setting in ex.SETTINGS:
+        cells = ", ".join(f"{n} {gen[setting][n]['mean'][0]:.2f}/{np.mean(gen[setting][n]['mean']):.2f}"
+                          for n in styles)
+        print(f"  {setting}: {cells}")
+
+    t = time.perf_counter()
+    fb = ex.feedback_types(cfg)
+    times["fig 2.11"] = time.perf_counter() - t
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _plot(ax, fb)
+    ax.set_ylabel("nDCG@1")
+    ax.set_title("Fig. 2.11 analogue: feedback types, untrained TPP")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(args.out / "coactive_fig2_11.png", dpi=110)
+    plt.close(fig)
+    print("Fig. 2.11 (untrained TPP, nDCG@1 mean over 20 feedbacks, measured alpha, mean slack):")
+    for kind, c in fb.items():
+        print(f"  {kind:<26} {np.mean(c['mean']):.3f}  alpha {c['alpha']:.3f}  "
+              f"slack {c['slack']:.3f}")
+
+    t = time.perf_counter()
+    oracle = ex.oracle_crossover(cfg)
+    times["fig 2.12"] = time.perf_counter() - t
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _plot(ax, oracle, ["Oracle-SVM", "TPP untrained", "TPP pre-trained"])
+    ax.set_ylabel("nDCG@1")
+    ax.set_title("Fig. 2.12 analogue: TPP vs Oracle-SVM on new tasks")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(args.out / "coactive_fig2_12.png", dpi=110)
+    plt.close(fig)
+    print(f"Fig. 2.12: Oracle-SVM nDCG@1 {np.mean(oracle['Oracle-SVM']['mean']):.3f} (flat); "
+          f"crossover (3-feedback moving average stays above it): TPP untrained at "
+          f"{oracle['TPP untrained']['crossover']}, pre-trained at "
+          f"{oracle['TPP pre-trained']['crossover']} (paper: about 5)")
+
+    t = time.perf_counter()
+    reg = ex.regret(cfg, T=100)
+    times["regret"] = time.perf_counter() - t
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for kind, r in reg.items():
+        x = np.arange(1, len(r["regret"]) + 1)
+        line, = ax.plot(x, r["regret"], label=f"REG_T {kind}")
+        ax.plot(x, r["bound"], "--", color=line.get_color(), alpha=0.6)
+    ax.set_yscale("log")
+    ax.set_xlabel("T")
+    ax.set_ylabel("average regret (dashed: eq. A.2 bound)")
+    ax.set_title("TPP regret vs eq. A.2")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(args.out / "coactive_regret.png", dpi=110)
+    plt.close(fig)
+    print("Regret (T = 10 / 100) and eq. A.2 bound:")
+    for kind, r in reg.items():
+        print(f"  {kind:<26} REG {r['regret'][9]:.2f} / {r['regret'][-1]:.2f}   "
+              f"bound {r['bound'][9]:.1f} / {r['bound'][-1]:.1f}")
+
+    wall = time.perf_counter() - t0
+    print("wall time " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items())
+          + f"; total {wall:.1f} s")
+    (args.out / "coactive_figures.json").write_text(json.dumps(
+        {"config": cfg.__dict__, "mmp_c": mmp_c, "fig2_10": gen, "fig2_11": fb,
+         "fig2_12": oracle, "regret": reg, "wall_s": wall}, default=list))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,102 @@
+"""Table 2.1 analogue: nDCG@1 (nDCG@3) averaged over 20 feedbacks, untrained, per task class.
+
+Simulated users (hidden s* = w* . phi, shared structure + personal + object / environment
+specific preferences) on the synthetic world of learners/coactive/world.py (the features of
+section 2.5, same dimensions). Every cell is a mean over world seeds x users x tasks with
+the standard error over world seeds; MMP-online's C is chosen on training worlds (seeds 100,
+101) only. The published numbers (grocery store setting on Baxter, and household on PR2)
+are printed beside ours. A second table repeats TPP vs MMP-online with the weakest feedback
+(approximate-argmax), where the chapter's explanation of MMP's weakness (sub-optimal
+feedback taken as optimal demonstrations) should show most.
+
+    .venv/bin/python bench/coactive_table21.py            # 5 seeds x 4 users x 3 tasks
+    .venv/bin/python bench/coactive_table21.py --quick    # 2 seeds x 2 users x 2 tasks
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from learners.coactive import experiments as ex  # noqa: E402
+from learners.coactive.world import TASK_CLASSES  # noqa: E402
+
+PUBLISHED = {  # Table 2.1: nDCG@1 (nDCG@3); grocery store (Baxter) | household (PR2)
+    "grocery": {
+        "Geometric": [(.46, .48), (.45, .39), (.31, .30), (.40, .39)],
+        "Manual": [(.61, .62), (.77, .77), (.33, .31), (.57, .57)],
+        "MMP-online": [(.47, .50), (.54, .56), (.33, .30), (.45, .46)],
+        "TPP": [(.88, .84), (.90, .85), (.90, .80), (.89, .83)],
+    },
+    "household": {
+        "Geometric": [(.36, .54), (.43, .38), (.36, .27), (.38, .40)],
+        "Manual": [(.53, .55), (.39, .53), (.40, .37), (.44, .48)],
+        "MMP-online": [(.83, .82), (.42, .51), (.36, .33), (.54, .55)],
+        "TPP": [(.93, .92), (.85, .75), (.78, .66), (.85, .78)],
+    },
+}
+COLUMNS = (*TASK_CLASSES, "mean")
+
+
+def print_table(title: str, table: dict, algorithms: tuple[str, ...]) -> None:
+    print(f"\n{title}")
+    head = f"{'algorithm':<11}" + "".join(f"{c + ' centric' if c != 'mean' else 'mean':>26}"
+                                         for c in COLUMNS)
+    print(head)
+    for alg in algorithms:
+        cells = []
+        for c in COLUMNS:
+            (m1, s1), (m3, s3) = table[alg][c]["ndcg@1"], table[alg][c]["ndcg@3"]
+            cells.append(f"{m1:.2f}±{s1:.2f} ({m3:.2f}±{s3:.2f})")
+        print(f"{alg:<11}" + "".join(f"{x:>26}" for x in cells))
+        for setting in ("grocery", "household"):
+            pub = PUBLISHED[setting].get(alg)
+            if pub:
+                print(f"{'  paper ' + setting[:4]:<11}" + "".join(
+                    f"{f'{a:.2f} ({b:.2f})':>26}" for a, b in pub))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="2 seeds x 2 users x 2 tasks")
+    ap.add_argument("--json", type=Path, default=ROOT / "bench" / "results" /
+                    "coactive_table21.json")
+    args = ap.parse_args()
+    cfg = (ex.Config(seeds=(0, 1), users=2, tasks_per_class=2, train_seeds=(100,))
+           if args.quick else ex.Config())
+    t0 = time.perf_counter()
+    total = len(cfg.seeds) * cfg.users * len(TASK_CLASSES)
+
+    def tick(done: int, total_: int) -> None:
+        print(f"\r  runs {done}/{total_}", end="", file=sys.stderr, flush=True)
+
+    algs = ("Geometric", "Manual", "MMP-online", "TPP")
+    main_table = ex.table21(cfg, progress=tick)
+    print(file=sys.stderr)
+    weak = ex.table21(cfg, kind="approximate-argmax", algorithms=("MMP-online", "TPP"),
+                      progress=tick)
+    print(file=sys.stderr)
+    wall = time.perf_counter() - t0
+    print(f"Table 2.1 analogue: {len(cfg.seeds)} world seeds x {cfg.users} users x "
+          f"{cfg.tasks_per_class} tasks per class, {cfg.iterations} feedbacks, "
+          f"{cfg.candidates} candidates per context ({total} user-worlds)")
+    print_table("feedback: click-one-to-replace-top (nDCG@1 (nDCG@3), mean ± s.e. over "
+                f"seeds; MMP-online C = {main_table['mmp_c']:g} from training worlds)",
+                main_table, algs)
+    print_table("feedback: approximate-argmax (the weakest; MMP-online C = "
+                f"{weak['mmp_c']:g})", weak, ("MMP-online", "TPP"))
+    print(f"\nwall time {wall:.1f} s")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps({"config": cfg.__dict__, "replace_top": main_table,
+                                     "approximate_argmax": weak, "wall_s": wall,
+                                     "published": PUBLISHED}, indent=1, default=list))
+
+
+if __name__ == "__main__":
+    main()

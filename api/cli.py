@@ -13,10 +13,10 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from api.cli_output import err, error, out
 from engine.runtime import Engine
 from engine.settings import Settings
 
@@ -26,8 +26,6 @@ app = typer.Typer(help="RoboBrain: a knowledge engine for robots.", no_args_is_h
                   pretty_exceptions_enable=False)
 feeds_app = typer.Typer(help="List feeds and their status.", invoke_without_command=True)
 app.add_typer(feeds_app, name="feeds")
-err = Console(stderr=True)
-out = Console()
 
 # Modules that add their own commands with ``register(app)``.
 COMMAND_MODULES: list[str] = ["api.cli_serve", "api.cli_inference", "api.cli_query",
@@ -107,13 +105,13 @@ def ingest(
         else:
             path = Path(what)
             if not path.exists():
-                err.print(f"[red]error:[/] no such file: {path} (give 'wordnet' or a feed file)")
+                error(f"no such file: {path} (give 'wordnet' or a feed file)")
                 raise typer.Exit(EXIT_NOT_FOUND)
             try:
                 feeds = parse_file(path)
                 feeds = _with_media(settings, feeds, media_dir)
             except FeedError as exc:
-                err.print(f"[red]error:[/] {exc}", markup=False, highlight=False)
+                error(exc)
                 raise typer.Exit(EXIT_INVALID) from None
             submitted = submit_feeds(engine.kb, feeds)
         new = sum(1 for s in submitted if s.created)
@@ -149,8 +147,8 @@ def _submit_wordnet(engine: Engine, settings: Settings, *, names_only: bool,
     from ingest.parser import submit_feeds
 
     if not Path(settings.wordnet_dir, "data.noun").exists():
-        err.print(f"[red]error:[/] WordNet 3.0 not found in {settings.wordnet_dir}: install the "
-                  "Debian package wordnet-base (make setup does) or set ROBOBRAIN_WORDNET_DIR")
+        error(f"WordNet 3.0 not found in {settings.wordnet_dir}: install the Debian package "
+              "wordnet-base (make setup does) or set ROBOBRAIN_WORDNET_DIR")
         raise typer.Exit(EXIT_NOT_FOUND)
     total = wordnet.count_synsets(settings.wordnet_dir, limit=limit)
     submitted: list[Any] = []
@@ -350,7 +348,7 @@ def feeds_show(ctx: typer.Context, doc_id: str,
     finally:
         kb.close()
     if doc is None:
-        err.print(f"[red]error:[/] no feed with id {doc_id} (list them with: robobrain feeds)")
+        error(f"no feed with id {doc_id} (list them with: robobrain feeds)")
         raise typer.Exit(EXIT_NOT_FOUND)
     full = {**_doc_summary(doc), "meta": doc.meta, "body": doc.body}
     if as_json:

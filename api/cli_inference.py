@@ -15,6 +15,7 @@ from rich.table import Table
 
 def register(app: typer.Typer) -> None:
     from api.cli import EXIT_INVALID, EXIT_NOT_FOUND, err, open_engine, out
+    from api.cli_output import error
 
     @app.command()
     def explain(
@@ -32,7 +33,7 @@ def register(app: typer.Typer) -> None:
         finally:
             engine.close()
         if got is None:
-            err.print(f"[red]error:[/] no node '{handle}' and no operation on it")
+            error(f"no node '{handle}' and no operation on it")
             raise typer.Exit(EXIT_NOT_FOUND)
         if as_json:
             sys.stdout.write(json.dumps(got) + "\n")
@@ -59,8 +60,7 @@ def register(app: typer.Typer) -> None:
             engine.close()
         if doc is None or doc.status != "applied":
             reason = doc.reason if doc is not None else "not applied"
-            err.print("[red]error:[/] ", end="")
-            err.print(reason, markup=False, highlight=False)
+            error(reason)
             raise typer.Exit(EXIT_NOT_FOUND if "no operation" in (reason or "")
                              else EXIT_INVALID)
         err.print(f"undone: {op}")
@@ -87,7 +87,7 @@ def register(app: typer.Typer) -> None:
                 out.print(grid)
                 return
             if not 0.0 <= value <= 1.0:
-                err.print(f"[red]error:[/] trust must be in [0, 1], got {value}")
+                error(f"trust must be in [0, 1], got {value}")
                 raise typer.Exit(EXIT_INVALID)
             body = {"source": source, "trust": value, "user": user,
                     "nonce": str(time.time_ns())}
@@ -95,7 +95,7 @@ def register(app: typer.Typer) -> None:
             engine.drain()
             doc = engine.kb.get(doc_id)
             if doc is None or doc.status != "applied":
-                err.print(f"[red]error:[/] {doc.reason if doc else 'not applied'}")
+                error(doc.reason if doc else "not applied")
                 raise typer.Exit(EXIT_INVALID)
             [(_, _, ops)] = list(engine.kb.ops(doc_id))
             changed = ops[0][3]

@@ -36,6 +36,7 @@ def register(app: typer.Typer) -> None:
         progress_bar,
         settings_of,
     )
+    from api.cli_output import error
 
     @app.command()
     def learners(
@@ -73,7 +74,7 @@ def register(app: typer.Typer) -> None:
         try:
             producer = default_registry().get(name)
         except UnknownProducer as exc:
-            err.print(f"[red]error:[/] {exc}", markup=False, highlight=False)
+            error(exc)
             raise typer.Exit(EXIT_NOT_FOUND) from None
         try:
             config = producer.config(quick=quick, seed=seed)
@@ -92,11 +93,10 @@ def register(app: typer.Typer) -> None:
             if publish:
                 result["published"] = _publish(ctx, producer, model, server, api_key)
         except ProducerError as exc:
-            err.print(f"[red]error:[/] {exc}", markup=False, highlight=False)
+            error(exc)
             raise typer.Exit(EXIT_INVALID) from None
         except RoboBrainError as exc:
-            err.print(f"[red]error:[/] the server answered {exc.status}: {exc}", markup=False,
-                      highlight=False)
+            error(f"the server answered {exc.status}: {exc}")
             raise typer.Exit(EXIT_FAILURE) from None
         if as_json:
             sys.stdout.write(json.dumps(result) + "\n")

@@ -38,16 +38,17 @@ def parse_params(items: list[str] | None) -> dict[str, Any]:
 
 
 def _program_text(program: str | None, file: Path | None) -> str:
-    from api.cli import EXIT_NOT_FOUND, err
+    from api.cli import EXIT_NOT_FOUND
+    from api.cli_output import error
 
     if (program is None) == (file is None):
-        err.print("[red]error:[/] give a PROGRAM or -f FILE (one of them)")
+        error("give a PROGRAM or -f FILE (one of them)")
         raise typer.Exit(2)
     if file is not None:
         if str(file) == "-":
             return sys.stdin.read()
         if not file.exists():
-            err.print(f"[red]error:[/] no such file: {file}")
+            error(f"no such file: {file}")
             raise typer.Exit(EXIT_NOT_FOUND)
         return file.read_text(encoding="utf-8")
     assert program is not None

@@ -20,6 +20,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,6 +48,9 @@ def _plot(ax, curves: dict, names: list[str] | None = None, styles: dict | None 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--world", default="planners.manipulation",
+                    choices=["planners.manipulation", "synthetic"])
+    ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
     import matplotlib
@@ -54,9 +58,14 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    cfg = (ex.Config(seeds=(0, 1), users=1, tasks_per_class=1, pretrain=20)
-           if args.quick else ex.Config(seeds=(0, 1, 2, 3), users=2, tasks_per_class=2))
+    cfg = ex.Config(seeds=(0, 1, 2, 3), users=2, tasks_per_class=2, world=args.world,
+                    cache_dir=str(args.cache))
+    if args.world != "synthetic":  # sampling with OMPL costs ~0.4 s a context
+        cfg = replace(cfg, seeds=(0, 1, 2), candidates=15, pretrain=15, train_seeds=(100,))
+    if args.quick:
+        cfg = replace(cfg, seeds=(0, 1), users=1, tasks_per_class=1, pretrain=12)
     args.out.mkdir(parents=True, exist_ok=True)
+    sfx = "_synthetic" if args.world == "synthetic" else ""
     t0 = time.perf_counter()
     times: dict[str, float] = {}
 
@@ -74,7 +83,7 @@ def main() -> None:
     axes[0].legend(fontsize=8)
     fig.suptitle("Fig. 2.10 analogue: generalization to new tasks (simulated users)")
     fig.tight_layout()
-    fig.savefig(args.out / "coactive_fig2_10.png", dpi=110)
+    fig.savefig(args.out / f"coactive_fig2_10{sfx}.png", dpi=110)
     plt.close(fig)
     print("Fig. 2.10 (nDCG@3 at feedback 1 / mean over 20):")
     for setting in ex.SETTINGS:
@@ -91,7 +100,7 @@ def main() -> None:
     ax.set_title("Fig. 2.11 analogue: feedback types, untrained TPP")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(args.out / "coactive_fig2_11.png", dpi=110)
+    fig.savefig(args.out / f"coactive_fig2_11{sfx}.png", dpi=110)
     plt.close(fig)
     print("Fig. 2.11 (untrained TPP, nDCG@1 mean over 20 feedbacks, measured alpha, mean slack):")
     for kind, c in fb.items():
@@ -107,7 +116,7 @@ def main() -> None:
     ax.set_title("Fig. 2.12 analogue: TPP vs Oracle-SVM on new tasks")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(args.out / "coactive_fig2_12.png", dpi=110)
+    fig.savefig(args.out / f"coactive_fig2_12{sfx}.png", dpi=110)
     plt.close(fig)
     print(f"Fig. 2.12: Oracle-SVM nDCG@1 {np.mean(oracle['Oracle-SVM']['mean']):.3f} (flat); "
           f"crossover (3-feedback moving average stays above it): TPP untrained at "
@@ -115,7 +124,7 @@ def main() -> None:
           f"{oracle['TPP pre-trained']['crossover']} (paper: about 5)")
 
     t = time.perf_counter()
-    reg = ex.regret(cfg, T=100)
+    reg = ex.regret(cfg, T=60)
     times["regret"] = time.perf_counter() - t
     fig, ax = plt.subplots(figsize=(6, 4))
     for kind, r in reg.items():
@@ -129,9 +138,9 @@ def main() -> None:
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(args.out / "coactive_regret.png", dpi=110)
+    fig.savefig(args.out / f"coactive_regret{sfx}.png", dpi=110)
     plt.close(fig)
-    print("Regret (T = 10 / 100) and eq. A.2 bound:")
+    print("Regret (T = 10 / 60) and eq. A.2 bound:")
     for kind, r in reg.items():
         print(f"  {kind:<26} REG {r['regret'][9]:.2f} / {r['regret'][-1]:.2f}   "
               f"bound {r['bound'][9]:.1f} / {r['bound'][-1]:.1f}")
@@ -139,7 +148,7 @@ def main() -> None:
     wall = time.perf_counter() - t0
     print("wall time " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items())
           + f"; total {wall:.1f} s")
-    (args.out / "coactive_figures.json").write_text(json.dumps(
+    (args.out / f"coactive_figures{sfx}.json").write_text(json.dumps(
         {"config": cfg.__dict__, "mmp_c": mmp_c, "fig2_10": gen, "fig2_11": fb,
          "fig2_12": oracle, "regret": reg, "wall_s": wall}, default=list))
 

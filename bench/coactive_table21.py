@@ -1,16 +1,18 @@
 """Table 2.1 analogue: nDCG@1 (nDCG@3) averaged over 20 feedbacks, untrained, per task class.
 
 Simulated users (hidden s* = w* . phi, shared structure + personal + object / environment
-specific preferences) on the synthetic world of learners/coactive/world.py (the features of
-section 2.5, same dimensions). Every cell is a mean over world seeds x users x tasks with
+specific preferences) on the pybullet manipulation world (planners.manipulation: OMPL
+candidates, section 2.5's features from pybullet geometry), or with ``--world synthetic``
+on the synthetic generator of learners/coactive/world.py (same dimensions). Every cell is a mean over world seeds x users x tasks with
 the standard error over world seeds; MMP-online's C is chosen on training worlds (seeds 100,
 101) only. The published numbers (grocery store setting on Baxter, and household on PR2)
 are printed beside ours. A second table repeats TPP vs MMP-online with the weakest feedback
 (approximate-argmax), where the chapter's explanation of MMP's weakness (sub-optimal
 feedback taken as optimal demonstrations) should show most.
 
-    .venv/bin/python bench/coactive_table21.py            # 5 seeds x 4 users x 3 tasks
-    .venv/bin/python bench/coactive_table21.py --quick    # 2 seeds x 2 users x 2 tasks
+    .venv/bin/python bench/coactive_table21.py                    # pybullet: 3 seeds x 4 users x 2 tasks
+    .venv/bin/python bench/coactive_table21.py --world synthetic  # 5 seeds x 4 users x 3 tasks
+    .venv/bin/python bench/coactive_table21.py --quick
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -65,11 +68,20 @@ def print_table(title: str, table: dict, algorithms: tuple[str, ...]) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="2 seeds x 2 users x 2 tasks")
-    ap.add_argument("--json", type=Path, default=ROOT / "bench" / "results" /
-                    "coactive_table21.json")
+    ap.add_argument("--world", default="planners.manipulation",
+                    choices=["planners.manipulation", "synthetic"],
+                    help="the pybullet world's features (default) or the synthetic generator")
+    ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache",
+                    help="where sampled manipulation contexts are kept between runs")
+    ap.add_argument("--json", type=Path, default=None, help="where the numbers go (default: "
+                    "bench/results/coactive_table21[_synthetic].json)")
     args = ap.parse_args()
-    cfg = (ex.Config(seeds=(0, 1), users=2, tasks_per_class=2, train_seeds=(100,))
-           if args.quick else ex.Config())
+    cfg = ex.Config(world=args.world, cache_dir=str(args.cache))
+    if args.world != "synthetic":  # sampling with OMPL costs ~0.4 s a context
+        cfg = replace(cfg, seeds=(0, 1, 2), candidates=15, tasks_per_class=2,
+                      train_seeds=(100,))
+    if args.quick:
+        cfg = replace(cfg, seeds=(0, 1), users=2, tasks_per_class=2, train_seeds=(100,))
     t0 = time.perf_counter()
     total = len(cfg.seeds) * cfg.users * len(TASK_CLASSES)
 
@@ -83,7 +95,7 @@ def main() -> None:
                       progress=tick)
     print(file=sys.stderr)
     wall = time.perf_counter() - t0
-    print(f"Table 2.1 analogue: {len(cfg.seeds)} world seeds x {cfg.users} users x "
+    print(f"Table 2.1 analogue on the {cfg.world} world: {len(cfg.seeds)} world seeds x {cfg.users} users x "
           f"{cfg.tasks_per_class} tasks per class, {cfg.iterations} feedbacks, "
           f"{cfg.candidates} candidates per context ({total} user-worlds)")
     print_table("feedback: click-one-to-replace-top (nDCG@1 (nDCG@3), mean ± s.e. over "
@@ -92,6 +104,9 @@ def main() -> None:
     print_table("feedback: approximate-argmax (the weakest; MMP-online C = "
                 f"{weak['mmp_c']:g})", weak, ("MMP-online", "TPP"))
     print(f"\nwall time {wall:.1f} s")
+    if args.json is None:
+        suffix = "_synthetic" if args.world == "synthetic" else ""
+        args.json = ROOT / "bench" / "results" / f"coactive_table21{suffix}.json"
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps({"config": cfg.__dict__, "replace_top": main_table,
                                      "approximate_argmax": weak, "wall_s": wall,

@@ -177,3 +177,32 @@ def test_experiments_run_on_a_tiny_configuration() -> None:
 def test_crossover_is_the_first_iteration_staying_ahead() -> None:
     assert ex.crossover([0.1, 0.2, 0.9, 0.9, 0.9, 0.9], 0.6) == 2
     assert ex.crossover([0.9, 0.1, 0.1, 0.1], 0.5) is None
+
+
+def test_manipulation_world_contexts_have_the_planners_features(tmp_path) -> None:
+    from learners.coactive.sim import ManipulationWorld
+    from planners.manipulation import FEATURE_NAMES
+
+    world = ManipulationWorld(0, n_candidates=4, cache_dir=tmp_path)
+    ctx = world.context("human", "knife", 0, 0)
+    assert ctx.phi.shape == (ctx.n, len(FEATURE_NAMES)) and 1 <= ctx.n <= 4
+    assert ctx.obj.attributes == ("sharp",) and (ctx.length > 0).all()
+    cached = ManipulationWorld(0, n_candidates=4, cache_dir=tmp_path).context("human", "knife",
+                                                                              0, 0)
+    assert np.array_equal(cached.phi, ctx.phi)  # the cache gives back what was sampled
+    with pytest.raises(ValueError, match="no object 'anvil'"):
+        world.context("human", "anvil", 0, 0)
+
+
+def test_users_prefer_in_units_of_feature_spread(world: SyntheticWorld) -> None:
+    from learners.coactive.users import feature_scale
+
+    contexts = world.contexts("manipulation", 3)
+    scale = feature_scale(contexts)
+    assert scale.shape == (219,) and np.isinf(scale[:N_O]).any()  # never-varying phi_O dims
+    [unit] = population(1, seed=0, task_specific=0.0, scale=scale)
+    [wide] = population(1, seed=0, task_specific=0.0, scale=scale * 10)
+    for ctx in contexts:  # every spread x 10: every score / 10, the same labels
+        assert np.array_equal(unit.labels(ctx), wide.labels(ctx))
+        assert unit.regret_terms(ctx, 0, Feedback("x", 1))[0] == pytest.approx(
+            10 * wide.regret_terms(ctx, 0, Feedback("x", 1))[0])

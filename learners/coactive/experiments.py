@@ -17,16 +17,18 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from learners.coactive.algorithms import TPP, Geometric, Manual, MMPOnline, OracleSVM, Ranker
 from learners.coactive.session import Session, ndcg, regret_bound, run_online
-from learners.coactive.users import population
+from learners.coactive.sim import ManipulationWorld
+from learners.coactive.users import feature_scale, population
 from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
 
 __all__ = ["Config", "feedback_types", "generalization", "mean_se", "oracle_crossover",
-           "crossover", "regret", "select_mmp_c", "select_oracle_c", "table21"]
+           "crossover", "make_world", "regret", "select_mmp_c", "select_oracle_c", "table21"]
 
 REPLACE_TOP = "click-one-to-replace-top"
 C_GRID = (0.01, 0.1, 1.0, 10.0)
@@ -44,6 +46,25 @@ class Config:
     candidates: int = 30
     pretrain: int = 30
     train_seeds: tuple[int, ...] = (100, 101)
+    world: str = "synthetic"              # or "planners.manipulation" (pybullet, OMPL)
+    cache_dir: str | None = None          # where the manipulation world's contexts are kept
+
+
+def make_world(cfg: Config, seed: int) -> SyntheticWorld | ManipulationWorld:
+    """The world a config names: the synthetic generator or the pybullet world."""
+    if cfg.world == "synthetic":
+        return SyntheticWorld(seed, n_candidates=cfg.candidates)
+    if cfg.world == ManipulationWorld.name:
+        return ManipulationWorld(seed, n_candidates=cfg.candidates,
+                                 cache_dir=Path(cfg.cache_dir) if cfg.cache_dir else None)
+    raise ValueError(f"unknown world {cfg.world!r}: 'synthetic' or '{ManipulationWorld.name}'")
+
+
+def world_scale(world: SyntheticWorld | ManipulationWorld) -> np.ndarray:
+    """Each feature's spread on reference contexts of the world (2 per class, never used
+    for training or evaluation): the unit the simulated users' preferences are given in."""
+    return feature_scale([c for cls in TASK_CLASSES
+                          for c in world.contexts(cls, 2, start=99_000)])
 
 
 def mean_se(per_seed: list[float] | np.ndarray) -> tuple[float, float]:
@@ -53,7 +74,7 @@ def mean_se(per_seed: list[float] | np.ndarray) -> tuple[float, float]:
     return float(a.mean()), se
 
 
-def _task_stream(world: SyntheticWorld, cls: str, task: int, count: int, start: int,
+def _task_stream(world: SyntheticWorld | ManipulationWorld, cls: str, task: int, count: int, start: int,
                  envs: list[int] | None = None, objects: list[str] | None = None
                  ) -> list[Context]:
     objs = [o for o in world.objects(cls) if objects is None or o.name in objects]
@@ -65,8 +86,8 @@ def _task_stream(world: SyntheticWorld, cls: str, task: int, count: int, start: 
 
 def _runs(cfg: Config, seeds: tuple[int, ...], **users: float):
     for seed in seeds:
-        world = SyntheticWorld(seed, n_candidates=cfg.candidates)
-        for user in population(cfg.users, seed=seed, **users):
+        world = make_world(cfg, seed)
+        for user in population(cfg.users, seed=seed, scale=world_scale(world), **users):
             yield seed, world, user
 
 
@@ -151,28 +172,30 @@ def table21(cfg: Config, *, mmp_c: float | None = None, kind: str = REPLACE_TOP,
 SETTINGS = ("new object", "new environment", "new object and environment")
 
 
-def _split(world: SyntheticWorld, cls: str, setting: str) -> tuple[dict, dict]:
-    """(train, test) restrictions {objects, envs} for a generalization setting."""
+def _split(world: SyntheticWorld | ManipulationWorld, cls: str, setting: str
+           ) -> tuple[dict, dict]:
+    """(train, test) restrictions for a generalization setting: the test task's object
+    (the class's last) and / or environments (the last two) are never seen in training,
+    in any task class."""
     objs = [o.name for o in world.objects(cls)]
     envs = list(range(len(world.environments)))
-    held_obj, held_env = objs[-1:], envs[-2:]
-    train = {"objects": objs, "envs": envs}
-    test = {"objects": objs, "envs": envs}
+    train: dict = {"exclude": set(), "envs": envs}
+    test: dict = {"objects": objs, "envs": envs}
     if setting in ("new object", "new object and environment"):
-        train["objects"], test["objects"] = objs[:-1], held_obj
+        train["exclude"], test["objects"] = {objs[-1]}, objs[-1:]
     if setting in ("new environment", "new object and environment"):
-        train["envs"], test["envs"] = envs[:-2], held_env
+        train["envs"], test["envs"] = envs[:-2], envs[-2:]
     return train, test
 
 
-def _pretrain_stream(world: SyntheticWorld, train: dict, count: int, start: int
-                     ) -> list[Context]:
+def _pretrain_stream(world: SyntheticWorld | ManipulationWorld, train: dict, count: int,
+                     start: int) -> list[Context]:
+    """Contexts of all classes for pre-training, without the test task's object / places."""
     stream: list[Context] = []
     for i in range(count):
         cls = TASK_CLASSES[i % len(TASK_CLASSES)]
-        objs = [o for o in world.objects(cls) if o.name in train["objects"]] or list(
-            world.objects(cls))
-        stream.extend(world.contexts(cls, 1, start=start + i, objects=[objs[i % len(objs)].name],
+        objs = [o.name for o in world.objects(cls) if o.name not in train["exclude"]]
+        stream.extend(world.contexts(cls, 1, start=start + i, objects=[objs[i % len(objs)]],
                                      envs=train["envs"]))
     return stream
 
@@ -226,7 +249,7 @@ def feedback_types(cfg: Config, kinds: tuple[str, ...] = (
     for seed, world, user in _runs(cfg, cfg.seeds):
         for cls in TASK_CLASSES:
             for task in range(cfg.tasks_per_class):
-                stream = _task_stream(world, cls, task, cfg.iterations, 20_000 * (task + 1))
+                stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1))
                 for kind in kinds:
                     s = run_online(TPP(), user, stream, kind)
                     per[kind].setdefault(seed, []).append(s.ndcg1)
@@ -250,14 +273,14 @@ def oracle_crossover(cfg: Config) -> dict:
     for seed, world, user in _runs(cfg, cfg.seeds):
         for cls in TASK_CLASSES:
             train, test = _split(world, cls, "new object and environment")
-            pre = _pretrain_stream(world, train, cfg.pretrain, 60_000)
+            pre = _pretrain_stream(world, train, cfg.pretrain, 70_000)
             labels = [user.labels(ctx) for ctx in pre]
             c = select_oracle_c(pre, labels)
             chosen.append(c)
             oracle = OracleSVM(C=c, seed=seed).fit(pre, labels)
             tpp_pre = TPP()
             run_online(tpp_pre, user, pre, REPLACE_TOP)
-            stream = _task_stream(world, cls, 0, cfg.iterations, 65_000, envs=test["envs"],
+            stream = _task_stream(world, cls, 0, cfg.iterations, 80_000, envs=test["envs"],
                                   objects=test["objects"])
             per["Oracle-SVM"].setdefault(seed, []).append(
                 run_online(oracle, user, stream, REPLACE_TOP, update=False).ndcg1)

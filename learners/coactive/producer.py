@@ -17,9 +17,11 @@ from typing import Any
 import numpy as np
 
 from learners.coactive.algorithms import TPP
+from learners.coactive.experiments import Config, make_world, world_scale
 from learners.coactive.session import evaluate_ranker, run_online
+from learners.coactive.sim import ManipulationWorld
 from learners.coactive.users import FEEDBACK_KINDS, population
-from learners.coactive.world import BASE, CONCEPTS, FEATURE_LAYOUT, TASK_CLASSES, SyntheticWorld
+from learners.coactive.world import BASE, CONCEPTS, FEATURE_LAYOUT, TASK_CLASSES
 from learners.producer import Model, ParameterSet, ProducerError, Progress
 from learners.publish import Publication, build_publication, now
 
@@ -37,11 +39,13 @@ class TPPProducer:
                    "preferences from coactive feedback")
 
     def config(self, *, quick: bool = False, seed: int = 0) -> dict[str, Any]:
+        """Quick: the synthetic world (milliseconds a context); else the pybullet world the
+        planner scores in (about half a second a context, so a few minutes)."""
         return {
             "algorithm": "tpp", "seed": seed, "feedback": "click-one-to-replace-top",
-            "users": 2 if quick else 5, "iterations_per_class": 4 if quick else 20,
-            "candidates": 10 if quick else 30, "eval_contexts_per_class": 2 if quick else 10,
-            "world": "synthetic",
+            "users": 2 if quick else 3, "iterations_per_class": 4 if quick else 12,
+            "candidates": 10 if quick else 15, "eval_contexts_per_class": 2 if quick else 4,
+            "world": "synthetic" if quick else ManipulationWorld.name,
         }
 
     def _check(self, config: Mapping[str, Any]) -> None:
@@ -52,15 +56,16 @@ class TPPProducer:
             if not isinstance(config.get(key), int) or config[key] < 1:
                 raise ProducerError(f"tpp: config.{key} must be a positive integer, got "
                                     f"{config.get(key)!r}")
-        if config.get("world") != "synthetic":
-            raise ProducerError(f"tpp: unknown world {config.get('world')!r}; 'synthetic' is "
-                                "the one available")
+        if config.get("world") not in ("synthetic", ManipulationWorld.name):
+            raise ProducerError(f"tpp: unknown world {config.get('world')!r}: 'synthetic' or "
+                                f"'{ManipulationWorld.name}'")
 
     def train(self, config: Mapping[str, Any], progress: Progress | None = None) -> Model:
         self._check(config)
         seed = int(config["seed"])
-        world = SyntheticWorld(seed, n_candidates=int(config["candidates"]))
-        users = population(int(config["users"]), seed=seed)
+        world = make_world(Config(candidates=int(config["candidates"]),
+                                  world=str(config["world"])), seed)
+        users = population(int(config["users"]), seed=seed, scale=world_scale(world))
         per_class = int(config["iterations_per_class"])
         learner = TPP()
         total = len(users) * per_class * len(TASK_CLASSES)

@@ -31,7 +31,7 @@ from learners.coactive.world import (
     Context,
 )
 
-__all__ = ["FEEDBACK_KINDS", "Feedback", "User", "likert", "population"]
+__all__ = ["FEEDBACK_KINDS", "Feedback", "User", "feature_scale", "likert", "population"]
 
 FEEDBACK_KINDS: tuple[str, ...] = (
     "click-one-to-replace-top", "click-one-from-5", "approximate-argmax", "waypoint-correction",
@@ -87,10 +87,14 @@ class User:
     __slots__ = ("name", "_score", "_rng", "_norm", "noise")
 
     def __init__(self, name: str, weights: np.ndarray, *, noise: float = 0.3,
-                 seed: int = 0, task_specific: float = 0.0) -> None:
+                 seed: int = 0, task_specific: float = 0.0,
+                 feature_scale: np.ndarray | None = None) -> None:
+        unit = np.ones(weights.shape[1]) if feature_scale is None else np.asarray(
+            feature_scale, dtype=float)
         w = np.array(weights, dtype=float, copy=True)
-        w.setflags(write=False)
         scale = task_specific * float(np.abs(w).max() or 1.0) / 4
+        w = w / unit[None, :]  # preferences in units of each feature's spread
+        w.setflags(write=False)
         extra: dict[str, np.ndarray] = {}
 
         def specific(key: str) -> np.ndarray:
@@ -99,7 +103,7 @@ class User:
             if key not in extra:
                 r = np.random.default_rng([seed, *key.encode()])
                 extra[key] = r.normal(0.0, scale, w.shape[1]) * (r.uniform(0, 1, w.shape[1])
-                                                                 < 0.2)
+                                                                 < 0.2) / unit
             return extra[key]
 
         def score(ctx: Context, phi: np.ndarray | None = None) -> np.ndarray:
@@ -178,18 +182,28 @@ def likert(scores: np.ndarray) -> np.ndarray:
     return 1 + np.searchsorted(np.array([-0.3, 0.5, 1.2, 1.8]), z, side="right")
 
 
+def feature_scale(contexts: list[Context]) -> np.ndarray:
+    """Spread (standard deviation) of every feature over the candidates of ``contexts``;
+    a feature that never varies gets an infinite scale (no user cares about it)."""
+    phi = np.concatenate([c.phi for c in contexts])
+    std = phi.std(axis=0)
+    return np.where(std > 1e-9, std, np.inf)
+
+
 def population(n_users: int, *, seed: int = 0, personal: float = 0.35, noise: float = 0.3,
-               task_specific: float = 3.0) -> list[User]:
+               task_specific: float = 3.0, scale: np.ndarray | None = None) -> list[User]:
     """``n_users`` users: the shared structure plus a personal perturbation each, and
     preferences specific to objects and environments (``task_specific``: their scale
-    relative to the shared weights; what attributes alone cannot transfer to a new task)."""
+    relative to the shared weights; what attributes alone cannot transfer to a new task).
+    ``scale`` (``feature_scale`` of the world's contexts) expresses the preferences in units
+    of each feature's spread, so they mean the same on worlds with other feature units."""
     rng = np.random.default_rng(seed)
     shared = shared_structure()
-    scale = np.abs(shared).max()
+    top = np.abs(shared).max()
     users = []
     for u in range(n_users):
-        perturb = rng.normal(0.0, personal * scale / 4, shared.shape)
+        perturb = rng.normal(0.0, personal * top / 4, shared.shape)
         perturb *= rng.uniform(0, 1, shared.shape) < 0.25  # sparse personal quirks
         users.append(User(f"user{u}", shared + perturb, noise=noise, seed=seed * 1000 + u,
-                          task_specific=task_specific))
+                          task_specific=task_specific, feature_scale=scale))
     return users

@@ -1,0 +1,123 @@
+"""Contexts from the pybullet manipulation world (``planners.manipulation``) for the learners.
+
+The same interface as ``SyntheticWorld`` (task classes, objects, environments, contexts
+with phi_O / phi_E / path length), but the candidates are OMPL trajectories of the Kuka arm
+and the features are section 2.5's computed from pybullet geometry by
+``planners.manipulation.features`` — the features the planner scores with, so weights
+learned here are the ones its ranking needs. Learners may import the simulation; planners
+never import learners.
+
+Sampling costs about half a second per context, so contexts can be cached as npz files
+(``cache_dir``); a cached context is the same arrays the sampler gave (deterministic seeds).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from learners.coactive.world import ATTRIBUTES, Context, ObjectSpec
+from learners.publish import load_npz, npz_bytes
+
+__all__ = ["ManipulationWorld"]
+
+
+class ManipulationWorld:
+    """Contexts of Table 2.1's classes in the pybullet world; ``env`` picks the layout seed
+    of the other objects (and the human), ``sample`` the sampler's seed."""
+
+    name = "planners.manipulation"
+
+    def __init__(self, seed: int = 0, *, n_candidates: int = 20, n_environments: int = 6,
+                 cache_dir: Path | None = None) -> None:
+        from planners.manipulation import TASKS
+
+        self.seed = seed
+        self.n_candidates = n_candidates
+        self.cache_dir = Path(cache_dir) if cache_dir is not None else None
+        self._tasks = TASKS
+        self.environments = [(f"layout{seed}-{e}", [], None) for e in range(n_environments)]
+
+    def objects(self, task_class: str) -> tuple[ObjectSpec, ...]:
+        from planners.manipulation import CATALOG
+
+        if task_class not in self._tasks:
+            raise ValueError(f"unknown task class {task_class!r}: use one of "
+                             f"{', '.join(self._tasks)}")
+        return tuple(ObjectSpec(n, tuple(a for a in ATTRIBUTES if a in CATALOG[n].attributes))
+                     for n in self._tasks[task_class].held)
+
+    def context(self, task_class: str, obj: ObjectSpec | str, env: int, sample: int
+                ) -> Context:
+        name = obj if isinstance(obj, str) else obj.name
+        by_name = {o.name: o for o in self.objects(task_class)}
+        if name not in by_name:
+            raise ValueError(f"no object {name!r} in task class {task_class!r}: "
+                             f"{', '.join(by_name)}")
+        env_name = self.environments[env % len(self.environments)][0]
+        key = f"{task_class}/{name}/{env_name}/{sample}"
+        arrays = self._load(key)
+        if arrays is None:
+            arrays = self._sample(task_class, name, env, sample)
+            self._store(key, arrays)
+        phi = arrays["phi"]
+        return Context(key, task_class, by_name[name], env_name,
+                       phi[:, :144].reshape(-1, 6, 6, 4).copy(), phi[:, 144:].copy(),
+                       arrays["length"])
+
+    def contexts(self, task_class: str, count: int, *, start: int = 0,
+                 objects: list[str] | None = None, envs: list[int] | None = None
+                 ) -> list[Context]:
+        objs = [o for o in self.objects(task_class) if objects is None or o.name in objects]
+        env_ids = envs if envs is not None else list(range(len(self.environments)))
+        if not objs or not env_ids:
+            raise ValueError(f"no objects / environments left for class {task_class!r}")
+        return [self.context(task_class, objs[i % len(objs)],
+                             env_ids[(i // len(objs)) % len(env_ids)], i)
+                for i in range(start, start + count)]
+
+    # -- sampling and the cache ------------------------------------------------------------
+    def _sample(self, task_class: str, held: str, env: int, sample: int
+                ) -> dict[str, np.ndarray]:
+        from planners.manipulation import (
+            PlanningError,
+            features,
+            make_context,
+            sample_candidates,
+            world_for,
+        )
+
+        last: Exception | None = None
+        for attempt in range(20):  # a layout whose start or goal collides: the next seed
+            ctx = make_context(task_class, 1000 * self.seed + 37 * env + attempt, held=held)
+            try:
+                cands = sample_candidates(world_for(ctx), self.n_candidates, seed=sample)
+            except PlanningError as exc:
+                last = exc
+                continue
+            phi = np.array([features(ctx, c.joints) for c in cands])
+            length = np.array([float(np.linalg.norm(np.diff(c.joints, axis=0), axis=1).sum())
+                               for c in cands])
+            return {"phi": phi, "length": length}
+        raise ValueError(f"no plannable layout for {held} ({task_class}, env {env}): {last}")
+
+    def _path(self, key: str) -> Path | None:
+        if self.cache_dir is None:
+            return None
+        return self.cache_dir / (key.replace("/", "__") + f"__n{self.n_candidates}.npz")
+
+    def _load(self, key: str) -> dict[str, np.ndarray] | None:
+        path = self._path(key)
+        if path is None or not path.exists():
+            return None
+        return load_npz(path.read_bytes())
+
+    def _store(self, key: str, arrays: dict[str, np.ndarray]) -> None:
+        path = self._path(key)
+        if path is None:
+            return
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".part")
+        tmp.write_bytes(npz_bytes(arrays))
+        tmp.replace(path)

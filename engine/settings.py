@@ -16,7 +16,7 @@ class Settings(BaseSettings):
     data_dir: Path = Field(Path("data"), description="KB, snapshot and local media live here")
     graph: str = Field(
         "memory",
-        description="graph store: 'memory' (embedded networkx) or bolt://user:pass@host:port/db",
+        description="graph store: 'memory' (embedded, in this process) or bolt://user:pass@host:port/db",
     )
     graph_user: str | None = Field(None, description="Bolt user when the graph URL has none")
     graph_password: str | None = Field(

@@ -12,6 +12,8 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
+from engine.oplog import TrustOp
+
 
 def register(app: typer.Typer) -> None:
     from api.cli import EXIT_INVALID, EXIT_NOT_FOUND, err, open_engine, out
@@ -97,10 +99,10 @@ def register(app: typer.Typer) -> None:
             if doc is None or doc.status != "applied":
                 error(doc.reason if doc else "not applied")
                 raise typer.Exit(EXIT_INVALID)
-            [(_, _, ops)] = list(engine.kb.ops(doc_id))
-            changed = ops[0][3]
+            [op] = [op for _, _, ops in engine.kb.ops(doc_id) for op in ops
+                    if isinstance(op, TrustOp)]
             err.print(f"trust of '{source}' is {value:g}; beliefs recomputed: "
-                      f"{changed['nodes']:,} nodes, {changed['edges']:,} edges changed")
+                      f"{op.nodes:,} nodes, {op.edges:,} edges changed")
         finally:
             engine.close()
 
@@ -153,7 +155,8 @@ def _print_explanation(out: Any, got: dict[str, Any]) -> None:
             what = f"undo {h.get('op')}"
             why = h.get("kind", "")
         else:
-            what, why = " ".join(map(str, h.get("args", []))), ""
+            what = " ".join(f"{k}={v}" for k, v in h.items() if k not in ("doc", "op"))
+            why = ""
         table.add_row(h["doc"][:12], kind, h.get("id", ""), what, why)
     out.print(table)
     if got["edge_ops"] > 20:

@@ -23,6 +23,7 @@ from typing import Any
 
 from rapidfuzz import fuzz, process
 
+from engine.oplog import InferenceOp, NodeOp, OpRecord
 from engine.store import GraphStore
 
 FUZZY_CUTOFF = 65.0  # normalized similarity in [0, 100]
@@ -113,29 +114,16 @@ class SearchIndex:
                     if bucket is not None and key in bucket:
                         bucket.remove(key)
 
-    def apply_ops_for(self, store: GraphStore) -> Callable[[list[list[Any]]], None]:
+    def apply_ops_for(self, store: GraphStore) -> Callable[[list[OpRecord]], None]:
         """A listener that keeps the index in step with the builder's operations."""
 
-        def listener(ops: list[list[Any]]) -> None:
+        def listener(ops: list[OpRecord]) -> None:
             touched: set[str] = set()
             for op in ops:
-                if not op or op[0] in ("+e", "~e", "-e", "fb", "=n", "trust"):
-                    continue
-                if op[0] in ("+n", "~n", "-n") and len(op) > 1:
-                    touched.add(op[1])
-                    continue
-                # another layer's kinds (the inference's merge / split / undo records):
-                # recheck every handle they name
-                for arg in op[1:]:
-                    if isinstance(arg, str):
-                        touched.add(arg)
-                    elif isinstance(arg, dict):
-                        touched.update(arg[k] for k in ("src", "into", "node", "part")
-                                       if isinstance(arg.get(k), str))
-                        before = arg.get("before")
-                        if isinstance(before, dict):
-                            touched.update(h for h, _ in before.get("nodes", ())
-                                           if isinstance(h, str))
+                # names change only by node records and the inference's merge / split / undo
+                # (recheck every node they name or had in their before-image)
+                if isinstance(op, NodeOp | InferenceOp):
+                    touched.update(op.handles())
             if not touched:
                 return
             found = store.get_nodes(touched)

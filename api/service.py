@@ -22,12 +22,13 @@ from typing import Any
 
 from engine.builder import BuildError
 from engine.kb import Document, Submitted
+from engine.oplog import OpRecord
 from engine.runtime import Engine
 from engine.settings import Settings
 
 log = logging.getLogger("robobrain.api")
 
-OpsListener = Callable[[list[list[Any]]], None]
+OpsListener = Callable[[list[OpRecord]], None]
 
 
 FREEZE_MIN_NODES = 20_000  # below this a full collection is cheap: leave the heap alone
@@ -299,7 +300,7 @@ class Service:
                     self._changed(ops)
             self.position = max(self.position, doc.applied_order or 0)
 
-    def _changed(self, ops: list[list[Any]]) -> None:
+    def _changed(self, ops: list[OpRecord]) -> None:
         self.version += 1
         for listener in self._listeners:
             listener(ops)

@@ -154,7 +154,7 @@ class Run:
                 if self.recording is not None:
                     self.recording.doc_id = doc.id
                 for op in self.builder.apply(doc):
-                    self.ops[op[0]] += 1
+                    self.ops[op.kind] += 1
         self.seconds += time.perf_counter() - t0
 
     def where(self) -> dict[Item, str]:

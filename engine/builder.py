@@ -1,8 +1,8 @@
 """The graph builder: applies queued KB documents to the graph store by the union of eq. 6.1.
 
 Applying is idempotent: a record is written only when the document changes it, so applying a
-document twice changes nothing. Each change is an operation in the KB's operations log:
-``["+n", handle]``, ``["~n", handle]``, ``["+e", src, type, dst]``, ``["~e", src, type, dst]``
+document twice changes nothing. Each change is a typed record in the KB's operations log
+(``engine.oplog``): ``NodeOp('+n' | '~n', handle)``, ``EdgeOp('+e' | '~e', src, type, dst)``
 (other layers add their own kinds, e.g. merge and split).
 """
 
@@ -25,12 +25,13 @@ from engine.model import (
     register_node_type,
 )
 from engine.normalize import display_name
+from engine.oplog import EdgeOp, NodeOp, OpRecord
 from engine.resolve import DEFAULT_NODE_TYPE, Resolver, resolve_by_name
 from engine.store import GraphStore
 
 log = logging.getLogger(__name__)
 
-Op = list[Any]
+Op = OpRecord
 Handler = Callable[["GraphBuilder", Document], list[Op]]
 # A kind's schema check on a queued document: raises ValueError saying which field is wrong.
 Validator = Callable[[Document], None]
@@ -104,8 +105,8 @@ class GraphBuilder:
                 self.kb.mark_applied(doc.id, ops)
                 report.applied += 1
                 report.ops += len(ops)
-                report.nodes += sum(1 for op in ops if op[0] == "+n")
-                report.edges += sum(1 for op in ops if op[0] == "+e")
+                report.nodes += sum(1 for op in ops if op.kind == "+n")
+                report.edges += sum(1 for op in ops if op.kind == "+e")
                 if on_applied is not None:
                     on_applied(doc, len(ops))
         return report
@@ -203,7 +204,7 @@ class GraphBuilder:
                     old = existing[handle] = store.get_nodes([handle]).get(handle)
                 if old is None:
                     node = self._new_node(handle, spec, at)
-                    ops.append(["+n", handle])
+                    ops.append(NodeOp("+n", handle))
                 else:
                     node = old.copy()
                 pending[handle] = node
@@ -227,7 +228,7 @@ class GraphBuilder:
             if node != old:
                 node.updated_at = doc.received_at
                 changed.append(node)
-                ops.append(["~n", handle])
+                ops.append(NodeOp("~n", handle))
         return changed
 
     def _feed_edges(
@@ -261,7 +262,7 @@ class GraphBuilder:
             old = old_edges.get(key)
             if old is None:
                 changed.append(new)
-                ops.append(["+e", *key])
+                ops.append(EdgeOp("+e", *key))
                 continue
             merged = old.copy()
             merged.props.update(new.props)
@@ -271,7 +272,7 @@ class GraphBuilder:
             if merged != old:
                 merged.updated_at = doc.received_at
                 changed.append(merged)
-                ops.append(["~e", *key])
+                ops.append(EdgeOp("~e", *key))
         return changed
 
     @staticmethod

@@ -13,6 +13,7 @@ from typing import Any
 from engine.builder import BuildError, GraphBuilder, Op
 from engine.kb import KB, Document
 from engine.model import BUILTIN_EDGE_TYPES, EdgeTypes, check_type_name
+from engine.oplog import TypeOp
 
 KIND = "edge_type"
 MAX_DESCRIPTION = 500
@@ -56,7 +57,7 @@ def apply_edge_type(builder: GraphBuilder, doc: Document) -> list[Op]:
         raise BuildError(str(exc)) from None
     if not builder.edge_types.register(name, description):
         return []
-    return [["type", name]]
+    return [TypeOp(name)]
 
 
 def registered_types(kb: KB, *, before_order: int | None = None,

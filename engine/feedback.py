@@ -18,6 +18,7 @@ from typing import Any
 from engine.builder import HANDLERS, BuildError, GraphBuilder, Op
 from engine.kb import Document
 from engine.model import Edge, Node
+from engine.oplog import EdgeOp, FeedbackOp, NodeOp
 
 POSITIVE = {"approve", "success"}
 NEGATIVE = {"disapprove", "failure"}
@@ -51,9 +52,9 @@ def apply_feedback(builder: GraphBuilder, doc: Document) -> list[Op]:
     item.updated_at = doc.received_at
     if isinstance(item, Node):
         builder.store.put_nodes([item])
-        return [["fb", verdict, item.handle]]
+        return [FeedbackOp(verdict, handle=item.handle)]
     builder.store.put_edges([item])
-    return [["fb", verdict, *item.key]]
+    return [FeedbackOp(verdict, edge=item.key)]
 
 
 def apply_edit(builder: GraphBuilder, doc: Document) -> list[Op]:
@@ -79,14 +80,14 @@ def apply_edit(builder: GraphBuilder, doc: Document) -> list[Op]:
             raise BuildError(f"delete_node: node '{handle}' does not exist")
         incident = store.neighbors(handle, direction="both")
         store.delete_nodes([handle])
-        return [["-e", *e.key] for e in incident] + [["-n", handle]]
+        return [*(EdgeOp("-e", *e.key) for e in incident), NodeOp("-n", handle)]
     if op == "delete_edge":
         e = body["edge"]
         key = (e["src"], e["type"], e["dst"])
         if not store.get_edges([key]):
             raise BuildError(f"delete_edge: edge {key} does not exist")
         store.delete_edges([key])
-        return [["-e", *key]]
+        return [EdgeOp("-e", *key)]
     raise BuildError(f"unknown edit op '{op}'")
 
 

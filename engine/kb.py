@@ -21,6 +21,8 @@ import orjson
 
 from engine import lease as _lease
 from engine.lease import Lease
+from engine.oplog import OpRecord, parse_op
+from engine.oplog import to_json as ops_json
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS documents (
@@ -219,7 +221,7 @@ class KB:
                 out.append(Submitted(doc_id, created))
         return out
 
-    def mark_applied(self, doc_id: str, ops: list[Any]) -> None:
+    def mark_applied(self, doc_id: str, ops: list[OpRecord]) -> None:
         """Record the builder's operations and dequeue, in one transaction."""
         now = time.time()
         with self._builder_tx() as db:
@@ -236,7 +238,7 @@ class KB:
             if ops:
                 db.execute(
                     "INSERT INTO ops (doc_id, at, ops) VALUES (?, ?, ?)",
-                    (doc_id, now, orjson.dumps(ops).decode()),
+                    (doc_id, now, orjson.dumps(ops_json(ops)).decode()),
                 )
 
     def mark_rejected(self, doc_id: str, reason: str) -> None:
@@ -248,7 +250,7 @@ class KB:
             )
             db.execute("DELETE FROM outbox WHERE id=?", (doc_id,))
 
-    def rewrite_ops(self, ops_by_doc: Iterator[tuple[str, list[Any]]]) -> int:
+    def rewrite_ops(self, ops_by_doc: Iterator[tuple[str, list[OpRecord]]]) -> int:
         """Replace the whole operations log (after a rebuild), in one transaction."""
         now = time.time()
         n = 0
@@ -258,7 +260,7 @@ class KB:
                 if ops:
                     db.execute(
                         "INSERT INTO ops (doc_id, at, ops) VALUES (?, ?, ?)",
-                        (doc_id, now, orjson.dumps(ops).decode()),
+                        (doc_id, now, orjson.dumps(ops_json(ops)).decode()),
                     )
                     n += len(ops)
         return n
@@ -376,8 +378,10 @@ class KB:
             row = self._db.execute("SELECT value FROM meta WHERE key=?", (key,)).fetchone()
         return row[0] if row else None
 
-    def ops(self, doc_id: str | None = None, after_seq: int = 0) -> Iterator[tuple[int, str, list]]:
-        """(seq, doc_id, ops) rows of the operations log."""
+    def ops(self, doc_id: str | None = None, after_seq: int = 0
+            ) -> Iterator[tuple[int, str, list[OpRecord]]]:
+        """(seq, doc_id, records) rows of the operations log (engine.oplog; rows of the
+        positional format before it are read too)."""
         sql, args = "SELECT seq, doc_id, ops FROM ops WHERE seq > ?", [after_seq]
         if doc_id is not None:
             sql += " AND doc_id = ?"
@@ -385,7 +389,7 @@ class KB:
         with self._lock:
             rows = self._db.execute(sql + " ORDER BY seq", args).fetchall()
         for seq, did, ops in rows:
-            yield seq, did, orjson.loads(ops)
+            yield seq, did, [parse_op(op) for op in orjson.loads(ops)]
 
     # -- plumbing -------------------------------------------------------------------------
     def _tx(self) -> _Transaction:

@@ -24,7 +24,6 @@ format does not know is kept in the feed's props under ``fields``: nothing is dr
 
 from __future__ import annotations
 
-import mimetypes
 import re
 from typing import Any
 
@@ -225,10 +224,7 @@ def legacy_to_native(obj: dict[str, Any]) -> tuple[dict[str, Any], list[FeedIssu
 
 
 def _media_ref(filename: str, k: int, mediashow: list[Any]) -> dict[str, Any]:
-    """A media reference by file name, with the MIME type its name implies."""
+    """A media reference by file name; its MIME type is found when the file is uploaded
+    (from its content, else its name: engine.media.detect_mime)."""
     show = str(mediashow[k]).lower() != "false" if k < len(mediashow) else True
-    ref: dict[str, Any] = {"uri": filename, "show": show}
-    mime = mimetypes.guess_type(filename)[0]
-    if mime:
-        ref["mime"] = mime
-    return ref
+    return {"uri": filename, "show": show}

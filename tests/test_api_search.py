@@ -6,6 +6,7 @@ from __future__ import annotations
 from api.search import SearchIndex, normalize
 from engine.memory import MemoryStore
 from engine.model import Node
+from engine.oplog import InferenceOp, NodeOp
 
 
 def store_with(*pairs: tuple[str, str]) -> MemoryStore:
@@ -38,24 +39,24 @@ def test_follows_core_and_inference_operations() -> None:
     index.rebuild(store)
     follow = index.apply_ops_for(store)
     store.put_nodes([Node(handle="fern", name="fern")])
-    follow([["+n", "fern"]])
+    follow([NodeOp("+n", "fern")])
     assert index.search(store, "fern")[0].handle == "fern"
     # a merge: plant.n.02 folded into plant.n.01
     record = {"id": "m1", "src": "plant.n.02", "into": "plant.n.01",
               "before": {"nodes": [["plant.n.02", {}], ["plant.n.01", {}]], "edges": []}}
     store.delete_nodes(["plant.n.02"])
-    follow([["merge", record]])
+    follow([InferenceOp("merge", record)])
     assert [h.handle for h in index.search(store, "plant", fuzzy=False)] == ["plant.n.01"]
     # an undo brings it back
     store.put_nodes([Node(handle="plant.n.02", name="plant")])
-    follow([["undo", {"op": "m1", "kind": "merge", "src": "plant.n.02",
-                      "into": "plant.n.01"}]])
+    follow([InferenceOp("undo", {"op": "m1", "kind": "merge", "src": "plant.n.02",
+                                 "into": "plant.n.01"})])
     assert len(index.search(store, "plant", fuzzy=False)) == 2
     # a rename (~n) re-keys the node; a delete drops it
     store.put_nodes([Node(handle="fern", name="bracken")])
-    follow([["~n", "fern"]])
+    follow([NodeOp("~n", "fern")])
     assert index.search(store, "bracken")[0].handle == "fern"
     store.delete_nodes(["fern"])
-    follow([["-n", "fern"]])
+    follow([NodeOp("-n", "fern")])
     assert index.search(store, "bracken", fuzzy=False) == []
     assert len(index) == 2

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from fixtures_core import chain_feed
 
+from engine.oplog import EdgeOp, NodeOp
 from engine.runtime import Engine
 from engine.store import graph_signature
 from ingest.parser import submit_feeds
@@ -37,13 +38,13 @@ def test_ops_log_records_every_operation(engine):
     engine.drain()
     [(_, doc_id, ops)] = list(engine.kb.ops())
     assert doc_id == sub.id
-    assert sorted(map(tuple, ops)) == sorted([
-        ("+n", "c0"), ("+n", "c1"), ("+n", "c2"),
-        ("+e", "c0", "IsTypeOf", "c1"), ("+e", "c1", "IsTypeOf", "c2")])
+    assert set(ops) == {
+        NodeOp("+n", "c0"), NodeOp("+n", "c1"), NodeOp("+n", "c2"),
+        EdgeOp("+e", "c0", "IsTypeOf", "c1"), EdgeOp("+e", "c1", "IsTypeOf", "c2")}
     submit_feeds(engine.kb, [chain_feed("beta", 1)])
     engine.drain()
     _, _, ops = list(engine.kb.ops())[-1]
-    assert ["~e", "c1", "IsTypeOf", "c2"] in ops and ["+n", "c3"] in ops
+    assert EdgeOp("~e", "c1", "IsTypeOf", "c2") in ops and NodeOp("+n", "c3") in ops
 
 
 def test_builder_rejection_is_recorded_and_changes_nothing(engine):

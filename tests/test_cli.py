@@ -34,10 +34,11 @@ def test_ingest_file_then_stats_and_feeds(run, tmp_path):
     assert result.exit_code == 0, result.output
     feed_id = result.stdout.strip().splitlines()[-1]
     stats = json.loads(run("stats", "--json").stdout)
-    assert (stats["nodes"], stats["edges"]) == (5, 7)
-    assert stats["nodes_by_type"] == {"Concept": 2, "Image": 2, "Media": 1}
-    assert stats["edges_by_type"]["HasMedia"] == 4
-    assert stats["nodes_by_source"] == {"Hallucinating Humans": 5}
+    # the #$heatmap_12 hashtag is the image node itself (as the original RoboBrain did)
+    assert (stats["nodes"], stats["edges"]) == (4, 4)
+    assert stats["nodes_by_type"] == {"Concept": 2, "Image": 2}
+    assert stats["edges_by_type"]["HasMedia"] == 1
+    assert stats["nodes_by_source"] == {"Hallucinating Humans": 4}
     listed = json.loads(run("feeds", "--json").stdout)
     assert [(f["id"], f["status"]) for f in listed] == [(feed_id, "applied")]
     shown = json.loads(run("feeds", "show", feed_id, "--json").stdout)

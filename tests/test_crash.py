@@ -16,6 +16,7 @@ from pathlib import Path
 from fixtures_core import chain_feed
 
 from engine.kb import KB
+from engine.oplog import EdgeOp
 from engine.runtime import Engine
 from engine.settings import Settings
 from engine.store import graph_signature
@@ -57,7 +58,8 @@ def test_sigkill_mid_ingest_loses_nothing(tmp_path: Path):
     assert kb.counts() == {"applied": N_FEEDS} and kb.queue_length() == 0
 
     # No duplicated edge: every edge was added exactly once in the operations log.
-    added = Counter(tuple(op[1:]) for _, _, ops in kb.ops() for op in ops if op[0] == "+e")
+    added = Counter(op.key for _, _, ops in kb.ops() for op in ops
+                    if isinstance(op, EdgeOp) and op.kind == "+e")
     assert added and max(added.values()) == 1
     kb.close()
 

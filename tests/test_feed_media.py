@@ -52,9 +52,12 @@ def test_legacy_media_uploaded_and_keyed(tmp_path, media_env):
     kb = KB(data / "kb.sqlite")
     [doc] = kb.list_documents()
     kb.close()
-    refs = {n["handle"]: n["media"][0] for n in doc.body["nodes"] if n.get("media")}
+    refs = {n.get("handle") or n["ref"]: n["media"][0] for n in doc.body["nodes"]
+            if n.get("media")}
+    # shoe_12_1.jpg_cr.jpg is the #$heatmap_12 hashtag's own media (as in the original)
+    nodes = {"shoe_.jpg": "media:shoe_.jpg", "shoe_12_1.jpg_cr.jpg": "heatmap_12"}
     for name, content in blobs.items():
-        ref = refs[f"media:{name}"]
+        ref = refs[nodes[name]]
         assert ref["key"] == hashlib.sha256(content).hexdigest()
         assert ref["mime"] == "image/png" and ref["uri"] == name  # sniffed, back pointer kept
     store = open_media(Settings(data_dir=data, media=media_env["media"]))

@@ -240,6 +240,6 @@ def test_exact_handle_feeds_take_the_core_path(tmp_path):
     inf = InferenceBuilder(kb, a, wordnet_dir=WORDNET)
     ops = [op for d in docs for op in inf.apply(d)]
     core = [op for d in docs for op in GraphBuilder(kb, b).apply(d)]
-    assert ops == core and not any(op[0] == "=n" for op in ops)
+    assert ops == core and not any(op.kind == "=n" for op in ops)
     assert graph_signature(a) == graph_signature(b)
     kb.close()

@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from engine.oplog import InferenceOp
 from engine.runtime import Engine
 from engine.settings import Settings
 from engine.store import graph_signature
@@ -67,7 +68,7 @@ def edges(engine: Engine) -> set[tuple[str, str, str]]:
 
 def inference_ops(engine: Engine, doc_id: str) -> list[list[Any]]:
     return [op for _, _, ops in engine.kb.ops(doc_id) for op in ops
-            if op[0] in ("merge", "split")]
+            if isinstance(op, InferenceOp) and op.kind in ("merge", "split")]
 
 
 def test_fig_6_3_split_and_merge(engine):
@@ -82,9 +83,9 @@ def test_fig_6_3_split_and_merge(engine):
     b = submit(engine, MUG, 3.0)
     # (c): split(Cup -> Cup, Mug'), then merge(Mug', Mug).
     split, merge = inference_ops(engine, b)
-    assert split[0] == "split" and split[1]["node"] == "cup" and split[1]["docs"] == [a2]
-    assert merge[0] == "merge" and merge[1]["src"] == split[1]["part"]
-    assert merge[1]["into"] == "mug"
+    assert split.kind == "split" and split.info["node"] == "cup" and split.info["docs"] == [a2]
+    assert merge.kind == "merge" and merge.info["src"] == split.info["part"]
+    assert merge.info["into"] == "mug"
     assert edges(engine) == {
         ("cup", "HasAppearance", "media:cup1.jpg"), ("cup", "HasAppearance", "media:cup2.jpg"),
         ("mug", "HasAppearance", "media:mug1.jpg"), ("mug", "HasAppearance", "media:mug2.jpg"),
@@ -101,14 +102,14 @@ def test_fig_6_3_split_and_merge(engine):
     # rebuild replays the same decisions
     engine.rebuild()
     assert graph_signature(engine.store) == live
-    assert [op[1]["id"] for op in inference_ops(engine, b)] == [split[1]["id"], merge[1]["id"]]
+    assert [op.id for op in inference_ops(engine, b)] == [split.id, merge.id]
 
     # undo the merge, then the split: the graph is exactly (a) + the union of (b)
     from engine.inference.handlers import apply_undo  # noqa: F401  (registered handler)
 
-    undo(engine, split[1]["id"], expect_error="undo the later operations")
-    undo(engine, merge[1]["id"])
-    undo(engine, split[1]["id"])
+    undo(engine, split.id, expect_error="undo the later operations")
+    undo(engine, merge.id)
+    undo(engine, split.id)
     after_undo = graph_signature(engine.store)
     nodes = {n["handle"] for n in after_undo[0]}
     assert "cup.concept" not in nodes and {"cup", "mug"} <= nodes

@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine.inference.context import mentions_of
+from engine.oplog import InferenceOp
 from engine.runtime import Engine
 from engine.settings import Settings
 from engine.store import graph_signature
@@ -76,8 +77,8 @@ def submit(engine: Engine, body: dict[str, Any], at: float, kind: str = "feed") 
 
 
 def inference_ops(engine: Engine) -> list[str]:
-    return [op[1]["id"] for _, _, ops in engine.kb.ops() for op in ops
-            if op[0] in ("merge", "split")]
+    return [op.id for _, _, ops in engine.kb.ops() for op in ops
+            if isinstance(op, InferenceOp) and op.kind in ("merge", "split")]
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -183,7 +184,8 @@ def test_second_template_feed_is_not_merged_into_its_object(tmp_path):
     for n, obj in enumerate(("shoe", "phone"), 1):
         submit_feeds(engine.kb, parse_text(json.dumps(template("Standing_human", obj, n))))
         engine.drain()
-    merges = [op[1] for _, _, ops in engine.kb.ops() for op in ops if op[0] == "merge"]
+    merges = [op.info for _, _, ops in engine.kb.ops() for op in ops
+              if isinstance(op, InferenceOp) and op.kind == "merge"]
     assert not [m for m in merges if m["into"] in ("phone", "shoe")]
     assert not asserted("Standing_human", "phone", 2) - named_edges(engine)
     engine.close()

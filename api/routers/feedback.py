@@ -18,6 +18,7 @@ from api.deps import Contributor, Principal, ServiceDep
 from api.errors import APIError, NotFound, error_responses
 from api.schemas import EdgeOut, NodeOut, WriteResult
 from api.service import Outcome, Service
+from engine.oplog import NodeOp
 from ingest.schema import Edit, Feedback
 
 router = APIRouter(tags=["feedback"])
@@ -131,5 +132,6 @@ def edit(service: ServiceDep, principal: Contributor,
                                       meta={"via": "api"})
     if item.op == "add_node" and node is None and outcome.status == "applied":
         ops = [op for _, _, b in service.engine.kb.ops(doc_id=outcome.id) for op in b]
-        node = next((op[1] for op in ops if op[0] in ("+n", "~n")), None)
+        node = next((op.handle for op in ops if isinstance(op, NodeOp)
+                     and op.kind in ("+n", "~n")), None)
     return _result(service, "edit", outcome, node=node, edge=edge)

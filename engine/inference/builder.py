@@ -5,10 +5,10 @@ Every decision is a deterministic function of the graph and the document being a
 (candidates and ties are taken in sorted order), so a rebuild from the KB replays the same
 decisions and yields the same graph. Exact-handle feeds take the core path unchanged.
 
-Ops this module writes (besides the core's ``+n ~n +e ~e``):
-- ``["=n", handle, ref, {reason, score, candidates}]``: a mention resolved to a node;
-- ``["merge", {id, src, into, reason, score, before, after}]``;
-- ``["split", {id, node, part, docs, reason, scores, before, after}]``.
+Ops-log records this module writes (``engine.oplog``; besides the core's ``+n ~n +e ~e``):
+- ``ResolveOp(handle, ref, reason, score, candidates)``: a mention resolved to a node;
+- ``InferenceOp("merge", {id, src, into, reason, score, before, after})``;
+- ``InferenceOp("split", {id, node, part, docs, reason, scores, before, after})``.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from engine.inference.operations import free_handle, merge_nodes, op_id, split_n
 from engine.kb import KB, Document
 from engine.model import EDGE_TYPES, EdgeTypes, Node, add_edge_type_source
 from engine.normalize import display_name, name_key
+from engine.oplog import InferenceOp, NodeOp, ResolveOp
 from engine.resolve import DEFAULT_NODE_TYPE, resolve_by_name
 from engine.store import GraphStore
 
@@ -91,7 +92,7 @@ class InferenceBuilder(GraphBuilder):
         self._index: dict[str, set[str]] | None = None
         self._index_pending: set[str] = set()
         self._feed: _FeedState | None = None
-        self.op_records: dict[str, tuple[str, Op]] = {}
+        self.op_records: dict[str, tuple[str, InferenceOp]] = {}
         self.cannot_link: set[frozenset[str]] = set()
         self.pinned: set[str] = set()
         self.edge_types.reset()
@@ -125,8 +126,8 @@ class InferenceBuilder(GraphBuilder):
         if self._index is None:
             return
         for op in ops:
-            if op and op[0] == "+n":
-                self._index_pending.add(op[1])
+            if isinstance(op, NodeOp) and op.kind == "+n":
+                self._index_pending.add(op.handle)
 
     def candidates(self, lemma: str, type_: str) -> list[Node]:
         """Existing nodes of ``type_`` whose name lemmatizes to ``lemma``, by handle."""
@@ -274,8 +275,7 @@ class InferenceBuilder(GraphBuilder):
                     continue
                 node = copies[handle] = live.copy()
             node.mentions.append([doc.id, ref, st.ctx.get(ref, [])])
-            ops.append(["=n", handle, ref, {"reason": reason, "score": score,
-                                            "candidates": shown}])
+            ops.append(ResolveOp(handle, ref, reason, score, shown))
         if copies:
             self.store.put_nodes(copies.values())
         return ops
@@ -296,7 +296,7 @@ class InferenceBuilder(GraphBuilder):
 
     def _append(self, doc: Document, ops: list[Op], kind: str, payload: dict[str, Any]) -> None:
         oid = op_id(doc.id, len(ops), kind)
-        op: Op = [kind, {"id": oid, **payload}]
+        op = InferenceOp(kind, {"id": oid, **payload})
         ops.append(op)
         self.op_records[oid] = (doc.id, op)
 

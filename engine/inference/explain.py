@@ -10,31 +10,20 @@ from engine.belief import PRIOR_STRENGTH, noisy_or
 from engine.builder import GraphBuilder
 from engine.inference.context import mentions_of
 from engine.kb import KB
-
-NAMED_OPS = ("=n", "merge", "split", "undo")
-
-
-def _touches(op: list[Any], handle: str) -> bool:
-    kind = op[0]
-    if kind in ("+n", "~n", "-n", "=n"):
-        return op[1] == handle
-    if kind in ("+e", "~e", "-e"):
-        return handle in (op[1], op[3])
-    if kind == "fb":
-        return handle in op[2:] and (len(op) == 3 or op[2] == handle or op[4] == handle)
-    if kind in ("merge", "split", "undo") and isinstance(op[1], dict):
-        p = op[1]
-        return handle in (p.get("src"), p.get("into"), p.get("node"), p.get("part"))
-    return False
+from engine.oplog import EdgeOp, InferenceOp, OpRecord, ResolveOp, touches
 
 
-def _summary(op: list[Any]) -> dict[str, Any]:
-    kind = op[0]
-    if kind == "=n":
-        return {"op": "resolve", "ref": op[2], **op[3]}
-    if kind in ("merge", "split", "undo"):
-        return {"op": kind, **{k: v for k, v in op[1].items() if k not in ("before", "after")}}
-    return {"op": kind, "args": op[1:]}
+def _summary(op: OpRecord) -> dict[str, Any]:
+    """One history entry: a resolution or inference op by its fields, others by theirs."""
+    if isinstance(op, ResolveOp):
+        return {"op": "resolve", "ref": op.ref, "reason": op.reason, "score": op.score,
+                "candidates": op.candidates}
+    if isinstance(op, InferenceOp):
+        return {"op": op.kind, **{k: v for k, v in op.info.items()
+                                  if k not in ("before", "after")}}
+    fields = op.to_json()
+    del fields["op"]
+    return {"op": op.kind, **fields}
 
 
 MAX_EVIDENCE_DOCS = 100
@@ -73,9 +62,9 @@ def explain(builder: GraphBuilder, handle: str, *, max_edge_ops: int = 20) -> di
     edge_ops = 0
     for _, doc_id, ops in kb.ops():
         for op in ops:
-            if not op or not _touches(op, handle):
+            if not touches(op, handle):
                 continue
-            if op[0] in ("+e", "~e", "-e"):
+            if isinstance(op, EdgeOp):
                 edge_ops += 1
                 if edge_ops > max_edge_ops:
                     continue

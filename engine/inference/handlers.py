@@ -17,6 +17,7 @@ from engine.inference.builder import InferenceBuilder
 from engine.inference.operations import UndoConflict, undo_record
 from engine.kb import Document
 from engine.model import Edge, Node
+from engine.oplog import InferenceOp, TrustOp
 
 UNDOABLE = ("merge", "split")
 
@@ -59,25 +60,25 @@ def apply_trust(builder: GraphBuilder, doc: Document) -> list[Op]:
     if db is None or not db.in_transaction:  # a rebuild replays inside the ops rewrite
         builder.kb.set_trust(source, float(trust))
     n, m = recompute_beliefs(builder, doc.received_at)
-    return [["trust", source, float(trust), {"nodes": n, "edges": m}]]
+    return [TrustOp(source, float(trust), n, m)]
 
 
-def find_op(builder: GraphBuilder, oid: str) -> tuple[str, Op] | None:
+def find_op(builder: GraphBuilder, oid: str) -> tuple[str, InferenceOp] | None:
     """(doc_id, op) of the inference op with id ``oid``: from memory, else the ops log."""
     if isinstance(builder, InferenceBuilder) and oid in builder.op_records:
         return builder.op_records[oid]
     for _, doc_id, ops in builder.kb.ops():
         for op in ops:
-            if len(op) == 2 and isinstance(op[1], dict) and op[1].get("id") == oid:
+            if isinstance(op, InferenceOp) and op.id == oid:
                 return doc_id, op
     return None
 
 
 def constraint_of(builder: InferenceBuilder, op: Op) -> None:
     """What an applied undo forbids from then on: the same merge, or splitting the node."""
-    if not op or op[0] != "undo":
+    if not isinstance(op, InferenceOp) or op.kind != "undo":
         return
-    info = op[1]
+    info = op.info
     if info.get("kind") == "merge":
         builder.cannot_link.add(frozenset((info["src"], info["into"])))
     elif info.get("kind") == "split":
@@ -91,7 +92,7 @@ def apply_undo(builder: GraphBuilder, doc: Document) -> list[Op]:
     found = find_op(builder, oid)
     if found is None:
         raise BuildError(f"undo: no operation with id '{oid}'")
-    _, (kind, payload) = found
+    kind, payload = found[1].kind, found[1].info
     if kind not in UNDOABLE:
         raise BuildError(f"undo: '{kind}' operations cannot be undone (only {UNDOABLE})")
     try:
@@ -103,7 +104,7 @@ def apply_undo(builder: GraphBuilder, doc: Document) -> list[Op]:
         info |= {"src": payload["src"], "into": payload["into"]}
     else:
         info |= {"node": payload["node"], "part": payload["part"]}
-    op: Op = ["undo", info]
+    op = InferenceOp("undo", info)
     if isinstance(builder, InferenceBuilder):
         constraint_of(builder, op)
         builder._index_pending.update(h for h, d in payload["before"]["nodes"] if d)

@@ -112,3 +112,20 @@ def test_a_new_run_is_a_new_version_and_the_old_one_stays(producer: Producer,
         "take 1 (reverse (sort_by 'trained_at' (fetch ({handle: $c}) -> ['" + ps.edge
         + "'] -> (v:Parameters))))", params={"c": ps.concept})["result"]
     assert [v["handle"] for v in newest] == new
+
+
+def test_failure_feedback_moves_rank_to_the_other_version(producer: Producer,
+                                                          engine: Engine) -> None:
+    media = open_media(engine.settings)
+    first = publish(producer.publish(_trained(producer, seed=0)), KBSink(engine, media))
+    second = publish(producer.publish(_trained(producer, seed=1)), KBSink(engine, media))
+    old, new = first.handles[0], second.handles[0]
+    concept = old.split("@")[0].split(".", 1)[1]
+    edge = _trained(producer, seed=0).parameters[0].edge
+    program = ("take 1 (rank (fetch ({handle: $c}) -> ['" + edge + "'] -> (v:Parameters)))")
+    for i in range(3):  # a robot that used the newest version failed three times
+        engine.kb.submit("feedback", {"target": {"handle": new}, "verdict": "failure",
+                                      "user": "robot", "nonce": str(i)}, source="user:robot")
+    engine.drain()
+    [best] = rql.execute(engine.store, program, params={"c": concept})["result"]
+    assert best["handle"] == old

@@ -20,6 +20,8 @@ router = APIRouter(tags=["session"])
 
 
 class SessionIn(BaseModel):
+    model_config = {"json_schema_extra": {"examples": [{"key": "my-contributor-key"}]}}
+
     key: str = Field(min_length=1, max_length=512, description="an API key")
 
 

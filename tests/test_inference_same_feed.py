@@ -81,7 +81,7 @@ def inference_ops(engine: Engine) -> list[str]:
             if isinstance(op, InferenceOp) and op.kind in ("merge", "split")]
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(before=st.lists(feeds(), min_size=1, max_size=4), new=st.lists(feeds(), min_size=1,
                                                                        max_size=3))
 def test_refs_of_one_feed_never_share_a_node(before, new):

@@ -94,7 +94,7 @@ def test_synset_counts_per_part_of_speech():
     assert count_synsets(seeds=["mug.n.04"], limit=50) == 50
 
 
-def test_all_of_wordnet_reads_fast_into_valid_chunks(full):
+def test_all_of_wordnet_reads_into_valid_chunks(full):  # its time: bench/ingest_wordnet.py
     assert full.synsets == len(full.defined) == 117_659
     assert full.feeds == 59  # 2,000 synsets per feed
     assert full.dangling == 0 and full.duplicate_edges == 0

@@ -247,7 +247,7 @@ def check_edge_types(an: Analysis) -> None:
     for f in an.fetches:
         for e in f.template.edges:
             for i, t in enumerate(e.types):
-                if t in model.EDGE_TYPES:
+                if model.edge_type_known(t):  # also types another process registered
                     continue
                 close = model.closest_edge_type(t)
                 sp = e.type_spans[i] if i < len(e.type_spans) else e.span

@@ -196,3 +196,19 @@ def test_docs_list_every_legacy_name():
     missing = [f"| `{k}` | `{v}`" for k, v in LEGACY_EDGE_TYPES.items()
                if f"| `{k}` | `{v}`" not in doc]
     assert not missing, f"docs/legacy.md lacks: {missing}"
+
+
+def test_rql_knows_a_type_registered_by_another_process(settings):
+    """A server's RQL learns a type the CLI (another process) registered in its KB."""
+    import rql
+    from engine.kb import KB
+
+    reader = Engine(settings)  # e.g. a running server
+    with pytest.raises(rql.RQLError, match="unknown edge type 'HasWeightsRql'"):
+        rql.execute(reader.store, "fetch (u) -> ['HasWeightsRql'] -> (v)")
+    other = KB(settings.data_dir / "kb.sqlite")  # e.g. `robobrain types add` elsewhere
+    other.submit("edge_type", registration("HasWeightsRql", "d", user="admin", nonce="r"),
+                 source="admin")
+    other.close()
+    assert rql.execute(reader.store, "fetch (u) -> ['HasWeightsRql'] -> (v)")["result"] == []
+    reader.close()

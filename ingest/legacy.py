@@ -154,6 +154,7 @@ def legacy_to_native(obj: dict[str, Any]) -> tuple[dict[str, Any], list[FeedIssu
                 kind = str(mediatype[k]) if k < len(mediatype) else "Image"
                 spec["type"] = _node_type(kind, "Media")
                 spec["media"] = [_media_ref(media[k], k, mediashow)]
+                _keep_path(spec, media[k])
             nodes.append(spec)
         if i in node_props:
             spec.setdefault("props", {}).update(node_props[i])
@@ -201,10 +202,12 @@ def legacy_to_native(obj: dict[str, Any]) -> tuple[dict[str, Any], list[FeedIssu
         if any(tags[j][0] for j in targets if j < len(tags)):
             continue  # tied to a #$ hashtag: that node is this media (as in the original)
         kind = str(mediatype[k]) if k < len(mediatype) else "Image"
-        ref = f"media:{filename}"
-        nodes.append({"ref": ref, "handle": ref, "name": filename,
-                      "type": _node_type(kind, "Media"),
-                      "media": [_media_ref(filename, k, mediashow)]})
+        base = _basename(filename)
+        ref = f"media:{base}"
+        spec = {"ref": ref, "handle": ref, "name": base, "type": _node_type(kind, "Media"),
+                "media": [_media_ref(filename, k, mediashow)]}
+        _keep_path(spec, filename)
+        nodes.append(spec)
         for j in sorted(t for t in targets if t < len(refs)):
             edges.append({"src": refs[j], "type": "HasMedia", "dst": ref})
 
@@ -223,8 +226,21 @@ def legacy_to_native(obj: dict[str, Any]) -> tuple[dict[str, Any], list[FeedIssu
     return feed, issues
 
 
+def _basename(path: str) -> str:
+    """The file name of a media path (the original client sent local paths, ``/home/...``,
+    and named the media node by its file name)."""
+    return re.split(r"[/\\]", path.strip())[-1] or path.strip()
+
+
+def _keep_path(spec: dict[str, Any], path: str) -> None:
+    """Keep the path the feed gave, when it is more than the file name (as the original kept
+    ``mediapath``)."""
+    if _basename(path) != path.strip():
+        spec.setdefault("props", {})["mediapath"] = path
+
+
 def _media_ref(filename: str, k: int, mediashow: list[Any]) -> dict[str, Any]:
-    """A media reference by file name; its MIME type is found when the file is uploaded
-    (from its content, else its name: engine.media.detect_mime)."""
+    """A media reference by file name (looked up in ``--media-dir``); its MIME type is found
+    when the file is uploaded (from its content, else its name: engine.media.detect_mime)."""
     show = str(mediashow[k]).lower() != "false" if k < len(mediashow) else True
-    return {"uri": filename, "show": show}
+    return {"uri": _basename(filename), "show": show}

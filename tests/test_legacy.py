@@ -96,6 +96,29 @@ def test_hashtag_media_is_uploaded_with_its_mime_type(tmp_path, legacy_example):
     assert store.stat(ref.key).mime == "image/jpeg"
 
 
+def test_client_readme_sample_with_local_paths(tmp_path, engine, legacy_example):
+    """The Client README's sample names media by local path ('image' in lower case): nodes
+    are named by the file name (as the original did), the path is kept, uploads find it."""
+    legacy_example["media"] = ["/home/ozan/ilcrf/images/shoe_.jpg",
+                               "/home/ozan/ilcrf/shoe_12_1.jpg_cr.jpg"]
+    legacy_example["mediatype"] = ["Image", "image"]
+    load(engine, legacy_example)
+    nodes = {n.handle: n for n in engine.store.iter_nodes()}
+    assert set(nodes) == {"standing_human", "shoe", "heatmap_12", "media:shoe_.jpg"}
+    assert nodes["heatmap_12"].type == "Image"
+    assert nodes["heatmap_12"].media == ["shoe_12_1.jpg_cr.jpg"]
+    assert nodes["heatmap_12"].props == {"mediapath": "/home/ozan/ilcrf/shoe_12_1.jpg_cr.jpg"}
+    assert nodes["media:shoe_.jpg"].props == {"mediapath": "/home/ozan/ilcrf/images/shoe_.jpg"}
+    media_dir = tmp_path / "files"
+    media_dir.mkdir()
+    for name in ("shoe_.jpg", "shoe_12_1.jpg_cr.jpg"):
+        (media_dir / name).write_bytes(b"\xff\xd8\xff\xe0\x00\x10JFIF\x00" + name.encode())
+    store = LocalMediaStore(tmp_path / "media", max_bytes=10**6)
+    [parsed] = parse_text(json.dumps(legacy_example))
+    parsed = attach_media(parsed, store, media_dir=media_dir)
+    assert all(ref.key for n in parsed.feed.nodes for ref in n.media)
+
+
 def test_hashtag_ends_at_space_or_period(legacy_example):
     legacy_example["text"] = "A #cup.is #Mug_handle near #$img_3."
     native, issues = legacy_to_native(legacy_example | {"graphStructure": [], "media": [],

@@ -19,6 +19,8 @@ from planners.manipulation import (
     split,
     world_for,
 )
+from planners.manipulation.execute import execute
+from planners.manipulation.render import render
 from planners.manipulation.sampler import N_WAYPOINTS
 
 
@@ -104,3 +106,41 @@ def test_attribute_feed_uses_the_published_handles() -> None:
     assert ("egg", "fragile") in edges and ("knife", "sharp") in edges
     attrs = {n["handle"] for n in feed["nodes"] if n["type"] == "Attribute"}
     assert attrs == set(ATTRIBUTES)
+
+
+def test_execution_outcomes_collision_spill_and_danger() -> None:
+    ctx = make_context("manipulation", 2, held="glass")
+    world = world_for(ctx)
+    still = np.repeat(world.q_start[None], 8, axis=0)
+    ok = execute(world, still)
+    assert ok.success and ok.reason == "ok" and ok.max_tilt_deg < 1.0
+    # turn the last wrist joint's neighbour: the glass of water tips over
+    tipped = still.copy()
+    tipped[4:, 5] += 1.0
+    spilled = execute(world, tipped)
+    assert not spilled.success and spilled.reason.startswith("spill: the glass tilted")
+    assert spilled.verdict == "failure"
+    # the same tilt with a dry object is fine
+    dry = make_context("manipulation", 2, held="egg")
+    assert execute(world_for(dry), tipped).success
+    # swing the shoulder down into the table
+    down = still.copy()
+    down[4:, 1] += 1.2
+    crash = execute(world, down)
+    assert not crash.success and crash.reason.startswith("collision")
+    # a knife near the human: danger once the safe distance exceeds the closest pass
+    knife = make_context("human", 1, held="knife")
+    kw = world_for(knife)
+    path = sample_candidates(kw, 1, seed=0)[0].joints
+    safe = execute(kw, path)
+    assert safe.min_human_distance is not None and safe.min_human_distance > 0
+    danger = execute(kw, path, human_safe_distance=safe.min_human_distance + 0.05)
+    assert not danger.success and danger.reason.startswith("danger: the sharp knife")
+
+
+def test_render_writes_a_png_of_the_scene(scene, tmp_path) -> None:
+    ctx, cands = scene
+    path = render(ctx, cands[:3], tmp_path / "scene.png", size=(160, 120))
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
+    assert int.from_bytes(data[16:20], "big") == 160 and int.from_bytes(data[20:24], "big") == 120

@@ -29,7 +29,8 @@ LAYOUT = {"attributes": list(ATTRIBUTES),
 
 
 def publish_parameters(rb: RoboBrainClient, concept: str, w: np.ndarray, *,
-                       trained_at: float, source: str = "learner:tpp") -> str:
+                       trained_at: float, source: str = "learner:tpp",
+                       layout: dict[str, Any] | None = None) -> str:
     """Publish one TPP Parameters node the way docs/learners.md lays it out: the npz in the
     media store by content key, then a native feed into the KB. Returns its handle."""
     buf = io.BytesIO()
@@ -46,7 +47,8 @@ def publish_parameters(rb: RoboBrainClient, concept: str, w: np.ndarray, *,
                    "media": [{"key": key, "mime": "application/x-npz"}],
                    "props": {"learner": "tpp", "version": "1", "concept": concept,
                              "trained_at": trained_at, "media_key": key,
-                             "feature_layout": LAYOUT, "score": "sum_over_attributes"}}],
+                             "feature_layout": layout or LAYOUT,
+                             "score": "sum_over_attributes"}}],
         "edges": [{"src": concept, "type": "HasTrajectory", "dst": handle}]}
     (doc,) = rb.submit_feed(feed)
     assert rb.wait_feed(doc).status == "applied"
@@ -157,3 +159,14 @@ def test_cli_input_errors_exit_with_what_is_known(server: str) -> None:
     assert none.exit_code == 4 and "no trajectory parameters for 'brick'" in none.stderr
     down = runner.invoke(app, ["plan", "manipulation", "--server", "http://127.0.0.1:9"])
     assert down.exit_code == 1 and "unreachable" in down.stderr
+
+
+def test_parameters_of_another_feature_layout_are_refused_by_name(server: str) -> None:
+    ctx = make_context("environment", 0, held="knife")
+    with RoboBrainClient(server) as rb:
+        bad = {**LAYOUT, "phi_E": {"dim": 80}}
+        handle = publish_parameters(rb, "electronic", weights(), trained_at=1.0, layout=bad)
+        phone = make_context("human", 0, held="phone")
+        with pytest.raises(PlannerError, match=f"parameters {handle}: feature layout"):
+            ManipulationPlanner(rb).retrieve(phone)
+        assert ManipulationPlanner(rb).retrieve(ctx).parameters  # the knife is not affected

@@ -48,7 +48,8 @@ def _touching(world: World) -> str | None:
     return None
 
 
-def execute(world: World, joints: np.ndarray) -> Outcome:
+def execute(world: World, joints: np.ndarray, *, spill_tilt_deg: float = SPILL_TILT_DEG,
+            human_safe_distance: float = HUMAN_SAFE_DISTANCE) -> Outcome:
     """Replay ``joints`` (waypoints x 7) in ``world`` and judge it (see the module doc)."""
     held = CATALOG[world.context.held]
     liquid, sharp = "liquid" in held.attributes, "sharp" in held.attributes
@@ -65,14 +66,15 @@ def execute(world: World, joints: np.ndarray) -> Outcome:
         pose = world.held_pose()
         tilt = math.degrees(math.acos(float(np.clip(z_axis(pose.orn)[2], -1.0, 1.0))))
         max_tilt = max(max_tilt, tilt)
-        if liquid and tilt > SPILL_TILT_DEG:
-            failure = failure or f"spill: the {held.name} tilted {tilt:.0f}° > {SPILL_TILT_DEG:.0f}°"
+        if liquid and tilt > spill_tilt_deg:
+            failure = failure or (f"spill: the {held.name} tilted {tilt:.0f}° > "
+                                  f"{spill_tilt_deg:.0f}°")
         if human is not None:
             hit = world.closest(world.held, human, 2.0)
             d = hit[0] if hit is not None else 2.0
             min_human = min(min_human, d)
-            if sharp and d < HUMAN_SAFE_DISTANCE:
+            if sharp and d < human_safe_distance:
                 failure = failure or (f"danger: the sharp {held.name} passed {d:.2f} m from "
-                                      f"the human (< {HUMAN_SAFE_DISTANCE} m)")
+                                      f"the human (< {human_safe_distance} m)")
     return Outcome(not failure, failure or "ok", round(max_tilt, 2),
                    round(min_human, 3) if human is not None else None)

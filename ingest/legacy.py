@@ -35,7 +35,9 @@ LEGACY_KEYS = {"graphStructure", "feedtype", "text"}
 FORMAT_FIELDS = {"feedtype", "text", "source_text", "source_url", "mediashow", "media",
                  "mediatype", "keywords", "mediamap", "graphStructure", "nodeProps",
                  "edgeProps"}
-_HASHTAG = re.compile(r"#(\$?)([^\s.#]+)")
+# A hashtag ends at a space, '.' or another '#'; trailing punctuation of the sentence
+# ("#cup, #mug and #plate;") is not part of it.
+_HASHTAG = re.compile(r"#(\$?)([^\s.#]*[^\s.#,;:!?'\")\]}])")
 _TYPE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_.\-]*$")
 _ENDS = re.compile(r"^#\s*(\d+)\s*-+>\s*#\s*(\d+)$")
 _MEDIAMAP = re.compile(r"#(\d+)")
@@ -120,7 +122,12 @@ def legacy_to_native(obj: dict[str, Any]) -> tuple[dict[str, Any], list[FeedIssu
     mediamap = field("mediamap", list, [])
     mediatype = field("mediatype", list, [])
     mediashow = field("mediashow", list, [])
-    keywords = field("keywords", list, [])
+    keywords = obj.get("keywords", [])
+    if isinstance(keywords, str):  # the Backend joined lists with commas
+        keywords = [k.strip() for k in keywords.split(",") if k.strip()]
+    elif not isinstance(keywords, list):
+        issues.append(FeedIssue("keywords", f"expected list, got {type(keywords).__name__}"))
+        keywords = []
     if "text" not in obj:
         issues.append(FeedIssue("text", "missing field: the sentence with #hashtags"))
 

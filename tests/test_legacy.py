@@ -128,6 +128,16 @@ def test_hashtag_ends_at_space_or_period(legacy_example):
         ("cup", "Concept"), ("mug_handle", "Concept"), ("img_3", "Media")]
 
 
+def test_sentence_punctuation_is_not_part_of_a_hashtag(legacy_example):
+    legacy_example["text"] = "A #cup, a #mug; and (#plate) #feature_id_2!"
+    legacy_example |= {"graphStructure": ["has_part: #0 -> #3"], "media": [], "mediamap": [],
+                       "mediatype": [], "keywords": "Human,Affordance, Object"}
+    native, issues = legacy_to_native(legacy_example)
+    assert not issues
+    assert [n["ref"] for n in native["nodes"]] == ["cup", "mug", "plate", "feature_id_2"]
+    assert native["props"]["keywords"] == ["Human", "Affordance", "Object"]  # a joined string
+
+
 def test_backend_sample_with_hashed_edge_type_and_bookkeeping_fields(engine):
     load(engine, BACKEND_SAMPLE)
     names = {n.handle: n.name for n in engine.store.iter_nodes()}

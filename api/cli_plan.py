@@ -120,8 +120,8 @@ def manipulation(
         top.add_row(str(r.rank), f"{r.score:.4f}", r.candidate.method)
     out.print(top)
     t = result.timings
-    out.print(f"retrieve {t['retrieve']:.0f} ms, sample {t['sample']:.0f} ms, "
-              f"rank {t['rank']:.0f} ms; picture: {picture}")
+    out.print(f"retrieve {t['retrieve']:.0f} ms, scene {t['scene']:.0f} ms, sample "
+              f"{t['sample']:.0f} ms, rank {t['rank']:.0f} ms; picture: {picture}")
     if result.outcome is not None:
         o = result.outcome
         verdict = "[green]success[/]" if o.success else f"[red]failure[/]: {o.reason}"

@@ -188,7 +188,8 @@ class ManipulationPlanner:
         t0 = time.perf_counter()
         knowledge = knowledge or self.retrieve(context)
         t1 = time.perf_counter()
-        world = world_for(context)
+        world = world_for(context)  # built once per scene, then cached
+        t_scene = time.perf_counter()
         cands = sample_candidates(world, self.n_candidates, seed=self.seed)
         t2 = time.perf_counter()
         scored_ctx = context.with_attributes(knowledge.attributes)
@@ -198,8 +199,8 @@ class ManipulationPlanner:
         top = [Ranked(r + 1, scores[i], cands[i]) for r, i in enumerate(order[:TOP])]
         t3 = time.perf_counter()
         return PlanResult(context, knowledge, top, len(cands),
-                          {"retrieve": (t1 - t0) * 1e3, "sample": (t2 - t1) * 1e3,
-                           "rank": (t3 - t2) * 1e3})
+                          {"retrieve": (t1 - t0) * 1e3, "scene": (t_scene - t1) * 1e3,
+                           "sample": (t2 - t_scene) * 1e3, "rank": (t3 - t2) * 1e3})
 
     def act(self, result: PlanResult) -> PlanResult:
         """Execute the top trajectory and post its outcome on every Parameters node used."""

@@ -13,7 +13,9 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from engine import edge_types, feedback, trust
 from engine.belief import noisy_or, posterior
+from engine.documents import BuildError, Handler, Op
 from engine.kb import KB, Document
 from engine.model import (
     NODE_TYPES,
@@ -25,23 +27,16 @@ from engine.model import (
     register_node_type,
 )
 from engine.normalize import display_name
-from engine.oplog import EdgeOp, NodeOp, OpRecord
+from engine.oplog import EdgeOp, NodeOp
 from engine.resolve import DEFAULT_NODE_TYPE, Resolver, resolve_by_name
 from engine.store import GraphStore
 
 log = logging.getLogger(__name__)
 
-Op = OpRecord
-Handler = Callable[["GraphBuilder", Document], list[Op]]
+__all__ = ["BuildError", "BuildReport", "GraphBuilder", "Handler", "Op", "Validator"]
+
 # A kind's schema check on a queued document: raises ValueError saying which field is wrong.
 Validator = Callable[[Document], None]
-
-# kind -> how to apply it; the service and inference layers register feedback and edits.
-HANDLERS: dict[str, Handler] = {}
-
-
-class BuildError(ValueError):
-    """A queued document that cannot be applied; it is marked rejected with this reason."""
 
 
 @dataclass
@@ -67,12 +62,19 @@ class GraphBuilder:
         default_trust: float = 0.6,
         resolver: Resolver = resolve_by_name,
         validators: Mapping[str, Validator] | None = None,
+        handlers: Mapping[str, Handler] | None = None,
     ) -> None:
         self.kb = kb
         self.store = store
         self.default_trust = default_trust
         self.resolver = resolver
         self.validators: dict[str, Validator] = dict(validators or {})
+        # Every kind of KB document this builder applies, registered here where it is built
+        # (not by importing a module for its side effect); ``handlers`` adds or replaces kinds.
+        self.handlers: dict[str, Handler] = {
+            "feed": type(self).apply_feed, "feedback": feedback.apply_feedback,
+            "edit": feedback.apply_edit, trust.KIND: trust.apply_trust,
+            edge_types.KIND: edge_types.apply_edge_type, **(handlers or {})}
         self._doc_source: dict[str, str] = {}
         self._trust: dict[str, float] = kb.trust()
         self._prior_cache: dict[tuple[str, ...], float] = {}
@@ -129,11 +131,10 @@ class GraphBuilder:
     def apply(self, doc: Document) -> list[Op]:
         """Apply one document to the store; returns the operations performed."""
         self._doc_source[doc.id] = doc.source
-        if doc.kind == "feed":
-            return self.apply_feed(doc)
-        handler = HANDLERS.get(doc.kind)
+        handler = self.handlers.get(doc.kind)
         if handler is None:
-            raise BuildError(f"no handler for documents of kind '{doc.kind}'")
+            raise BuildError(f"no handler for documents of kind '{doc.kind}' in this "
+                             f"{type(self).__name__} (it applies: {', '.join(sorted(self.handlers))})")
         return handler(self, doc)
 
     def replay(self, docs: Iterable[Document]) -> int:

@@ -8,12 +8,15 @@ Body: ``{"name": "HasWeights", "description": "...", "user": u, "nonce": n}``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from engine.builder import BuildError, GraphBuilder, Op
+from engine.documents import BuildError, Op
 from engine.kb import KB, Document
 from engine.model import BUILTIN_EDGE_TYPES, EdgeTypes, check_type_name
 from engine.oplog import TypeOp
+
+if TYPE_CHECKING:  # annotations only: the builder imports this module to register it
+    from engine.builder import GraphBuilder
 
 KIND = "edge_type"
 MAX_DESCRIPTION = 500

@@ -13,12 +13,15 @@ rebuild replays them in order. Bodies (validated by ``ingest.schema``):
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from engine.builder import HANDLERS, BuildError, GraphBuilder, Op
+from engine.documents import BuildError, Op
 from engine.kb import Document
 from engine.model import Edge, Node
 from engine.oplog import EdgeOp, FeedbackOp, NodeOp
+
+if TYPE_CHECKING:  # annotations only: the builder imports this module to register it
+    from engine.builder import GraphBuilder
 
 POSITIVE = {"approve", "success"}
 NEGATIVE = {"disapprove", "failure"}
@@ -89,7 +92,3 @@ def apply_edit(builder: GraphBuilder, doc: Document) -> list[Op]:
         store.delete_edges([key])
         return [EdgeOp("-e", *key)]
     raise BuildError(f"unknown edit op '{op}'")
-
-
-HANDLERS["feedback"] = apply_feedback
-HANDLERS["edit"] = apply_edit

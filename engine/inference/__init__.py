@@ -8,7 +8,6 @@ feed touched are checked for merges and splits. See docs/inference.md and docs/b
 
 from __future__ import annotations
 
-from engine.inference import handlers  # noqa: F401  (registers the trust and undo documents)
 from engine.inference.builder import InferenceBuilder, Thresholds
 from engine.inference.morphy import Morphy, get_morphy
 from engine.inference.operations import UndoConflict, merge_nodes, split_node

@@ -28,6 +28,7 @@ from engine.inference.context import (
     overlap,
     profile,
 )
+from engine.inference.handlers import apply_undo, constraint_of
 from engine.inference.morphy import WORDNET_DIR, Morphy, get_morphy
 from engine.inference.operations import free_handle, merge_nodes, op_id, split_node
 from engine.kb import KB, Document
@@ -76,7 +77,7 @@ class InferenceBuilder(GraphBuilder):
         validators: Mapping[str, Validator] | None = None,
     ) -> None:
         super().__init__(kb, store, default_trust=default_trust, resolver=self._resolve,
-                         validators=validators)
+                         validators=validators, handlers={"undo": apply_undo})
         # This process learns the types registered in this KB (queued ones too: a feed
         # submitted after a registration may use it; the builder checks at its position).
         EDGE_TYPES.update(registered_types(kb, queued=True))
@@ -155,8 +156,6 @@ class InferenceBuilder(GraphBuilder):
         if self._constraints_loaded:
             return
         self._constraints_loaded = True
-        from engine.inference.handlers import constraint_of
-
         limit = doc.applied_order if doc.applied_order is not None else float("inf")
         for undo in self.kb.list_documents(kind="undo", status="applied", limit=10**9):
             if undo.applied_order is not None and undo.applied_order < limit:

@@ -1,71 +1,32 @@
-"""KB documents of the inference: ``trust`` (an admin sets a source's prior trust) and
-``undo`` (reverse a merge or split). Both are documents, so a rebuild replays them in order.
+"""The inference's KB document: ``undo`` (reverse a merge or split), a document so that a
+rebuild replays it in order. InferenceBuilder registers it where it is built; ``trust``
+moved to engine/trust.py (the core builder applies it), re-exported here.
 
-Bodies:
-- trust: ``{"source": s, "trust": t, "user": u, "nonce": n}``;
-- undo: ``{"op": op_id, "user": u, "nonce": n, "force": false}``.
+Body: ``{"op": op_id, "user": u, "nonce": n, "force": false}``.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from engine.builder import HANDLERS, BuildError, GraphBuilder, Op
-from engine.edge_types import KIND as EDGE_TYPE_KIND
-from engine.edge_types import apply_edge_type
-from engine.inference.builder import InferenceBuilder
+from engine.documents import BuildError, Op
 from engine.inference.operations import UndoConflict, undo_record
 from engine.kb import Document
-from engine.model import Edge, Node
-from engine.oplog import InferenceOp, TrustOp
+from engine.oplog import InferenceOp
+from engine.trust import apply_trust, recompute_beliefs
+
+if TYPE_CHECKING:  # annotations only: InferenceBuilder imports this module to register undo
+    from engine.inference.builder import InferenceBuilder
+
+__all__ = ["UNDOABLE", "apply_trust", "apply_undo", "constraint_of", "find_op",
+           "recompute_beliefs"]
 
 UNDOABLE = ("merge", "split")
 
 
-def recompute_beliefs(builder: GraphBuilder, at: float) -> tuple[int, int]:
-    """Recompute every belief from the current trust table; returns (nodes, edges) changed.
-    Beliefs are a function of (sources, trust, feedback counts), so this equals what a
-    rebuild under the new table computes."""
-    store = builder.store
-
-    def changed(items):
-        out = []
-        for item in items:
-            b = builder.belief(item)
-            if b != item.belief:
-                copy = item.copy()
-                copy.belief = b
-                out.append(copy)
-        return out
-
-    nodes: list[Node] = changed(store.iter_nodes())
-    edges: list[Edge] = changed(store.iter_edges())
-    store.put_nodes(nodes)
-    store.put_edges(edges)
-    return len(nodes), len(edges)
-
-
-def apply_trust(builder: GraphBuilder, doc: Document) -> list[Op]:
-    body = doc.body
-    source, trust = body.get("source"), body.get("trust")
-    if not isinstance(source, str) or not source.strip():
-        raise BuildError("trust: 'source' must be a non-empty string")
-    if not isinstance(trust, int | float) or not 0.0 <= float(trust) <= 1.0:
-        raise BuildError(f"trust: 'trust' must be a number in [0, 1], got {trust!r}")
-    builder._trust[source] = float(trust)
-    cache = getattr(builder, "_prior_cache", None)  # the core memoizes priors by sources
-    if cache is not None:
-        cache.clear()
-    db = getattr(builder.kb, "_db", None)
-    if db is None or not db.in_transaction:  # a rebuild replays inside the ops rewrite
-        builder.kb.set_trust(source, float(trust))
-    n, m = recompute_beliefs(builder, doc.received_at)
-    return [TrustOp(source, float(trust), n, m)]
-
-
-def find_op(builder: GraphBuilder, oid: str) -> tuple[str, InferenceOp] | None:
+def find_op(builder: InferenceBuilder, oid: str) -> tuple[str, InferenceOp] | None:
     """(doc_id, op) of the inference op with id ``oid``: from memory, else the ops log."""
-    if isinstance(builder, InferenceBuilder) and oid in builder.op_records:
+    if oid in builder.op_records:
         return builder.op_records[oid]
     for _, doc_id, ops in builder.kb.ops():
         for op in ops:
@@ -85,7 +46,7 @@ def constraint_of(builder: InferenceBuilder, op: Op) -> None:
         builder.pinned.add(info["node"])
 
 
-def apply_undo(builder: GraphBuilder, doc: Document) -> list[Op]:
+def apply_undo(builder: InferenceBuilder, doc: Document) -> list[Op]:
     oid = doc.body.get("op")
     if not isinstance(oid, str):
         raise BuildError("undo: 'op' must be an operation id (robobrain explain HANDLE shows them)")
@@ -105,12 +66,6 @@ def apply_undo(builder: GraphBuilder, doc: Document) -> list[Op]:
     else:
         info |= {"node": payload["node"], "part": payload["part"]}
     op = InferenceOp("undo", info)
-    if isinstance(builder, InferenceBuilder):
-        constraint_of(builder, op)
-        builder._index_pending.update(h for h, d in payload["before"]["nodes"] if d)
+    constraint_of(builder, op)
+    builder._index_pending.update(h for h, d in payload["before"]["nodes"] if d)
     return [op]
-
-
-HANDLERS["trust"] = apply_trust
-HANDLERS["undo"] = apply_undo
-HANDLERS[EDGE_TYPE_KIND] = apply_edge_type

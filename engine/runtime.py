@@ -15,7 +15,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from engine import feedback  # noqa: F401  (registers the feedback and edit handlers)
 from engine.builder import BuildReport
 from engine.inference import InferenceBuilder
 from engine.kb import KB, Document

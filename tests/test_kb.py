@@ -1,0 +1,212 @@
+"""The KB's own contract, in process and fast (the mutation run of engine/kb.py uses it):
+content addresses, idempotent and atomic submission, the queue's order, applied order and
+replay, listing and counts, provenance lookups past one SQL chunk, trust, meta, the
+operations log and its rewrite, and persistence across a reopen."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from engine.builder import GraphBuilder
+from engine.kb import KB, Document, canonical_json, document_id
+from engine.memory import MemoryStore
+
+
+def feed(i: int, source: str = "s") -> dict[str, Any]:
+    return {"source": source, "nodes": [{"handle": f"n{i}"}]}
+
+
+@pytest.fixture
+def kb(tmp_path: Path) -> Iterator[KB]:
+    k = KB(tmp_path / "kb.sqlite")
+    yield k
+    k.close()
+
+
+def apply(kb: KB, doc: Document) -> int:
+    """Apply one queued document for real and record it; returns its op count."""
+    ops = GraphBuilder(kb, MemoryStore()).apply(doc)
+    kb.mark_applied(doc.id, ops)
+    return len(ops)
+
+
+# -- content addresses ---------------------------------------------------------------------
+def test_canonical_json_is_sorted_and_compact():
+    assert canonical_json({"b": 1, "a": [1, {"d": 2, "c": None}]}) == \
+        '{"a":[1,{"c":null,"d":2}],"b":1}'
+    assert canonical_json({"é": "ü"}) == '{"é":"ü"}'  # UTF-8, not escaped
+
+
+def test_document_id_depends_on_kind_and_content_only():
+    a = document_id("feed", {"x": 1, "y": 2})
+    assert a == document_id("feed", {"y": 2, "x": 1}) and len(a) == 32
+    assert a != document_id("edit", {"x": 1, "y": 2})
+    assert a != document_id("feed", {"x": 1, "y": 3})
+    int(a, 16)  # hex
+
+
+# -- submitting ----------------------------------------------------------------------------
+def test_submit_is_idempotent_and_queues_once(kb):
+    first = kb.submit("feed", feed(1), source="s", meta={"via": "a"})
+    again = kb.submit("feed", feed(1), source="other", meta={"via": "b"})
+    assert first.created and not again.created and first.id == again.id
+    assert first.id == document_id("feed", feed(1))
+    assert kb.queue_length() == 1 and kb.counts() == {"queued": 1}
+    doc = kb.get(first.id)
+    assert (doc.kind, doc.source, doc.meta, doc.body) == ("feed", "s", {"via": "a"}, feed(1))
+    assert (doc.status, doc.reason, doc.applied_order) == ("queued", None, None)
+    assert kb.get("0" * 32) is None
+
+
+def test_submit_keeps_the_time_and_the_original(kb):
+    sub = kb.submit("feed", feed(1), source="s", original="<legacy text>", received_at=123.5)
+    doc = kb.get(sub.id)
+    assert doc.received_at == 123.5 and doc.meta == {}
+
+
+def test_submit_many_is_one_transaction(kb):
+    kb.submit("feed", feed(0), source="s")
+    with pytest.raises((TypeError, ValueError)):
+        kb.submit_many([("feed", feed(1), "s", None, None),
+                        ("feed", {"bad": {1, 2}}, "s", None, None)])  # a set: not JSON
+    assert [d.body for d in kb.list_documents()] == [feed(0)]  # nothing of the batch stayed
+    assert kb.queue_length() == 1
+    subs = kb.submit_many([("feed", feed(1), "s", None, None),
+                           ("feed", feed(0), "s", None, None),
+                           ("feed", feed(2), "t", {"m": 1}, None)])
+    assert [s.created for s in subs] == [True, False, True]
+    assert kb.queue_length() == 3
+
+
+# -- the queue and the applied order -------------------------------------------------------
+def test_queue_is_first_in_first_out_and_limited(kb):
+    ids = [kb.submit("feed", feed(i), source="s").id for i in range(5)]
+    assert [d.id for d in kb.queued(3)] == ids[:3]
+    assert [d.id for d in kb.queued(10)] == ids
+
+
+def test_applied_documents_get_consecutive_orders_and_leave_the_queue(kb):
+    ids = [kb.submit("feed", feed(i), source="s").id for i in range(3)]
+    assert kb.last_applied_order() == 0
+    for doc in kb.queued(10):
+        assert apply(kb, doc) == 1  # one new node each
+    assert [kb.get(i).applied_order for i in ids] == [1, 2, 3]
+    assert kb.last_applied_order() == 3 and kb.queue_length() == 0
+    assert kb.counts() == {"applied": 3}
+    assert [len(ops) for _, _, ops in kb.ops()] == [1, 1, 1]
+
+
+def test_rejected_documents_keep_their_reason_and_are_never_replayed(kb):
+    bad, good = (kb.submit("feed", feed(i), source="s").id for i in range(2))
+    kb.mark_rejected(bad, "no such thing")
+    [doc] = kb.queued(10)
+    apply(kb, doc)
+    got = kb.get(bad)
+    assert (got.status, got.reason, got.applied_order) == ("rejected", "no such thing", None)
+    assert [d.id for d in kb.applied()] == [good]
+    assert kb.counts() == {"applied": 1, "rejected": 1}
+    assert list(kb.ops(doc_id=bad)) == []
+
+
+def test_applied_replays_in_order_across_batches_and_after_a_position(kb):
+    ids = [kb.submit("feed", feed(i), source="s").id for i in range(5)]
+    for doc in reversed(kb.queued(10)):  # applied in another order than submitted
+        apply(kb, doc)
+    order = list(reversed(ids))
+    assert [d.id for d in kb.applied(batch=2)] == order
+    assert [d.id for d in kb.applied(after_order=3, batch=1)] == order[3:]
+    assert [d.applied_order for d in kb.applied()] == [1, 2, 3, 4, 5]
+    assert list(kb.applied(after_order=5)) == []
+
+
+# -- reading -------------------------------------------------------------------------------
+def test_list_documents_filters_and_pages(kb):
+    ids = [kb.submit("feed", feed(i), source="s").id for i in range(4)]
+    fb = kb.submit("feedback", {"target": {"handle": "n0"}, "verdict": "approve"},
+                   source="u").id
+    kb.mark_rejected(ids[1], "x")
+    assert [d.id for d in kb.list_documents()] == [*ids, fb]
+    assert [d.id for d in kb.list_documents(kind="feedback")] == [fb]
+    assert [d.id for d in kb.list_documents(status="rejected")] == [ids[1]]
+    assert [d.id for d in kb.list_documents(status="queued", kind="feed")] == [ids[0], *ids[2:]]
+    assert [d.id for d in kb.list_documents(limit=2, offset=1)] == ids[1:3]
+    assert kb.list_documents(offset=5) == []
+
+
+def test_sources_of_many_documents_past_one_sql_chunk(kb):
+    subs = kb.submit_many([("feed", feed(i, source=f"src{i % 7}"), f"src{i % 7}", None, None)
+                           for i in range(1203)])
+    ids = [s.id for s in subs]
+    got = kb.sources_of(ids + ["f" * 32])
+    assert len(got) == 1203 and "f" * 32 not in got
+    assert all(got[d] == f"src{i % 7}" for i, d in enumerate(ids))
+    assert kb.sources_of([]) == {}
+
+
+# -- trust and meta ------------------------------------------------------------------------
+def test_trust_table_upserts_and_refuses_out_of_range(kb):
+    assert kb.trust() == {}
+    kb.set_trust("wordnet", 0.9)
+    kb.set_trust("wordnet", 0.8)
+    kb.set_trust("crawler", 0.0)
+    kb.set_trust("lab", 1.0)
+    for bad in (-0.01, 1.01):
+        with pytest.raises(ValueError, match=r"must be in \[0, 1\]"):
+            kb.set_trust("wordnet", bad)
+    assert kb.trust() == {"wordnet": 0.8, "crawler": 0.0, "lab": 1.0}
+
+
+def test_meta_upserts(kb):
+    assert kb.get_meta("starter") is None
+    kb.set_meta("starter", "wordnet")
+    kb.set_meta("starter", "none")
+    kb.set_meta("other", "x")
+    assert (kb.get_meta("starter"), kb.get_meta("other")) == ("none", "x")
+
+
+# -- the operations log --------------------------------------------------------------------
+def test_ops_by_document_and_after_a_sequence_number(kb):
+    ids = [kb.submit("feed", feed(i), source="s").id for i in range(3)]
+    for doc in kb.queued(10):
+        apply(kb, doc)
+    rows = list(kb.ops())
+    assert [did for _, did, _ in rows] == ids
+    seqs = [seq for seq, _, _ in rows]
+    assert seqs == sorted(seqs) and len(set(seqs)) == 3
+    assert [did for _, did, _ in kb.ops(after_seq=seqs[0])] == ids[1:]
+    assert [did for _, did, _ in kb.ops(doc_id=ids[2])] == [ids[2]]
+    assert list(kb.ops(doc_id=ids[0], after_seq=seqs[0])) == []
+
+
+def test_rewrite_ops_replaces_the_whole_log(kb):
+    ids = [kb.submit("feed", feed(i), source="s").id for i in range(3)]
+    logged = {}
+    for doc in kb.queued(10):
+        apply(kb, doc)
+        logged[doc.id] = next(ops for _, did, ops in kb.ops(doc_id=doc.id))
+    n = kb.rewrite_ops(iter([(ids[2], logged[ids[2]]), (ids[0], []), (ids[1], logged[ids[1]])]))
+    assert n == 2
+    assert [did for _, did, _ in kb.ops()] == [ids[2], ids[1]]  # empty op lists leave no row
+
+
+# -- durability ----------------------------------------------------------------------------
+def test_everything_survives_a_reopen(tmp_path):
+    path = tmp_path / "kb.sqlite"
+    kb = KB(path)
+    a, b = (kb.submit("feed", feed(i), source="s").id for i in range(2))
+    apply(kb, kb.queued(1)[0])
+    kb.set_trust("s", 0.3)
+    kb.set_meta("k", "v")
+    kb.close()
+    again = KB(path)
+    try:
+        assert again.get(a).status == "applied" and again.get(b).status == "queued"
+        assert [d.id for d in again.queued(10)] == [b]
+        assert again.trust() == {"s": 0.3} and again.get_meta("k") == "v"
+        assert len(list(again.ops(doc_id=a))) == 1
+    finally:
+        again.close()

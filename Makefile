@@ -11,7 +11,7 @@ APT_TEST_PKGS := chromium
 UI_DEPS   := ui/node_modules/.package-lock.json
 UI_BUNDLE := api/static/vendor/robobrain-ui.js
 
-.PHONY: setup system-deps run test lint bench clean
+.PHONY: setup system-deps run test lint bench mutation clean
 
 setup: $(STAMP) $(UI_BUNDLE)
 
@@ -52,6 +52,12 @@ lint: setup
 bench: setup system-deps
 	$(BIN)/python bench/ingest_wordnet.py
 	$(BIN)/python bench/load_bench.py
+
+# Mutation testing of the core (mutmut 3, one module at a time with its fast tests; slow, so not
+# part of `make test`): `make mutation`, or `make mutation MODULES=engine/belief.py`.
+# Figures and the survivors judged equivalent: docs/mutation.md.
+mutation: setup
+	$(BIN)/python tools/mutation.py $(MODULES)
 
 clean:
 	rm -rf $(VENV) data .pytest_cache ui/node_modules api/static/vendor

@@ -1,0 +1,179 @@
+"""Mutation testing of the core: one mutmut 3 run per module, each with only its fast tests.
+
+Why per module: the machine is small and shared, and a mutant is only worth the tests that
+can see it. Each module runs in its own scratch copy of the working tree (so a run never
+touches the files other people are editing, and never leaves a mutant behind), with a
+``[tool.mutmut]`` section naming that one module and its test files. The report prints, per
+module, the mutants killed / survived / timed out and the names of the survivors
+(``python -m mutmut show NAME`` in the module's work folder shows one).
+
+Usage: ``python tools/mutation.py [MODULE ...] [--max-children N] [--work DIR] [--json FILE]``
+(``make mutation`` runs every module; ``make mutation MODULES=engine/belief.py`` one).
+docs/mutation.md lists the figures and the survivors judged equivalent, with why.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# module (a file or a package folder) -> the fast test files that exercise it (and pytest
+# options: the WordNet evaluation is a benchmark, minutes per mutant, not a unit test).
+NOT_SLOW = ("-k", "not wordnet_names_only")
+MODULES: dict[str, tuple[str, ...]] = {
+    "engine/belief.py": ("tests/test_beliefs.py", "tests/test_builder.py",
+                         "tests/test_inference.py", *NOT_SLOW),
+    "engine/builder.py": ("tests/test_builder.py", "tests/test_beliefs.py",
+                          "tests/test_documents.py", "tests/test_feeds.py"),
+    "engine/kb.py": ("tests/test_kb.py", "tests/test_builder.py", "tests/test_documents.py"),
+    "engine/feedback.py": ("tests/test_beliefs.py", "tests/test_documents.py"),
+    "engine/inference/": ("tests/test_inference.py", "tests/test_beliefs.py",
+                          "tests/test_documents.py", *NOT_SLOW),
+    "rql/analyzer.py": ("tests/test_rql_conformance.py", "tests/test_rql_docs.py"),
+    "rql/matcher.py": ("tests/test_rql_conformance.py",),
+    "rql/cypher.py": ("tests/test_cypher.py",),
+    "ingest/legacy.py": ("tests/test_legacy.py",),
+}
+PACKAGES = ["engine", "rql", "ingest", "api", "learners", "planners"]
+STATUSES = ("killed", "survived", "timeout", "no_tests", "suspicious", "skipped", "segfault")
+
+
+@dataclass
+class ModuleResult:
+    module: str
+    tests: list[str]
+    counts: dict[str, int] = field(default_factory=dict)
+    survivors: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    error: str | None = None
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    @property
+    def score(self) -> float:
+        """Killed share of the mutants that ran (timeouts count as killed, as mutmut does)."""
+        done = self.total - self.counts.get("no_tests", 0) - self.counts.get("skipped", 0)
+        caught = self.counts.get("killed", 0) + self.counts.get("timeout", 0)
+        return caught / done if done else 0.0
+
+
+def tracked_files(root: Path) -> list[Path]:
+    """What git would commit here (tracked and untracked, not ignored): the tree to copy."""
+    out = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=root,
+                         check=True, capture_output=True).stdout.decode()
+    return [Path(p) for p in out.split("\0") if p and (root / p).is_file()]
+
+
+def prepare(module: str, tests: tuple[str, ...], work: Path) -> Path:
+    """A fresh scratch copy of the tree whose pyproject.toml mutates only ``module``."""
+    if work.exists():
+        shutil.rmtree(work)
+    for rel in tracked_files(ROOT):
+        target = work / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / rel, target)
+    only = f"{module.rstrip('/')}/*" if module.endswith("/") else module
+    present = [t for t in tests if not t.endswith(".py") or (ROOT / t).exists()]
+    # Everything else at the top (bench/, docs/, README.md ...): tests read some of it.
+    also = sorted({rel.parts[0] for rel in tracked_files(ROOT) if len(rel.parts) > 1}
+                  - set(PACKAGES) - {"tests"})
+    section = (
+        "\n[tool.mutmut]\n"
+        f"source_paths = {json.dumps(PACKAGES)}\n"
+        f"only_mutate = {json.dumps([only])}\n"
+        f"also_copy = {json.dumps(also)}\n"
+        f"pytest_add_cli_args_test_selection = {json.dumps(present)}\n"
+        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "--timeout=300"]\n'
+    )
+    with (work / "pyproject.toml").open("a", encoding="utf-8") as fh:
+        fh.write(section)
+    return work
+
+
+def run_module(module: str, work_root: Path, max_children: int,
+               without: frozenset[str] = frozenset()) -> ModuleResult:
+    tests = tuple(t for t in MODULES[module] if t not in without)
+    result = ModuleResult(module, [t for t in tests if not t.endswith(".py")
+                                   or (ROOT / t).exists()])
+    work = prepare(module, tests, work_root / module.strip("/").replace("/", "_"))
+    mutmut = [sys.executable, "-m", "mutmut"]
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+    t0 = time.perf_counter()
+    log = work / "mutmut-run.log"  # mutmut's own progress, while it runs
+    with log.open("w", encoding="utf-8") as out:
+        run = subprocess.run([*mutmut, "run", "--max-children", str(max_children)], cwd=work,
+                             env=env, stdout=out, stderr=subprocess.STDOUT)
+    result.seconds = round(time.perf_counter() - t0, 1)
+    subprocess.run([*mutmut, "export-cicd-stats"], cwd=work, env=env, capture_output=True)
+    stats = work / "mutants" / "mutmut-cicd-stats.json"
+    if not stats.exists():
+        tail = log.read_text(encoding="utf-8", errors="replace").strip().splitlines()[-15:]
+        result.error = f"mutmut run exited {run.returncode}: " + " | ".join(tail)
+        return result
+    raw = json.loads(stats.read_text(encoding="utf-8"))
+    result.counts = {k: int(raw.get(k, 0)) for k in STATUSES}
+    listed = subprocess.run([*mutmut, "results"], cwd=work, env=env, capture_output=True,
+                            text=True).stdout
+    result.survivors = sorted(line.split(":")[0].strip() for line in listed.splitlines()
+                              if line.strip().endswith(": survived"))
+    return result
+
+
+def report(results: list[ModuleResult]) -> str:
+    """One line per module (killed / survived / timed out of the total), then survivors."""
+    lines = [f"{'module':<22} {'killed':>6} {'surv.':>6} {'t/out':>6} {'other':>6} "
+             f"{'total':>6} {'score':>6} {'secs':>6}"]
+    for r in results:
+        if r.error:
+            lines.append(f"{r.module:<22} not run: {r.error}")
+            continue
+        c = r.counts
+        other = r.total - c["killed"] - c["survived"] - c["timeout"]
+        lines.append(f"{r.module:<22} {c['killed']:>6} {c['survived']:>6} {c['timeout']:>6} "
+                     f"{other:>6} {r.total:>6} {r.score:>6.1%} {r.seconds:>6}")
+    for r in results:
+        if r.survivors:
+            lines.append(f"survivors in {r.module}: " + ", ".join(r.survivors))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("modules", nargs="*", help=f"default: all of {', '.join(MODULES)}")
+    ap.add_argument("--max-children", type=int, default=2, help="parallel test processes")
+    ap.add_argument("--work", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp"))
+                    / "robobrain-mutation", help="scratch folder for the per-module copies")
+    ap.add_argument("--json", type=Path, help="also write the results as JSON here")
+    ap.add_argument("--without", action="append", default=[], metavar="TEST_FILE",
+                    help="leave this test file out (a 'before' figure for new tests)")
+    args = ap.parse_args(argv)
+    unknown = [m for m in args.modules if m not in MODULES]
+    if unknown:
+        ap.error(f"unknown module(s) {unknown}; known: {', '.join(MODULES)}")
+    results = []
+    for module in args.modules or list(MODULES):
+        print(f"mutating {module} ...", flush=True)
+        results.append(run_module(module, args.work, args.max_children,
+                                  frozenset(args.without)))
+        print(report(results[-1:]).splitlines()[1], flush=True)
+    print()
+    print(report(results))
+    if args.json:
+        args.json.write_text(json.dumps([asdict(r) | {"score": r.score} for r in results],
+                                        indent=2), encoding="utf-8")
+    return 1 if any(r.error for r in results) else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

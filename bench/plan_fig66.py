@@ -152,12 +152,56 @@ def rescale(data: list[dict[str, LearnerContext]]) -> None:
                                           c.length)
 
 
+def views_of(ctx, truth: dict[str, list[str]], settings: dict[str, dict[str, list[str]]],
+             n: int, *, seed: int) -> dict[str, LearnerContext]:
+    """The candidates of ``ctx`` as the user sees them (true attributes) and as the learner
+    does under each attribute source."""
+    cands = sample_candidates(world_for(ctx), n, seed=seed)
+    lengths = np.array([np.linalg.norm(np.diff(c.joints, axis=0), axis=1).sum()
+                        for c in cands])
+    views = {}
+    for label, attrs in (("truth", truth), *settings.items()):
+        seen = ctx.with_attributes(attrs)
+        phis = np.stack([features(seen, c.joints) for c in cands])
+        views[label] = learner_context(ctx, phis, attrs, lengths)
+    return views
+
+
+def learning_curve(user, label: str, train: list[dict[str, LearnerContext]],
+                   heldout: list[dict[str, LearnerContext]]) -> list[float]:
+    """Mean held-out nDCG@3 of TPP before each feedback and after the last one. The user
+    judges the true view; the learner ranks and updates on the ``label`` view."""
+    learner = TPP()
+    curve = []
+    for t in range(len(train) + 1):
+        scores = []
+        for views in heldout:
+            lab = user.labels(views["truth"])
+            order = ranking(learner, views[label])
+            scores.append(ndcg(lab[order], lab, 3))
+        curve.append(float(np.mean(scores)))
+        if t < len(train):
+            views = train[t]
+            order = ranking(learner, views[label])
+            fb = user.feedback(views["truth"], order, "click-one-to-replace-top")
+            learner.update(views[label], int(order[0]), fb)
+    return curve
+
+
+def progress(items: range, what: str, t0: float):
+    for i in items:
+        yield i
+        print(f"\r{what} {i + 1}/{len(items)} ({time.perf_counter() - t0:.0f}s)", end="",
+              flush=True)
+    print()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--users", type=int, default=4)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--feedbacks", type=int, default=30)
-    ap.add_argument("--heldout", type=int, default=12)
+    ap.add_argument("--heldout", type=int, default=16)
     ap.add_argument("--candidates", type=int, default=10)
     ap.add_argument("--task-specific", type=float, default=3.0,
                     help="scale of the users' object / place quirks (population's default 3)")
@@ -178,47 +222,23 @@ def main() -> None:
     for label, got in settings.items():
         print(f"{label:36s} {coverage(got)}")
     n_ctx = args.feedbacks + args.heldout
-    contexts = [make_context(TASK_CLASSES[i % 3], 100 + i) for i in range(n_ctx)]
-    data = []  # per context: {setting or 'truth': LearnerContext}
-    for i, ctx in enumerate(contexts):
-        cands = sample_candidates(world_for(ctx), args.candidates, seed=i)
-        lengths = np.array([np.linalg.norm(np.diff(c.joints, axis=0), axis=1).sum()
-                            for c in cands])
-        views = {}
-        for label, attrs in (("truth", truth), *settings.items()):
-            seen = ctx.with_attributes(attrs)
-            phis = np.stack([features(seen, c.joints) for c in cands])
-            views[label] = learner_context(ctx, phis, attrs, lengths)
-        data.append(views)
-        print(f"\rcontexts {i + 1}/{n_ctx} ({time.perf_counter() - t0:.0f}s)", end="",
-              flush=True)
-    print()
-    if args.scale:
-        rescale(data)
-    train, heldout = data[:args.feedbacks], data[args.feedbacks:]
     curves: dict[str, list[list[float]]] = {label: [] for label in settings}
     for seed in range(args.seeds):
+        # each seed: its own stream and held-out contexts, and its own users
+        data = [views_of(make_context(TASK_CLASSES[i % 3], 1000 * seed + i), truth, settings,
+                         args.candidates, seed=i)
+                for i in progress(range(n_ctx), f"seed {seed}: contexts", t0)]
+        if args.scale:
+            rescale(data)
+        train, heldout = data[:args.feedbacks], data[args.feedbacks:]
         for user in population(args.users, seed=seed, task_specific=args.task_specific):
             for label in settings:
-                learner = TPP()
-                curve = []
-                for t in range(args.feedbacks + 1):
-                    scores = []
-                    for views in heldout:
-                        lab = user.labels(views["truth"])
-                        order = ranking(learner, views[label])
-                        scores.append(ndcg(lab[order], lab, 3))
-                    curve.append(float(np.mean(scores)))
-                    if t < args.feedbacks:
-                        views = train[t]
-                        order = ranking(learner, views[label])
-                        fb = user.feedback(views["truth"], order, "click-one-to-replace-top")
-                        learner.update(views[label], int(order[0]), fb)
-                curves[label].append(curve)
+                curves[label].append(learning_curve(user, label, train, heldout))
     runs = args.seeds * args.users
     print(f"\nnDCG@3 on {args.heldout} held-out contexts vs feedbacks (mean ± s.e. over "
-          f"{runs} users x seeds; Fig. 6.6: no attributes ~0.45 -> ~0.55, OpenCyc below "
-          f"RoboBrain ~0.75 at 10)")
+          f"{runs} users: {args.users} per seed x {args.seeds} seeds, each seed its own "
+          f"contexts; the paper's Fig. 6.6: RoboBrain above OpenCyc above no attributes, "
+          f"0-10 feedbacks, nDCG@3 axis 0.40-0.80)")
     shown = [t for t in (0, 1, 2, 3, 5, 10, 15, 20, 25, 30, 40, 50) if t <= args.feedbacks]
     header = "".join(f"{t:>7d}" for t in shown)
     print(f"{'feedbacks':36s}{header}")

@@ -117,9 +117,10 @@ def test_a_failure_outcome_lowers_the_belief_of_the_parameters_used(server: str)
 
 
 def test_no_parameters_is_a_clear_error(server: str) -> None:
-    ctx = make_context("environment", 0, held="brick")  # heavy: nothing published for it
+    ctx = make_context("manipulation", 0, held="cereal")  # no attributes, no any_object
     with RoboBrainClient(server) as rb, \
-            pytest.raises(PlannerError, match="no trajectory parameters for 'brick'"):
+            pytest.raises(PlannerError,
+                          match=r"no trajectory parameters for 'cereal' \(attributes \[\]\)"):
         ManipulationPlanner(rb).retrieve(ctx)
 
 
@@ -154,9 +155,9 @@ def test_cli_input_errors_exit_with_what_is_known(server: str) -> None:
     assert "egg" in bad.stderr
     bad = runner.invoke(app, ["plan", "manipulation", "--task", "kitchen", "--server", server])
     assert bad.exit_code == 2 and "unknown task class 'kitchen'" in bad.stderr
-    none = runner.invoke(app, ["plan", "manipulation", "--object", "brick", "--task",
+    none = runner.invoke(app, ["plan", "manipulation", "--object", "cereal", "--task",
                                "environment", "--server", server])
-    assert none.exit_code == 4 and "no trajectory parameters for 'brick'" in none.stderr
+    assert none.exit_code == 4 and "no trajectory parameters for 'cereal'" in none.stderr
     down = runner.invoke(app, ["plan", "manipulation", "--server", "http://127.0.0.1:9"])
     assert down.exit_code == 1 and "unreachable" in down.stderr
 
@@ -170,3 +171,20 @@ def test_parameters_of_another_feature_layout_are_refused_by_name(server: str) -
         with pytest.raises(PlannerError, match=f"parameters {handle}: feature layout"):
             ManipulationPlanner(rb).retrieve(phone)
         assert ManipulationPlanner(rb).retrieve(ctx).parameters  # the knife is not affected
+
+
+def test_failures_move_the_planner_to_the_version_that_works(server: str) -> None:
+    # two versions for 'heavy': the newer one is used first; once robots report that it
+    # fails, its belief drops below the older one's and RQL's answer makes the planner switch
+    ctx = make_context("environment", 4, held="brick")
+    with RoboBrainClient(server) as rb:
+        old = publish_parameters(rb, "heavy", weights(E__env__t1__min_table=1.0), trained_at=1.0)
+        new = publish_parameters(rb, "heavy", weights(E__env__t1__min_table=-1.0),
+                                 trained_at=2.0)
+        planner = ManipulationPlanner(rb, n_candidates=4)
+        assert [p.handle for p in planner.retrieve(ctx).parameters] == [new]
+        for _ in range(3):
+            rb.feedback(verdict="failure", node=new, user="robot-2")
+        chosen = planner.retrieve(ctx).parameters
+        assert [p.handle for p in chosen] == [old]
+        assert chosen[0].belief > rb.node(new).node.belief

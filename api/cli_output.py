@@ -1,9 +1,10 @@
 """Where the CLI writes: one stdout and one stderr console, and one way to say an error.
 
-A message is printed as given: no console markup is parsed in it (a message may hold
-``[`` and ``]``, as RQL programs and paths do), and it is never wrapped at the terminal
-width (a long message stays one line, so a script or a test can grep it, and an RQL error's
-caret stays under its column). Only the ``error:`` prefix is styled (red on a terminal).
+Neither console wraps a line of text at the terminal width (a Cypher statement, a URL, a
+message stays one line, so a script or a test can grep it, and an RQL error's caret stays
+under its column); tables are still laid out to fit. An error message is printed as given:
+no console markup is parsed in it (it may hold ``[`` and ``]``, as RQL programs and paths
+do); only the ``error:`` prefix is styled (red on a terminal).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from rich.console import Console
 from rich.text import Text
 
 err = Console(stderr=True, soft_wrap=True)
-out = Console()
+out = Console(soft_wrap=True)  # tables still fit the terminal; lines of text are not wrapped
 
 
 def error(message: object) -> None:

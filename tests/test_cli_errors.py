@@ -67,3 +67,12 @@ def test_an_rql_error_keeps_its_caret_under_the_column(tmp_path: Path) -> None:
     caret = lines[src + 1]
     assert caret.strip().startswith("^")
     assert lines[src].index("'CanUze'") == caret.index("^"), got.stderr
+
+
+def test_stdout_lines_are_not_wrapped_either(tmp_path: Path) -> None:
+    """``query --explain`` prints the program and plan as lines of text: on a 40-column
+    terminal each stays one line (a Cypher statement or a program is not cut)."""
+    program = "fetch ({name: 'Human'}) -> ['CanUse'] -> (v)"
+    got = robobrain(tmp_path / "data", "query", "--explain", program)
+    assert got.returncode == 0, got.stderr
+    assert max(map(len, got.stdout.splitlines())) > 60, got.stdout  # wrapped: all <= 40

@@ -116,6 +116,13 @@ def test_a_failure_outcome_lowers_the_belief_of_the_parameters_used(server: str)
         assert after < before and result.feedback[handle] == pytest.approx(after)
 
 
+def test_a_truncated_answer_is_refused_not_half_used(server: str) -> None:
+    ctx = make_context("manipulation", 3, held="egg")
+    with RoboBrainClient(server) as rb, \
+            pytest.raises(PlannerError, match="truncated the answer about 'egg'.*limit"):
+        ManipulationPlanner(rb, limit=2).retrieve(ctx)
+
+
 def test_no_parameters_is_a_clear_error(server: str) -> None:
     ctx = make_context("manipulation", 0, held="cereal")  # no attributes, no any_object
     with RoboBrainClient(server) as rb, \

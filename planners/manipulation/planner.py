@@ -125,18 +125,24 @@ def _node_list(value: Any) -> list[dict[str, Any]]:
 class ManipulationPlanner:
     """Plans with knowledge retrieved from a RoboBrain server; see the module docstring."""
 
-    def __init__(self, client: RoboBrainClient, *, n_candidates: int = 8, seed: int = 0) -> None:
+    def __init__(self, client: RoboBrainClient, *, n_candidates: int = 8, seed: int = 0,
+                 limit: int | None = None) -> None:
         self.client = client
         self.n_candidates = n_candidates
         self.seed = seed
+        self.limit = limit  # RQL answer size (the server's default when None)
         self._arrays: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     # -- knowledge --------------------------------------------------------------------------
     def retrieve(self, context: Context) -> Knowledge:
         """Attributes of every scene object and the held object's parameters, by one RQL
         program; per concept the most believed node (then the newest) is used."""
-        answer = self.client.query(PROGRAM, params={"object": context.held,
-                                                    "scene": context.names()})
+        answer = self.client.query(PROGRAM, limit=self.limit,
+                                   params={"object": context.held, "scene": context.names()})
+        if answer.truncated:
+            raise PlannerError(f"RoboBrain truncated the answer about '{context.held}' "
+                               f"({answer.reason}); the planner would miss parameters: ask "
+                               "for a larger limit")
         per_attr, base, scene = answer.value
         attributes = {name: sorted({n["handle"] for n in _node_list(attrs)} & set(ATTRIBUTES))
                       for name, attrs in zip(context.names(), scene, strict=True)}

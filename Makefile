@@ -10,10 +10,12 @@ APT_TEST_PKGS := chromium
 # The web visualizer: npm packages (ui/package-lock.json) bundled into api/static/vendor/.
 UI_DEPS   := ui/node_modules/.package-lock.json
 UI_BUNDLE := api/static/vendor/robobrain-ui.js
+# Neo4j's own Cypher checker (tests/test_cypher_portable.py lints every generated statement).
+CYPHER_LINT := tests/cypher_lint/node_modules/.package-lock.json
 
 .PHONY: setup system-deps run test lint bench mutation clean
 
-setup: $(STAMP) $(UI_BUNDLE)
+setup: $(STAMP) $(UI_BUNDLE) $(CYPHER_LINT)
 
 # Debian packages the project needs; installed only when missing.
 system-deps:
@@ -35,6 +37,11 @@ $(UI_DEPS): ui/package.json ui/package-lock.json
 	@command -v npm >/dev/null || { echo "need Node.js 20 and npm (the visualizer's build)"; exit 1; }
 	cd ui && npm ci --no-audit --no-fund --loglevel=error
 	touch $(UI_DEPS)
+
+$(CYPHER_LINT): tests/cypher_lint/package.json tests/cypher_lint/package-lock.json
+	@command -v npm >/dev/null || { echo "need Node.js 20 and npm (Neo4j's Cypher checker)"; exit 1; }
+	cd tests/cypher_lint && npm ci --no-audit --no-fund --loglevel=error
+	touch $(CYPHER_LINT)
 
 $(UI_BUNDLE): $(UI_DEPS) ui/build.mjs $(wildcard ui/src/*.js)
 	cd ui && node build.mjs
@@ -60,4 +67,4 @@ mutation: setup
 	$(BIN)/python tools/mutation.py $(MODULES)
 
 clean:
-	rm -rf $(VENV) data .pytest_cache ui/node_modules api/static/vendor
+	rm -rf $(VENV) data .pytest_cache ui/node_modules api/static/vendor tests/cypher_lint/node_modules

@@ -144,3 +144,17 @@ def test_render_writes_a_png_of_the_scene(scene, tmp_path) -> None:
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
     assert int.from_bytes(data[16:20], "big") == 160 and int.from_bytes(data[20:24], "big") == 120
+
+
+def test_layout_matches_the_indices_the_coactive_learners_use() -> None:
+    # learners/coactive reads these phi_E positions by index (users' shared preferences,
+    # Manual baseline): the names here must sit exactly there
+    from learners.coactive.world import CLEAR, LIFT, OSC_HIGH, UPRIGHT
+
+    e = [n.removeprefix("E.") for n in FEATURE_NAMES[144:]]
+    assert [e[i] for i in UPRIGHT] == [f"object.t{k}.cos_max_deviation" for k in (1, 2, 3)]
+    assert [e[i] for i in LIFT] == [f"env.t{k}.min_vertical_below" for k in (1, 2, 3)]
+    assert [e[i] for i in CLEAR] == [f"env.t{k}.min_horizontal" for k in (1, 2, 3)]
+    assert all(e[i].startswith("object.t") and e[i].endswith("_high") for i in OSC_HIGH)
+    assert FEATURE_NAMES[(ATTRIBUTES.index("fragile") * 6 + ATTRIBUTES.index("sharp")) * 4 + 3] \
+        == "O[fragile,sharp].below"

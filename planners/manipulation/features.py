@@ -107,9 +107,8 @@ def _trace(world: World, context: Context, joints: np.ndarray) -> dict[str, np.n
     floor = world.offset[2]
     for j, q in enumerate(joints):
         world.set_config(q)
-        out["shoulder"][j] = world.link_pos(SHOULDER_LINK)
-        out["elbow"][j] = world.link_pos(ELBOW_LINK)
-        out["wrist"][j] = world.link_pos(WRIST_LINK)
+        out["shoulder"][j], out["elbow"][j], out["wrist"][j] = world.link_positions(
+            [SHOULDER_LINK, ELBOW_LINK, WRIST_LINK])
         pose = world.held_pose()
         out["pos"][j] = pose.pos
         out["zaxis"][j] = z_axis(pose.orn)

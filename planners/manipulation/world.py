@@ -178,6 +178,12 @@ class World:
                             physicsClientId=self.cid)
         return np.array(s[4])
 
+    def link_positions(self, links: list[int]) -> np.ndarray:
+        """World positions of several links in one call (rows in ``links`` order)."""
+        states = pb.getLinkStates(self.robot, links, computeForwardKinematics=True,
+                                  physicsClientId=self.cid)
+        return np.array([st[4] for st in states])
+
     def held_pose(self) -> Pose:
         pos, orn = pb.getBasePositionAndOrientation(self.held, physicsClientId=self.cid)
         return Pose(tuple(pos), tuple(orn))

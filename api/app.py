@@ -20,7 +20,7 @@ from fastapi.openapi.utils import get_openapi
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.errors import error_response, error_responses, install_error_handlers
+from api.errors import CatchAll, error_response, error_responses, install_error_handlers
 from api.routers import ROUTERS
 from api.service import Service
 from engine.runtime import Engine
@@ -127,6 +127,7 @@ def create_app(settings: Settings, engine: Engine | None = None, *,
     from api.routers.rql import FastRQL
 
     app.add_middleware(FastRQL, owner=app)  # innermost: inside the body limit and CORS
+    app.add_middleware(CatchAll)  # a 500 from any layer inside keeps the connection open
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes,
                        media_max_bytes=settings.media_max_bytes)
     if settings.cors_origins:

@@ -5,12 +5,17 @@
 
 ``APIError`` subclasses carry the HTTP status; handlers turn framework errors (validation,
 unknown route, media and RQL errors) into the same shape. A 500 never shows internals: the
-traceback goes to the log under an id that the answer names.
+traceback goes to the log under an id that the answer names, and (``CatchAll``) the
+connection stays open: an error escaping to the server would make it drop the keep-alive
+connection. Input the policy refuses (``engine.input_policy``) answers 422, a builder-lease
+conflict 409.
 """
 
 from __future__ import annotations
 
+import json
 import logging
+import re
 import uuid
 from typing import Any
 
@@ -19,8 +24,13 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from engine.input_policy import InputRejected
+from engine.lease import LeaseError
 
 log = logging.getLogger("robobrain.api")
+_SURROGATE = re.compile("[\ud800-\udfff]")
 
 _STATUS_TYPES = {
     400: "bad_request", 401: "unauthorized", 403: "forbidden", 404: "not_found",
@@ -107,9 +117,23 @@ def envelope(type: str, message: str, details: Any = None) -> dict[str, Any]:
     return {"error": {"type": type, "message": message, "details": details}}
 
 
+class EnvelopeResponse(JSONResponse):
+    """JSON that can always be written: a message echoing hostile input (a lone surrogate)
+    gets U+FFFD there instead of failing as a second, unexplained error."""
+
+    def render(self, content: Any) -> bytes:
+        text = json.dumps(content, ensure_ascii=False, allow_nan=False, separators=(",", ":"),
+                          default=str)
+        try:
+            return text.encode("utf-8")
+        except UnicodeEncodeError:
+            return _SURROGATE.sub("\ufffd", text).encode("utf-8")
+
+
 def error_response(status: int, type: str, message: str, details: Any = None,
                    headers: dict[str, str] | None = None) -> JSONResponse:
-    return JSONResponse(envelope(type, message, details), status_code=status, headers=headers)
+    return EnvelopeResponse(envelope(type, message, details), status_code=status,
+                            headers=headers)
 
 
 def _validation_details(errors: list[Any]) -> list[dict[str, Any]]:
@@ -140,6 +164,15 @@ def install_error_handlers(app: FastAPI) -> None:
         where = f"{first['in']}.{first['path']}".rstrip(".")
         return error_response(422, "validation_error",
                               f"invalid request: {where}: {first['message']}", details)
+
+    @app.exception_handler(InputRejected)
+    async def _input(request: Request, exc: InputRejected) -> JSONResponse:
+        issues = [{"path": i.path, "message": i.message} for i in exc.issues]
+        return error_response(422, "invalid_input", f"invalid input: {exc}", {"issues": issues})
+
+    @app.exception_handler(LeaseError)
+    async def _lease(request: Request, exc: LeaseError) -> JSONResponse:
+        return error_response(409, "conflict", str(exc), None)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
@@ -197,3 +230,33 @@ def _internal(request: Request, exc: BaseException, *, status: int = 500,
               exc_info=exc)
     return error_response(status, type_, f"{message} (incident {incident}; details are in the "
                           "server log)", {"incident": incident})
+
+
+class CatchAll:
+    """ASGI middleware: an exception that escaped every handler answers the enveloped 500
+    here and goes no further, so the server keeps the client's keep-alive connection (an
+    exception reaching it closes the connection after the answer)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = False
+
+        async def tracking(message: Message) -> None:
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, tracking)
+        except Exception as exc:
+            if started:  # half an answer is out: only the server can end it
+                raise
+            request = Request(scope)
+            response = _internal(request, exc)
+            await response(scope, receive, send)

@@ -1,4 +1,8 @@
-"""Request and response models of the HTTP API (what the OpenAPI schema publishes)."""
+"""Request and response models of the HTTP API (what the OpenAPI schema publishes).
+
+Request models are ``PolicyModel``s: the input policy (``engine.input_policy``: depth,
+Unicode, finite numbers) is checked on the raw body before any field, so a hostile value
+answers 422 with its path instead of failing later in a serializer."""
 
 from __future__ import annotations
 
@@ -7,6 +11,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from engine.model import Edge, Node
+from ingest.schema import PolicyModel
 
 NODE_EXAMPLE = {
     "id": "n3f2a9c1d5e7b8a60", "handle": "mug.n.04", "name": "mug", "type": "Concept",
@@ -171,7 +176,7 @@ class WriteResult(BaseModel):
     edge: EdgeOut | None = Field(None, description="the target edge after it was applied")
 
 
-class RQLRequest(BaseModel):
+class RQLRequest(PolicyModel):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"program": "fetch ({handle: $h}) -> ['IsTypeOf'] -> (v)", "params": {"h": "mug.n.04"}},
         {"program": "affordances n := fetch({name: n}) -> ['HasAffordance'] -> (v)\n"
@@ -186,7 +191,7 @@ class RQLRequest(BaseModel):
                               "the settings rql_default_limit / rql_max_limit)")
 
 
-class DefinitionIn(BaseModel):
+class DefinitionIn(PolicyModel):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"source": "affordances n := fetch({name: n}) -> ['HasAffordance'] -> (v)"}]})
 
@@ -226,7 +231,7 @@ class MediaOut(BaseModel):
     url: str
 
 
-class TrustIn(BaseModel):
+class TrustIn(PolicyModel):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"trust": 0.9}]})
 
     trust: float = Field(ge=0, le=1, description="prior probability that the source is right")

@@ -19,6 +19,7 @@ from typing import Any
 
 import orjson
 
+from engine import input_policy
 from engine import lease as _lease
 from engine.lease import Lease
 from engine.oplog import OpRecord, parse_op
@@ -63,8 +64,14 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 
 
 def canonical_json(body: dict[str, Any]) -> str:
-    """The one serialization a document is hashed and stored in (sorted keys, compact)."""
-    return orjson.dumps(body, option=orjson.OPT_SORT_KEYS).decode()
+    """The one serialization a document is hashed and stored in (sorted keys, compact).
+    A body it cannot write (a lone surrogate, nesting past 254, an integer beyond 64 bits)
+    raises ``InputRejected`` naming the field, not a bare TypeError (a 500 at the API)."""
+    try:
+        return orjson.dumps(body, option=orjson.OPT_SORT_KEYS).decode()
+    except TypeError as exc:
+        issues = input_policy.json_issues(body) or [input_policy.Issue("", str(exc))]
+        raise input_policy.InputRejected(issues) from None
 
 
 def document_id(kind: str, body: dict[str, Any]) -> str:

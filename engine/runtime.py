@@ -17,6 +17,7 @@ from typing import Any
 
 from engine.builder import BuildReport
 from engine.inference import InferenceBuilder
+from engine.input_policy import configure as configure_input_policy
 from engine.kb import KB, Document
 from engine.lease import loaded_position, take_builder_role
 from engine.memory import MemoryStore
@@ -56,6 +57,7 @@ class Engine:
         self.settings = settings
         self.data_dir = Path(settings.data_dir)
         self.data_dir.mkdir(parents=True, exist_ok=True)
+        configure_input_policy(max_depth=settings.input_max_depth)
         self.kb = KB(self.data_dir / KB_FILE, lease_s=settings.builder_lease_s)
         self.store = store if store is not None else open_store(settings)
         self.builder = InferenceBuilder(

@@ -108,6 +108,11 @@ class Settings(BaseSettings):
     max_request_bytes: int = Field(
         16 * 1024 * 1024, ge=1024, description="largest request body except media uploads"
     )
+    input_max_depth: int = Field(
+        64, ge=2, le=200,
+        description="deepest nesting of JSON values accepted from outside (feeds, edits, "
+        "feedback, RQL params); deeper input is refused with 422 (engine/input_policy.py)",
+    )
     builder_mode: Literal["auto", "external"] = Field(
         "auto",
         description="'auto': one API process applies the queue in a background thread; "

@@ -11,11 +11,12 @@ from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
+from engine import input_policy as policy
 from engine.kb import KB, Submitted, canonical_json
 from engine.perf import gc_paused
 from ingest.errors import FeedError, FeedIssue
 from ingest.legacy import is_legacy, legacy_to_native
-from ingest.schema import Feed
+from ingest.schema import POLICY_CHECKED, Feed
 
 M = TypeVar("M", bound=BaseModel)
 # In a feed document's meta: this parser validated the body (the builder need not again).
@@ -34,7 +35,7 @@ def parse_text(text: str, *, filename: str = "<input>") -> list[ParsedFeed]:
     issues: list[FeedIssue] = []
     objects: list[tuple[str, Any, int | None]] = []  # (path prefix, object, line)
     try:
-        data = json.loads(text)
+        data = policy.loads(text, check=False)
     except json.JSONDecodeError as exc:
         if exc.msg != "Extra data":
             raise FeedError([FeedIssue("", f"invalid JSON: {exc.msg}", exc.lineno, exc.colno)],
@@ -44,9 +45,14 @@ def parse_text(text: str, *, filename: str = "<input>") -> list[ParsedFeed]:
             if not line.strip():
                 continue
             try:
-                objects.append((f"line {lineno}", json.loads(line), lineno))
+                objects.append((f"line {lineno}", policy.loads(line, check=False), lineno))
             except json.JSONDecodeError as exc:
                 issues.append(FeedIssue("", f"invalid JSON: {exc.msg}", lineno, exc.colno))
+            except policy.InputRejected as exc:
+                issues += [FeedIssue(i.path, i.message, lineno) for i in exc.issues]
+    except policy.InputRejected as exc:
+        raise FeedError([FeedIssue(i.path, i.message) for i in exc.issues],
+                        source=filename) from None
     if data is not None:
         if isinstance(data, list):
             objects = [(f"[{i}]", obj, None) for i, obj in enumerate(data)]
@@ -67,28 +73,39 @@ def parse_text(text: str, *, filename: str = "<input>") -> list[ParsedFeed]:
     return feeds
 
 
+def check_policy(obj: Any) -> None:
+    """FeedError naming each field that breaks the input policy (``engine.input_policy``)."""
+    issues = policy.json_issues(obj)
+    if issues:
+        raise FeedError([FeedIssue(i.path, i.message) for i in issues])
+
+
 def parse_object(obj: Any) -> ParsedFeed:
     """One feed object, native or legacy."""
     if not isinstance(obj, dict):
         raise FeedError([FeedIssue("", f"a feed is a JSON object, got {type(obj).__name__}")])
+    check_policy(obj)
     if is_legacy(obj):
         native, issues = legacy_to_native(obj)
         if issues:
             raise FeedError(issues)
-        return ParsedFeed(validate(native), "legacy", canonical_json(obj))
-    return ParsedFeed(validate(obj), "native", None)
+        return ParsedFeed(validate(native, checked=True), "legacy", canonical_json(obj))
+    return ParsedFeed(validate(obj, checked=True), "native", None)
 
 
-def validate(obj: dict[str, Any]) -> Feed:
+def validate(obj: dict[str, Any], *, checked: bool = False) -> Feed:
     """A native feed dict as a Feed, or FeedError naming each field path and problem."""
-    return validate_model(Feed, obj)
+    return validate_model(Feed, obj, checked=checked)
 
 
-def validate_model(model: type[M], obj: Any) -> M:
+def validate_model(model: type[M], obj: Any, *, checked: bool = False) -> M:
     """``obj`` as ``model`` (a KB document schema), or FeedError naming each field and problem:
-    one rule for every document, at submission and again at the graph builder."""
+    one rule for every document, at submission and again at the graph builder. The input
+    policy is checked first (once: ``checked`` says the caller did)."""
+    if not checked:
+        check_policy(obj)
     try:
-        return model.model_validate(obj)
+        return model.model_validate(obj, context={POLICY_CHECKED: True})
     except ValidationError as exc:
         raise FeedError([_issue(err) for err in exc.errors()]) from None
 

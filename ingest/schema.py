@@ -4,6 +4,10 @@ A feed is a set of edges with node specs and metadata (source, version, back poi
 A node spec is exact (``handle``) or by ``name`` (+ ``type``, ``context``); edges refer to
 node specs of the same feed by their ``ref``, which defaults to the handle, else to the
 normalized name. ``Feed.model_json_schema()`` is the published JSON schema.
+
+Every document model here keeps the input policy (``engine.input_policy``): its raw input is
+walked once before the fields are validated (depth, Unicode, finite numbers), and handles,
+refs, types and sources are one line of printable text, normalized as handles are.
 """
 
 from __future__ import annotations
@@ -11,20 +15,60 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
+from engine import input_policy as policy
 from engine.model import UnknownEdgeType, check_edge_type
 from engine.normalize import collapse_spaces, name_key, normalize_handle
 
+# ``model_validate(..., context={POLICY_CHECKED: True})``: the caller already walked the input.
+POLICY_CHECKED = "input_policy_checked"
+
 
 def _registered_edge_type(name: str) -> str:
+    problem = policy.name_problem(name, "an edge type")
+    if problem is not None:
+        raise ValueError(problem)
     try:
         return check_edge_type(name)
     except UnknownEdgeType as exc:
         raise ValueError(str(exc)) from None
 
 
+def _handle_ref(v: str) -> str:
+    """A handle or a ref to one: normalized as handles are, one line of printable text."""
+    v = normalize_handle(v)
+    problem = policy.name_problem(v)
+    if problem is not None:
+        raise ValueError(problem)
+    if not v:
+        raise ValueError("is empty")
+    return v
+
+
 EdgeTypeName = Annotated[str, AfterValidator(_registered_edge_type)]
+HandleRef = Annotated[str, AfterValidator(_handle_ref)]
+
+
+class PolicyModel(BaseModel):
+    """A top-level document: its raw input is checked by the input policy first."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _input_policy(cls, data: Any, info: ValidationInfo) -> Any:
+        if not (info.context and info.context.get(POLICY_CHECKED)):
+            issues = policy.json_issues(data)
+            if issues:
+                raise ValueError("; ".join(str(i) for i in issues[:5]))
+        return data
 
 
 class MediaRef(BaseModel):
@@ -49,7 +93,8 @@ class NodeSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    ref: str | None = Field(None, description="local id that edges use; default handle or name key")
+    ref: HandleRef | None = Field(None, description="local id that edges use; default handle or "
+                                  "name key; normalized as a handle")
     handle: str | None = Field(None, description="unique key, e.g. 'mug.n.04'")
     name: str | None = Field(None, description="display name, may be ambiguous: 'plant'")
     type: str | None = Field(None, description="node type, e.g. Concept, Word, Image, Heatmap")
@@ -67,6 +112,19 @@ class NodeSpec(BaseModel):
         v = normalize_handle(v)
         if not v:
             raise ValueError("handle is empty")
+        problem = policy.name_problem(v)
+        if problem is not None:
+            raise ValueError(problem)
+        return v
+
+    @field_validator("type")
+    @classmethod
+    def _type(cls, v: str | None) -> str | None:
+        if v is None:
+            return v
+        problem = policy.name_problem(v, "a node type") or policy.node_type_problem(v)
+        if problem is not None:
+            raise ValueError(problem)
         return v
 
     @field_validator("name")
@@ -77,6 +135,9 @@ class NodeSpec(BaseModel):
         v = collapse_spaces(v)
         if not v:
             raise ValueError("name is empty")
+        problem = policy.name_problem(v, "a name")  # a name-only node's ref comes from it
+        if problem is not None:
+            raise ValueError(problem)
         return v
 
     @model_validator(mode="after")
@@ -93,13 +154,13 @@ class EdgeSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    src: str = Field(description="ref of the source node")
+    src: HandleRef = Field(description="ref of the source node (normalized as a handle)")
     type: EdgeTypeName = Field(description="edge type from the registry, e.g. CanUse")
-    dst: str = Field(description="ref of the destination node")
+    dst: HandleRef = Field(description="ref of the destination node (normalized as a handle)")
     props: dict[str, Any] = Field(default_factory=dict)
 
 
-class Feed(BaseModel):
+class Feed(PolicyModel):
     """A feed: what one source asserts, as received (after normalization)."""
 
     model_config = ConfigDict(extra="forbid")
@@ -119,6 +180,9 @@ class Feed(BaseModel):
         v = v.strip()
         if not v:
             raise ValueError("source is empty")
+        problem = policy.name_problem(v, "a source")
+        if problem is not None:
+            raise ValueError(problem)
         return v
 
     @model_validator(mode="after")
@@ -147,17 +211,17 @@ class Feed(BaseModel):
 
 class NodeTarget(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    handle: str
+    handle: HandleRef
 
 
 class EdgeTarget(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    src: str
+    src: HandleRef
     type: EdgeTypeName
-    dst: str
+    dst: HandleRef
 
 
-class Feedback(BaseModel):
+class Feedback(PolicyModel):
     """Coarse (approve / disapprove) or robot (success / failure) feedback on a node or edge."""
 
     model_config = ConfigDict(extra="forbid")
@@ -170,13 +234,13 @@ class Feedback(BaseModel):
 
 class EdgeEdit(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    src: str
+    src: HandleRef
     type: EdgeTypeName
-    dst: str
+    dst: HandleRef
     props: dict[str, Any] = Field(default_factory=dict)
 
 
-class Edit(BaseModel):
+class Edit(PolicyModel):
     """A graph edit from the visualizer: add or delete a node or an edge."""
 
     model_config = ConfigDict(extra="forbid")

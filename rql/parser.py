@@ -139,7 +139,12 @@ def _number(tok: Token) -> int | float:
             raise RQLSyntaxError(f"number {raw} is too large", span=_tok_span(tok),
                                  expected=["a number below 1e308"])
         return value
-    return int(raw)
+    digits = raw.lstrip("0") or "0"
+    if len(digits) > 19:  # past 64 bits, and past what int() may read (4300 digits)
+        shown = raw if len(raw) <= 24 else raw[:20] + "..."
+        raise RQLSyntaxError(f"integer {shown} is too large", span=_tok_span(tok),
+                             expected=["an integer of at most 19 digits"])
+    return int(digits)
 
 
 def _sp(x: Any) -> A.Span:

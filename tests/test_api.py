@@ -486,8 +486,14 @@ def test_docs_cover_every_endpoint_and_service_setting(client: TestClient) -> No
 
 def test_a_feed_the_builder_rejects_says_why(client: TestClient) -> None:
     feed = {"source": "lab", "nodes": [{"handle": "odd", "type": "not camel case"}]}
-    r = client.post("/feeds", json=feed)
-    assert r.status_code == 202
+    refused = client.post("/feeds", json=feed)  # the input policy: refused at submission
+    assert refused.status_code == 422 and "CamelCase" in refused.text
+    assert all(d["source"] != "lab" for d in client.get("/feeds").json()["documents"])
+    # The same feed reaching the KB by another path: the builder rejects it and says why.
+    service = client.app.state.service
+    sub = service.engine.kb.submit("feed", feed, source="lab")
+    service.notify()
+    r = client.get(f"/feeds/{sub.id}")
     doc = wait_status(client, r.json()["id"], "rejected")
     assert "CamelCase" in doc["reason"]
     assert client.get("/nodes/odd").status_code == 404

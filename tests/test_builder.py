@@ -3,11 +3,13 @@ the operations log, rejection, snapshot / replay durability and rebuild."""
 
 from __future__ import annotations
 
+import pytest
 from fixtures_core import chain_feed
 
 from engine.oplog import EdgeOp, NodeOp
 from engine.runtime import Engine
 from engine.store import graph_signature
+from ingest.errors import FeedError
 from ingest.parser import submit_feeds
 
 
@@ -50,7 +52,9 @@ def test_ops_log_records_every_operation(engine):
 def test_builder_rejection_is_recorded_and_changes_nothing(engine):
     bad = chain_feed("alpha", 0)
     bad["nodes"][0]["type"] = "not camel case"
-    [sub] = submit_feeds(engine.kb, [bad])
+    with pytest.raises(FeedError, match="CamelCase"):  # refused at submission
+        submit_feeds(engine.kb, [bad])
+    sub = engine.kb.submit("feed", bad, source="alpha")  # a path that skips the parser
     report = engine.drain()
     assert report.rejected == 1
     doc = engine.kb.get(sub.id)

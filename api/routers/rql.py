@@ -40,6 +40,7 @@ from api.errors import (
 )
 from api.schemas import RQLRequest
 from api.service import Service
+from engine import input_policy
 
 router = APIRouter(tags=["rql"])
 
@@ -115,6 +116,8 @@ def prepare(service: Service, program: str) -> _Prepared:
                            max_path_length=service.settings.rql_max_path_length)
     except rql.RQLError as exc:
         raise _shifted(exc, offset, program) from None
+    except RecursionError:  # the input policy: nesting is bounded, never a 500
+        raise rql.RQLLimitError(input_policy.NESTED_PROGRAM) from None
     out = _Prepared(prep, offset)
     cache[key] = out
     if len(cache) > CACHE_SIZE:
@@ -160,10 +163,15 @@ def _run(service: Service, prepared: _Prepared, params: dict[str, Any], limit: i
                              limits=limits)
     except rql.RQLError as exc:
         raise _shifted(exc, prepared.offset, program) from None
+    except RecursionError:
+        raise rql.RQLLimitError(input_policy.NESTED_PROGRAM) from None
     finally:
         if time.perf_counter() - t0 > SLOW_S:
             prepared.slow = True
-    return orjson.dumps(answer, option=orjson.OPT_NON_STR_KEYS)
+    try:
+        return orjson.dumps(answer, option=orjson.OPT_NON_STR_KEYS)
+    except TypeError as exc:  # too deep, or a number JSON cannot hold: a limit, not a 500
+        raise rql.RQLLimitError(input_policy.answer_problem(exc)) from None
 
 
 def _locked_run(service: Service, prepared: _Prepared, params: dict[str, Any],
@@ -294,7 +302,8 @@ class FastRQL:
             return None
         program, params, limit = data.get("program"), data.get("params", {}), data.get("limit")
         if (type(program) is not str or len(program) > 100_000 or type(params) is not dict
-                or not (limit is None or (type(limit) is int and limit >= 1))):
+                or not (limit is None or (type(limit) is int and limit >= 1))
+                or (params and input_policy.json_issues(params))):
             return None
         try:
             rql = rql_module()

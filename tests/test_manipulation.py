@@ -46,6 +46,13 @@ def test_bad_context_arguments_say_what_is_known() -> None:
         make_context("human", 0, held="sword")
     with pytest.raises(ValueError, match="unknown attribute.*'slimy'"):
         make_context("human", 0).with_attributes({"knife": {"slimy"}})
+    good = make_context("human", 0).to_dict()
+    with pytest.raises(ValueError, match=r"context.objects\[1\]: unknown object 'anvil'"):
+        Context.from_dict({**good, "objects": [good["objects"][0], ["anvil", 0.0, 0.0, 0.0]]})
+    with pytest.raises(ValueError, match=r"context: missing field\(s\) \['goal'\]"):
+        Context.from_dict({k: v for k, v in good.items() if k != "goal"})
+    with pytest.raises(ValueError, match="context.start: expected"):
+        Context.from_dict({**good, "start": [5.0, 0.0]})
 
 
 def test_candidates_are_collision_free_diverse_and_deterministic(scene) -> None:

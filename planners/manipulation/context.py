@@ -52,6 +52,24 @@ class Context:
     seed: int = 0
     attributes: tuple[tuple[str, tuple[str, ...]], ...] | None = None
 
+    def __post_init__(self) -> None:
+        """Refuse a context the world cannot build, naming the field."""
+        if self.task_class not in TASKS:
+            raise ValueError(f"context.task_class: unknown '{self.task_class}'; use one of "
+                             f"{list(TASK_CLASSES)}")
+        for where, name in [("held", self.held)] + [
+                (f"objects[{i}]", p.name) for i, p in enumerate(self.objects)]:
+            if name not in CATALOG:
+                raise ValueError(f"context.{where}: unknown object '{name}'; known: "
+                                 f"{sorted(CATALOG)}")
+        if self.human is not None and self.human.name != HUMAN.name:
+            raise ValueError(f"context.human: must be named '{HUMAN.name}', got "
+                             f"'{self.human.name}'")
+        for where, xy in (("start", self.start), ("goal", self.goal)):
+            if len(xy) != 2 or not all(abs(float(v)) <= 1.0 for v in xy):
+                raise ValueError(f"context.{where}: expected (x, y) on the table within 1 m "
+                                 f"of its centre, got {xy}")
+
     def attrs(self, name: str) -> frozenset[str]:
         """Attributes of object ``name`` in this context (override, else the catalog's)."""
         if self.attributes is not None:
@@ -96,6 +114,10 @@ class Context:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Context:
+        """Read :meth:`to_dict`'s form back; a missing field is named in the error."""
+        missing = [k for k in ("task_class", "held", "start", "goal", "objects") if k not in d]
+        if missing:
+            raise ValueError(f"context: missing field(s) {missing}")
         ctx = cls(task_class=d["task_class"], held=d["held"], start=tuple(d["start"]),
                   goal=tuple(d["goal"]), seed=int(d.get("seed", 0)),
                   offset=tuple(d.get("offset", (0.0, 0.0, 0.0))),

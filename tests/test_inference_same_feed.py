@@ -189,3 +189,34 @@ def test_second_template_feed_is_not_merged_into_its_object(tmp_path):
     assert not [m for m in merges if m["into"] in ("phone", "shoe")]
     assert not asserted("Standing_human", "phone", 2) - named_edges(engine)
     engine.close()
+
+
+def test_template_series_on_bolt_equals_memory(bolt_server, tmp_path):
+    """The same series on the Bolt backend: the same graph, mentions (Node.mentions) and
+    all, in a fresh data dir and after a rebuild."""
+    memory = Engine(Settings(data_dir=tmp_path / "m", starter_knowledge="none"))
+    bolt = Engine(Settings(data_dir=tmp_path / "b", starter_knowledge="none",
+                           graph=bolt_server.fresh_database("template_series")))
+    try:
+        n = 0
+        for pose in POSES[:2]:
+            for obj in OBJECTS[:3]:
+                n += 1
+                for eng in (memory, bolt):
+                    submit_feeds(eng.kb, parse_text(json.dumps(template(pose, obj, n))))
+                    eng.drain()
+        assert any(node.mentions for node in bolt.store.iter_nodes())
+        assert timeless(bolt) == timeless(memory)  # each engine stamped its own arrivals
+        bolt.rebuild()
+        assert timeless(bolt) == timeless(memory)
+    finally:
+        memory.close()
+        bolt.close()
+
+
+def timeless(engine: Engine) -> tuple[list[dict], list[dict]]:
+    """The graph signature without the arrival times."""
+    nodes, edges = graph_signature(engine.store)
+    drop = ("created_at", "updated_at")
+    return ([{k: v for k, v in n.items() if k not in drop} for n in nodes],
+            [{k: v for k, v in e.items() if k not in drop} for e in edges])

@@ -119,8 +119,9 @@ def main() -> None:
         finally:
             proc.terminate()
             proc.wait(20)
+    load = os.getloadavg()[0]
     print(f"planning + ranking the top three of {args.candidates} candidates, one context "
-          f"(ms; cpu cores: {os.cpu_count()}, others may be busy)")
+          f"(ms; {os.cpu_count()} cpu cores, load average {load:.1f} during the run)")
     print(f"{'task':<13}{'seed':>4}  {'object':<8}{'cold':>8}{'sample':>8}{'plan':>8}"
           f"{'retrieve':>9}{'rank':>7}{'plan/sample':>12}")
     for cls, seed, held, cold, sample, plan, t in rows:

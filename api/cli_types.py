@@ -12,6 +12,9 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
+from engine.lease import BuilderBusy
+from engine.runtime import Engine
+
 
 def register(app: typer.Typer) -> None:
     from api.cli import EXIT_INVALID, err, open_engine, out
@@ -32,7 +35,7 @@ def register(app: typer.Typer) -> None:
 
         engine = open_engine(ctx)
         try:
-            engine.drain()
+            _apply_queue(engine)
             reg = engine.builder.registry()
             rows = [(n, reg.describe(n) or "", n in BUILTIN_EDGE_TYPES) for n in reg.names()]
         finally:
@@ -72,7 +75,7 @@ def register(app: typer.Typer) -> None:
         engine = open_engine(ctx)
         try:
             doc_id = engine.kb.submit(KIND, body, source=user).id
-            engine.drain()
+            builder = _apply_queue(engine)
             doc = engine.kb.get(doc_id)
         finally:
             engine.close()
@@ -80,5 +83,15 @@ def register(app: typer.Typer) -> None:
             reason = doc.reason if doc is not None else "not stored"
             err.print(f"error: {reason}", markup=False, highlight=False)
             raise typer.Exit(EXIT_INVALID)
-        state = "registered" if doc.status == "applied" else "queued for the builder"
+        state = "registered" if doc.status == "applied" else f"queued for {builder}"
         err.print(f"{state}: {name} ({description})", markup=False, highlight=False)
+
+
+def _apply_queue(engine: Engine) -> str:
+    """Apply the queue here if this process may build; else leave it to the KB's builder
+    (a running server or worker), and name it."""
+    try:
+        engine.drain()
+    except BuilderBusy as exc:
+        return exc.lease.describe()
+    return "the builder"

@@ -212,3 +212,28 @@ def test_rql_knows_a_type_registered_by_another_process(settings):
     other.close()
     assert rql.execute(reader.store, "fetch (u) -> ['HasWeightsRql'] -> (v)")["result"] == []
     reader.close()
+
+
+def test_cli_types_add_while_another_process_builds(tmp_path, monkeypatch):
+    """With a server (here: another KB holder) building, the registration is queued for it."""
+    from typer.testing import CliRunner
+
+    from api.cli import app
+    from engine.kb import KB
+
+    monkeypatch.setenv("ROBOBRAIN_STARTER_KNOWLEDGE", "none")
+    data = tmp_path / "d"
+    base = ["--data-dir", str(data)]
+    runner = CliRunner()
+    assert runner.invoke(app, [*base, "types"]).exit_code == 0  # creates the data dir
+    server = KB(data / "kb.sqlite")
+    assert server.acquire_builder().mine
+    try:
+        got = runner.invoke(app, [*base, "types", "add", "HasWeightsBusy", "-d", "d"])
+        assert got.exit_code == 0, got.output
+        assert "queued for" in got.output
+        assert [d.status for d in server.list_documents(kind="edge_type")] == ["queued"]
+        got = runner.invoke(app, [*base, "types"])  # lists what is applied, does not fail
+        assert got.exit_code == 0, got.output
+    finally:
+        server.close()

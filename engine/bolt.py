@@ -58,7 +58,7 @@ SCHEMA = (
 )
 # No index on ``type``: the type is also a label, and a label scan finds a type's nodes
 # (a low-cardinality property index would only slow every write down).
-_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,127}$")
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,127}\Z")
 _INT64 = (-(2**63), 2**63 - 1)
 NODE_FIELDS = ("handle", "id", "name", "type", "belief", "media", "sources", "created_at",
                "updated_at", "approvals", "disapprovals")

@@ -62,9 +62,9 @@ CHUNK_BYTES = 1024 * 1024
 
 DEFAULT_MIME = "application/octet-stream"
 _SNIFF_BYTES = 32
-_KEY_RE = re.compile(r"^[0-9a-f]{64}$")
-_MIME_RE = re.compile(r"^[a-z0-9][a-z0-9!#$&^_.+-]*/[a-z0-9][a-z0-9!#$&^_.+-]*$")
-_BUCKET_RE = re.compile(r"^[a-z0-9][a-z0-9.-]{1,61}[a-z0-9]$")
+_KEY_RE = re.compile(r"^[0-9a-f]{64}\Z")
+_MIME_RE = re.compile(r"^[a-z0-9][a-z0-9!#$&^_.+-]*/[a-z0-9][a-z0-9!#$&^_.+-]*\Z")
+_BUCKET_RE = re.compile(r"^[a-z0-9][a-z0-9.-]{1,61}[a-z0-9]\Z")
 
 
 # --------------------------------------------------------------------------- errors

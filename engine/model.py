@@ -94,7 +94,7 @@ NODE_TYPES: set[str] = {
     "Affordance", "Human",
 }
 
-_CAMEL = re.compile(r"^[A-Z][A-Za-z0-9]*$")
+_CAMEL = re.compile(r"^[A-Z][A-Za-z0-9]*\Z")
 
 
 class UnknownEdgeType(ValueError):

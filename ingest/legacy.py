@@ -38,8 +38,8 @@ FORMAT_FIELDS = {"feedtype", "text", "source_text", "source_url", "mediashow", "
 # A hashtag ends at a space, '.' or another '#'; trailing punctuation of the sentence
 # ("#cup, #mug and #plate;") is not part of it.
 _HASHTAG = re.compile(r"#(\$?)([^\s.#]*[^\s.#,;:!?'\")\]}])")
-_TYPE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_.\-]*$")
-_ENDS = re.compile(r"^#\s*(\d+)\s*-+>\s*#\s*(\d+)$")
+_TYPE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_.\-]*\Z")
+_ENDS = re.compile(r"^#\s*(\d+)\s*-+>\s*#\s*(\d+)\Z")
 _MEDIAMAP = re.compile(r"#(\d+)")
 
 

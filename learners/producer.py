@@ -27,8 +27,8 @@ __all__ = ["Model", "ParameterSet", "Producer", "ProducerError", "Progress", "ch
 Progress = Callable[[str, int, int], None]
 """``progress(stage, done, total)``: a producer reports how far a long step has got."""
 
-_NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
-_ARRAY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_NAME_RE = re.compile(r"^[a-z][a-z0-9_]*\Z")
+_ARRAY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
 class ProducerError(ValueError):

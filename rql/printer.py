@@ -12,7 +12,7 @@ import re
 from rql import ast as A
 from rql.builtins import SIGNATURES
 
-_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 _KEYWORDS = {"fetch", "and", "or", "not", "in", "true", "false", "null"}
 _LEVEL = {"or": 1, "and": 2, "==": 4, "!=": 4, "<": 4, "<=": 4, ">": 4, ">=": 4, "in": 4,
           "not in": 4, "+": 5, "-": 5, "*": 6, "/": 6, "%": 6}

@@ -73,6 +73,21 @@ def test_names_and_types_are_one_line_of_printable_text() -> None:
     assert policy.node_type_problem("PointCloud") is None
 
 
+def test_anchored_checks_refuse_a_trailing_newline() -> None:
+    """``^...$`` lets 'x\\n' through in Python (``$`` matches before a final newline): the
+    project's anchored checks end with ``\\Z``."""
+    from engine.media import InvalidMediaKey, check_key
+    from engine.model import check_type_name, register_node_type
+
+    with pytest.raises(ValueError, match="CamelCase"):
+        check_type_name("HasPart\n")
+    with pytest.raises(ValueError, match="CamelCase"):
+        register_node_type("Concept\n")
+    with pytest.raises(InvalidMediaKey):
+        check_key("0" * 64 + "\n")
+    assert check_key("0" * 64) == "0" * 64
+
+
 def test_loads_refuses_what_json_loads_would_store_or_crash_on() -> None:
     for text, expect in (("[NaN]", "NaN"), ('{"x": Infinity}', "Infinity"),
                          (nest(5000), "nested deeper"), ("9" * 5000, "digits")):

@@ -96,7 +96,8 @@ def register(app: typer.Typer) -> None:
             error(exc)
             raise typer.Exit(EXIT_INVALID) from None
         except RoboBrainError as exc:
-            error(f"the server answered {exc.status}: {exc}")
+            status = f" (HTTP {exc.status})" if exc.status else ""
+            error(f"publishing to {server} failed{status}: {exc.message}")
             raise typer.Exit(EXIT_FAILURE) from None
         if as_json:
             sys.stdout.write(json.dumps(result) + "\n")

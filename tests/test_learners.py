@@ -144,4 +144,4 @@ def test_cli_unknown_producer_and_bad_input(tmp_path: Path) -> None:
     assert unknown.exit_code == EXIT_NOT_FOUND and "did you mean 'tpp'" in unknown.stderr
     bad = invoke(tmp_path / "data", "learn", "tpp", "--quick", "--publish", "--server",
                  "http://127.0.0.1:9")
-    assert bad.exit_code == 1 and "error" in bad.stderr
+    assert bad.exit_code == 1 and "publishing to http://127.0.0.1:9 failed" in bad.stderr

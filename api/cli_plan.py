@@ -8,7 +8,8 @@ The planner (planners/manipulation, section 6.7) asks the server for the object'
 and trajectory parameters with RQL, samples candidates in the pybullet world, prints the top
 three, writes a PNG of the scene with them, executes the best one and posts the outcome as
 feedback on the parameters used. An unknown object or task exits 2; no parameters in the
-graph exits 4; an unreachable server or an unplannable scene exits 1.
+graph exits 4; an unreachable server, unusable parameters (another feature layout, a
+truncated answer) or an unplannable scene exits 1.
 """
 
 from __future__ import annotations
@@ -66,7 +67,12 @@ def manipulation(
         attribute_feed,
         make_context,
     )
-    from planners.manipulation.planner import FEATURES_ID, ManipulationPlanner, PlannerError
+    from planners.manipulation.planner import (
+        FEATURES_ID,
+        ManipulationPlanner,
+        MissingKnowledge,
+        PlannerError,
+    )
     from planners.manipulation.render import render
 
     if obj not in CATALOG:
@@ -91,10 +97,10 @@ def manipulation(
             result = planner.plan(context)
             if execute:
                 planner.act(result)
-    except PlannerError as exc:
+    except MissingKnowledge as exc:
         err.print(f"[red]error:[/] {exc}")
         raise typer.Exit(EXIT_NOT_FOUND) from None
-    except (PlanningError, RoboBrainError) as exc:
+    except (PlannerError, PlanningError, RoboBrainError) as exc:
         err.print(f"[red]error:[/] {exc}")
         raise typer.Exit(EXIT_FAILURE) from None
     picture = render(context, [r.candidate.joints for r in result.top],

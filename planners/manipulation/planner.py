@@ -41,7 +41,11 @@ FEATURES_ID = "planners.manipulation"
 
 
 class PlannerError(RuntimeError):
-    """The knowledge the planner needs is missing or has another layout."""
+    """The knowledge the planner got cannot be used (another layout, a truncated answer)."""
+
+
+class MissingKnowledge(PlannerError):
+    """RoboBrain has no trajectory parameters for the object's attributes."""
 
 
 @dataclass(frozen=True)
@@ -156,7 +160,7 @@ class ManipulationPlanner:
             if cur is None or key > (cur["belief"], cur["props"].get("trained_at", 0.0)):
                 best[concept] = node
         if not best:
-            raise PlannerError(
+            raise MissingKnowledge(
                 f"RoboBrain has no trajectory parameters for '{context.held}' (attributes "
                 f"{attributes.get(context.held, [])}) nor for '{BASE_CONCEPT}'; publish some, "
                 "e.g. `robobrain learn tpp --publish`")

@@ -145,3 +145,23 @@ def test_cli_unknown_producer_and_bad_input(tmp_path: Path) -> None:
     bad = invoke(tmp_path / "data", "learn", "tpp", "--quick", "--publish", "--server",
                  "http://127.0.0.1:9")
     assert bad.exit_code == 1 and "publishing to http://127.0.0.1:9 failed" in bad.stderr
+
+
+def test_tpp_on_the_pybullet_world_publishes_the_planners_feature_layout() -> None:
+    from planners.manipulation import FEATURE_NAMES
+    from planners.manipulation.planner import FEATURES_ID
+
+    producer = TPPProducer()
+    config = {**producer.config(), "users": 1, "iterations_per_class": 1, "candidates": 3,
+              "eval_contexts_per_class": 1}
+    assert config["world"] == FEATURES_ID  # the full run learns on the planner's features
+    model = producer.train(config)
+    metrics = producer.evaluate(model)
+    assert 0 <= metrics["ndcg@3"] <= 1
+    pub = producer.publish(model.with_metrics(metrics))
+    for node in pub.feed["nodes"]:
+        if node["type"] == "Parameters":
+            layout = node["props"]["feature_layout"]
+            assert layout["features"] == FEATURES_ID
+            assert layout["phi_O"]["shape"] == [6, 6, 4]
+            assert 144 + layout["phi_E"]["dim"] == len(FEATURE_NAMES)

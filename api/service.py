@@ -22,6 +22,7 @@ from typing import Any
 
 from engine.builder import BuildError
 from engine.kb import Document, Submitted
+from engine.lease import loaded_position
 from engine.oplog import OpRecord
 from engine.runtime import Engine
 from engine.settings import Settings
@@ -132,13 +133,13 @@ class Service:
         self.started_at = time.time()
         self.ready = False
         # ``position``: the KB applied order this process's graph reflects. An engine opened
-        # for the service reflects exactly what its load replayed (applied orders are
-        # contiguous); an engine handed over by the caller (tests, serve) is taken as current.
+        # for the service, or handed over by a caller that is not the builder (serve beside a
+        # worker), reflects exactly what its load and catch-ups replayed (applied orders are
+        # contiguous); one handed over by the builder (tests, serve) is current.
         loaded = engine.loaded or {}
         self._local_graph = bool(loaded)  # a memory store: this process holds its own graph
-        if owns_engine and loaded:
-            self.position = int(loaded.get("snapshot_order", 0)) + int(loaded.get("replayed",
-                                                                                0))
+        if loaded and (owns_engine or not engine.kb.holds_builder):
+            self.position = loaded_position(engine)
         else:
             self.position = engine.kb.last_applied_order()
         self._self_applied: set[str] = set()

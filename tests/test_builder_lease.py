@@ -288,3 +288,26 @@ def test_snapshot_writers_never_collide(tmp_path: Path) -> None:
     reopened = Engine(settings)
     assert reopened.loaded["from"] == "snapshot" and reopened.store.count_nodes() == 200
     reopened.close()
+
+
+def test_a_server_handed_a_follower_engine_replays_what_the_builder_applied(
+        tmp_path: Path) -> None:
+    """serve opens its engine, a worker (the builder) applies more, then the server starts on
+    that engine: it must replay those documents, not take the KB's position as its own."""
+    from api.service import Service
+
+    settings = Settings(data_dir=tmp_path / "data", starter_knowledge="none")
+    follower = Engine(settings)  # loaded: nothing applied yet
+    builder = Engine(settings)
+    builder.kb.submit("feed", chain_feed("s", 0, 30), source="s")
+    builder.drain()
+    assert follower.store.count_nodes() == 0 and not follower.kb.holds_builder
+    service = Service(settings, follower, owns_engine=False)
+    service.start(background=False)
+    try:
+        assert follower.store.count_nodes() == 30, "the builder's feed was replayed here"
+        assert service.position == builder.kb.last_applied_order()
+    finally:
+        service.stop()
+        follower.close()
+        builder.close()

@@ -139,7 +139,10 @@ class Engine:
 
     def rebuild(self, *, progress: Progress | None = None) -> int:
         """Drop the graph and re-apply every applied document in order; rewrites the ops log.
-        Returns the number of operations."""
+        Returns the number of operations. Takes the builder lease first: while another
+        process builds, ``BuilderBusy`` leaves this graph and the ops log as they are."""
+        if not self.kb.holds_builder:
+            take_builder_role(self)
         self.store.clear()
         self.builder.reset()
 

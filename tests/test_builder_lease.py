@@ -311,3 +311,19 @@ def test_a_server_handed_a_follower_engine_replays_what_the_builder_applied(
         service.stop()
         follower.close()
         builder.close()
+
+
+def test_rebuild_beside_a_builder_changes_nothing(tmp_path: Path) -> None:
+    settings = Settings(data_dir=tmp_path / "data", starter_knowledge="none")
+    builder, other = Engine(settings), Engine(settings)
+    builder.kb.submit("feed", chain_feed("s", 0, 10), source="s")
+    builder.drain()
+    catch_up(other)
+    before = graph_signature(other.store)
+    ops_before = list(other.kb.ops())
+    with pytest.raises(BuilderBusy):
+        other.rebuild()
+    assert graph_signature(other.store) == before and list(other.kb.ops()) == ops_before
+    builder.close()
+    assert other.rebuild() > 0  # the lease is free now
+    other.close()

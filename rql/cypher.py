@@ -307,16 +307,26 @@ def _order_cols(keys: list[str], prefix: str) -> tuple[str, str]:
             ", ".join(names))
 
 
-def fetch_query(tc: TemplateCypher, max_len: int, more_where: Iterable[str] = ()) -> str:
+def fetch_query(tc: TemplateCypher, max_len: int, keep: str | None = None) -> str:
     """``MATCH ... WHERE ... RETURN <columns>, <order keys> ORDER BY <order keys> LIMIT
-    $cap``: the answer order of rql/fetch.py."""
+    $cap``: the answer order of rql/fetch.py.
+
+    ``keep`` (a fused filter's predicate) is evaluated on the first ``$cap`` matches, as the
+    interpreter filters what the fetch returned: each row says whether it is kept, and the
+    columns of a dropped row are null (nothing of it travels)."""
     lines = [f"MATCH {tc.pattern(max_len)}"]
-    where = tc.where(more_where)
+    where = tc.where()
     if where:
         lines.append("WHERE " + " AND ".join(where))
-    cols = ", ".join(f"{o.expr} AS c{k}" for k, o in enumerate(tc.outputs))
     ocols, onames = _order_cols(tc.order_keys(), "o")
-    lines.append(f"RETURN {cols}, {ocols}")
+    if keep is None:
+        cols = ", ".join(f"{o.expr} AS c{k}" for k, o in enumerate(tc.outputs))
+        lines.append(f"RETURN {cols}, {ocols}")
+    else:
+        lines.append(f"WITH {', '.join(tc.variables())}, coalesce({keep}, false) AS keep")
+        cols = ", ".join(f"CASE WHEN keep THEN {o.expr} END AS c{k}"
+                         for k, o in enumerate(tc.outputs))
+        lines.append(f"RETURN {cols}, keep, {ocols}")
     lines.append(f"ORDER BY {onames} LIMIT $cap")
     return "\n".join(lines)
 

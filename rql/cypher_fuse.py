@@ -258,7 +258,7 @@ class FilterPlan:
     slots: list[Slot]
 
     def text(self, max_len: int) -> str:
-        return fetch_query(self.tc, max_len, [self.where])
+        return fetch_query(self.tc, max_len, keep=self.where)
 
 
 def plan_filter(an: Any, e: A.Apply, local: frozenset[str]) -> FilterPlan:

@@ -226,8 +226,9 @@ def _fused_filter(compiler: Any, e: A.Apply, local: frozenset[str], plain: Compi
         n = ctx.limits.max_path_length
         if n not in texts:
             texts[n] = fp.text(n)
+        # the cap counts matches before the filter, as the interpreter's fetch does
         rows = capped(ctx, query(ctx, texts[n], params))
-        out = [decode(fp.tc, [row[k] for k in keys]) for row in rows]
+        out = [decode(fp.tc, [row[k] for k in keys]) for row in rows if row["keep"]]
         ctx.charge_list(out)
         return out
 

@@ -81,10 +81,12 @@ def test_filter_goes_into_where() -> None:
     text, params = only("filter (λv → v.belief > 0.5 and not (v.handle in $skip)) "
                         "(fetch ({name: 'Human'}) -> ['CanUse'] -> (v))", "filter",
                         {"skip": ["cup"]})
+    # the filter runs on the first $cap matches, as the interpreter filters a fetch's answer
     assert text == ("MATCH (n0:Node)-[r0:`CanUse`]->(n1:Node)\n"
-                    "WHERE n0.name = $p0 AND (n1.belief > $p1 AND "
-                    "(NOT coalesce(n1.handle IN $p2, false)))\n"
-"RETURN properties(n1) AS c0, n0.handle AS o0, "
+                    "WHERE n0.name = $p0\n"
+                    "WITH n0, n1, r0, coalesce((n1.belief > $p1 AND "
+                    "(NOT coalesce(n1.handle IN $p2, false))), false) AS keep\n"
+                    "RETURN CASE WHEN keep THEN properties(n1) END AS c0, keep, n0.handle AS o0, "
                     "[type(r0), startNode(r0).handle, endNode(r0).handle] AS o1\n"
                     "ORDER BY o0, o1 LIMIT $cap")
     assert params == {"p0": "Human", "p1": 0.5, "p2": ["cup"], "cap": RUNTIME}
@@ -93,7 +95,7 @@ def test_filter_goes_into_where() -> None:
 def test_filter_on_record_fields_and_edges() -> None:
     text, params = only("filter (λr → r.e.belief >= 0.8 or r.v.name == 'mug') "
                         "(fetch ({name: 'Human'}) -[e:CanUse]-> (v))", "filter")
-    assert "WHERE n0.name = $p0 AND (r0.belief >= $p1 OR n1.name = $p2)" in text
+    assert "coalesce((r0.belief >= $p1 OR n1.name = $p2), false) AS keep" in text
     assert params["p1"] == 0.8 and params["p2"] == "mug"
 
 

@@ -104,7 +104,9 @@ def programs(draw: Any) -> str:
     return f"fetch {t}"
 
 
-LIMITS = st.sampled_from([{}, {"limit": 1}, {"limit": 2}, {"limit": 3}])
+# the answer limit, and rql_max_limit (a fetch cut at that many matches, before a filter)
+LIMITS = st.sampled_from([{}, {"limit": 1}, {"limit": 2}, {"limit": 3}, {"max_limit": 1, "limit": 1},
+                          {"max_limit": 2, "limit": 2}])
 
 
 def answer(store: Any, program: str, limits: dict[str, Any]) -> dict[str, Any]:
@@ -192,3 +194,17 @@ def test_edge_property_filter(rql_store: Any) -> None:
     assert [n["handle"] for n in got] == ["p2"]
     assert rql.execute(rql_store, "fetch ({name: 'driver'}) -[:HasParameters {paramtype: "
                                   "'none'}]-> (v)")["result"] == []
+
+
+def test_a_filtered_fetch_is_cut_before_the_filter(rql_store: Any) -> None:
+    """``filter f (fetch ...)`` filters the fetch's answer, cut at ``rql_max_limit``: on Bolt
+    the fused query filters the same first matches (not the first matches that pass)."""
+    build_graph(rql_store, {
+        "nodes": [["cup", "cup"], ["a", "mug"], ["b", "bowl"], ["c", "mug"]],
+        "edges": [["cup", "HasPart", "a"], ["cup", "HasPart", "b"], ["cup", "HasPart", "c"]]})
+    prog = "filter (λx → x.name == 'mug') (fetch ({name: 'cup'}) -[:HasPart]-> (x))"
+    a = rql.execute(rql_store, prog, limits={"max_limit": 2, "limit": 2})
+    assert [n["handle"] for n in a["result"]] == ["a"]
+    assert a["reason"] == "a fetch stopped at 2 matches (rql_max_limit)"
+    b = rql.execute(rql_store, prog)
+    assert [n["handle"] for n in b["result"]] == ["a", "c"] and not b["truncated"]

@@ -4,6 +4,7 @@ on a scaled-down version of issue 16's scenario."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sqlite3
@@ -327,3 +328,33 @@ def test_rebuild_beside_a_builder_changes_nothing(tmp_path: Path) -> None:
     builder.close()
     assert other.rebuild() > 0  # the lease is free now
     other.close()
+
+
+def test_cli_commands_beside_a_builder_say_who_builds(tmp_path: Path) -> None:
+    """With another holder of the lease: ingest queues and names it, rebuild and worker exit
+    1 and name it; nothing is applied by them."""
+    from typer.testing import CliRunner
+
+    from api.cli import app
+
+    data = tmp_path / "data"
+    holder_kb = KB(data / "kb.sqlite")  # this process, another KB object: another holder
+    assert holder_kb.acquire_builder().mine
+    feed = tmp_path / "f.json"
+    feed.write_text(json.dumps(chain_feed("s", 0)))
+    runner = CliRunner()
+
+    def run(*args: str):
+        return runner.invoke(app, ["--data-dir", str(data), *args], catch_exceptions=False)
+
+    ingested = run("ingest", str(feed))
+    assert ingested.exit_code == 0 and "is the builder and applies them" in ingested.stderr
+    assert holder_kb.queue_length() == 1
+    for args in (("rebuild",), ("worker",)):
+        result = run(*args)
+        assert result.exit_code == 1, args
+        assert f"pid {os.getpid()}" in result.stderr and "builder" in result.stderr, args
+    assert holder_kb.queue_length() == 1 and holder_kb.counts() == {"queued": 1}
+    holder_kb.close()
+    assert run("worker").exit_code == 0
+    assert KB(data / "kb.sqlite").counts() == {"applied": 1}

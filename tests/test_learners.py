@@ -165,3 +165,21 @@ def test_tpp_on_the_pybullet_world_publishes_the_planners_feature_layout() -> No
             assert layout["features"] == FEATURES_ID
             assert layout["phi_O"]["shape"] == [6, 6, 4]
             assert 144 + layout["phi_E"]["dim"] == len(FEATURE_NAMES)
+
+
+def test_publish_to_a_running_server_like_any_partner(live_server: str) -> None:
+    from api.client import RoboBrainClient
+    from learners import ClientSink
+
+    producer = TPPProducer()
+    model = producer.train(producer.config(quick=True))
+    model = model.with_metrics(producer.evaluate(model))
+    with RoboBrainClient(live_server) as client:
+        done = publish(producer.publish(model), ClientSink(client))
+        assert done.status == "applied"
+        fragile = next(h for h in done.handles if h.startswith("tpp.fragile@"))
+        answer = client.query("fetch ({handle: 'fragile'}) -> ['HasTrajectory'] -> (v)")
+        [node] = [n for n in answer.nodes if n.handle == fragile]
+        arrays = load_npz(client.media(node.props["media_key"]))
+    ps = next(p for p in model.parameters if p.concept == "fragile")
+    assert all(np.array_equal(arrays[k], v) for k, v in ps.arrays.items())

@@ -22,7 +22,10 @@ import json
 import math
 import re
 from dataclasses import dataclass
+from datetime import date
 from typing import Any
+
+import orjson
 
 DEFAULT_MAX_DEPTH = 64
 _limits = {"max_depth": DEFAULT_MAX_DEPTH}
@@ -115,8 +118,41 @@ def json_issues(value: Any, path: str = "", *, depth: int | None = None) -> list
     """Every way ``value`` (parsed JSON, or a dict from a Python caller) breaks the policy, up
     to ``MAX_ISSUES``; an empty list when it is fine. Iterative: any depth is safe to walk.
 
-    O(size of value)."""
+    O(size of value). Fast path for good input (bulk feeds such as WordNet's): orjson, in C,
+    writes the value or fails on any lone surrogate, 64-bit overflow or foreign type; then
+    only containers and floats are visited. Field paths are worked out only when something
+    is wrong."""
     limit = max_depth() if depth is None else depth
+    try:
+        orjson.dumps(value)
+    except TypeError:
+        return _issues(value, path, limit)
+    return _issues(value, path, limit) if _shape_problem(value, limit) else []
+
+
+def _shape_problem(value: Any, limit: int) -> bool:
+    """Whether a value orjson could write nests past ``limit`` or holds NaN / Infinity."""
+    if type(value) is not dict and type(value) is not list:
+        return True  # a scalar or another container at the top: the full walk is cheap
+    stack: list[tuple[Any, int]] = [(value, 0)]
+    isfinite = math.isfinite
+    while stack:
+        item, level = stack.pop()
+        if level >= limit:
+            return True
+        subs = item.values() if type(item) is dict else item
+        for sub in subs:
+            kind = type(sub)
+            if kind is dict or kind is list:
+                stack.append((sub, level + 1))
+            elif kind is float and not isfinite(sub):
+                return True
+            elif kind is not str and isinstance(sub, dict | list | tuple | float):
+                return True  # subclasses and tuples: let the full walk judge them
+    return False
+
+
+def _issues(value: Any, path: str, limit: int) -> list[Issue]:
     issues: list[Issue] = []
     stack: list[tuple[Any, str, int]] = [(value, path, 0)]
     while stack and len(issues) < MAX_ISSUES:
@@ -153,8 +189,8 @@ def json_issues(value: Any, path: str = "", *, depth: int | None = None) -> list
             if not _INT_MIN <= item <= _INT_MAX:
                 issues.append(Issue(where, "integer out of range: at most 64 bits (send "
                                     "larger numbers as text)"))
-        elif item is None or kind is bool:
-            pass
+        elif item is None or kind is bool or isinstance(item, date):
+            pass  # dates: a Python caller's (orjson writes them as ISO text)
         elif isinstance(item, int | float | str):  # subclasses (IntEnum, ...): check as base
             stack.append(((float if isinstance(item, float) else int if isinstance(item, int)
                            else str)(item), where, level))

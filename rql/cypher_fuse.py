@@ -18,12 +18,13 @@ from typing import Any
 from engine.bolt import flat_value
 from rql import ast as A
 from rql.cypher import Names, TemplateCypher, fetch_query, map_query, unsupported
+from rql.fetch import NODE_FIELDS, STR_FIELDS
 
 # -- filter predicates -> WHERE ---------------------------------------------------------------
 _CMP = {"==": "=", "!=": "<>", "<": "<", "<=": "<=", ">": ">", ">=": ">="}
 _FLIP = {"==": "==", "!=": "!=", "<": ">", "<=": ">=", ">": "<", ">=": "<="}
-_NODE_FIELD_KIND = {"handle": "string", "name": "string", "type": "string", "id": "string",
-                    "belief": "number"}
+# node fields are never null: the fields a template predicate compares (rql/fetch.py)
+_NODE_FIELD_KIND = {f: "string" if f in STR_FIELDS else "number" for f in NODE_FIELDS}
 _EDGE_FIELD = {"type": ("type({0})", "string"), "src": ("startNode({0}).handle", "string"),
                "dst": ("endNode({0}).handle", "string"), "belief": ("{0}.belief", "number")}
 

@@ -209,6 +209,14 @@ def test_hostile_input_answers_4xx_in_the_envelope(api, name: str) -> None:
     assert eng.kb.counts() == before, "refused input changes nothing"
 
 
+def test_trust_refuses_a_source_with_control_characters(api) -> None:
+    client, eng = api
+    r = client.put("/admin/trust/bad%00source", json={"trust": 0.5},
+                   headers={"x-api-key": "admin-key"})
+    assert r.status_code == 422 and "U+0000" in r.json()["error"]["message"]
+    assert "bad\x00source" not in eng.kb.trust()
+
+
 def test_definitions_refuse_hostile_sources(api) -> None:
     client, _ = api
     for body in ('{"source": "x := \'\\ud800\'"}', '{"source": "x := ' + "1" * 5000 + '"}'):

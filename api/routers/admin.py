@@ -10,8 +10,9 @@ from fastapi import APIRouter, Body, Path
 from fastapi.responses import JSONResponse
 
 from api.deps import Admin, ServiceDep
-from api.errors import APIError, error_responses
+from api.errors import APIError, InvalidInput, error_responses
 from api.schemas import RebuildOut, TrustIn, TrustOut
+from engine import input_policy
 
 router = APIRouter(prefix="/admin", tags=["admin"])
 
@@ -44,6 +45,9 @@ def get_trust(service: ServiceDep, _: Admin) -> TrustOut:
 def set_trust(service: ServiceDep, principal: Admin,
               source: Annotated[str, Path(min_length=1, max_length=200, examples=["wordnet"])],
               item: Annotated[TrustIn, Body()]) -> JSONResponse:
+    problem = input_policy.name_problem(source, "a source")
+    if problem is not None:  # the input policy: sources are one line of printable text
+        raise InvalidInput(f"path.source: {problem}", details={"source": source})
     body = {"source": source, "trust": item.trust, "user": principal.user,
             "nonce": uuid.uuid4().hex}
     outcome = service.submit_and_wait("trust", body, source=principal.user,

@@ -14,19 +14,22 @@ specs again would cost the builder several times its own time). Every other feed
 
 from __future__ import annotations
 
+from typing import Any
+
 from pydantic import BaseModel
 
 from engine.builder import Validator
 from engine.kb import Document
 from ingest.errors import FeedError, FeedIssue
-from ingest.parser import VALIDATED, validate, validate_model
-from ingest.schema import Edit, Feedback
+from ingest.parser import VALIDATED, validate_model
+from ingest.schema import Edit, Feed, Feedback
 
 # Shown in a rejection: where each kind's fields are described.
 SCHEMA_DOCS = {"feed": "README.md 'Feeds' (ingest/schema.py Feed)",
                "feedback": "docs/api.md POST /feedback (ingest/schema.py Feedback)",
                "edit": "docs/api.md POST /edits (ingest/schema.py Edit)"}
 MAX_ISSUES_SHOWN = 5
+UNAPPLIED = {"created_at"}  # metadata the builder never reads (its text form may vary)
 
 
 class DocumentError(ValueError):
@@ -42,22 +45,43 @@ class DocumentError(ValueError):
                          f"(its fields: {SCHEMA_DOCS.get(kind, 'ingest/schema.py')})")
 
 
+def unnormalized(raw: Any, normal: Any, path: str = "") -> list[FeedIssue]:
+    """The fields of a stored body whose value the schema would normalize (``'Coffee  Mug'``
+    -> ``'Coffee Mug'``): the builder applies the body as stored, so it must already be in
+    the form the parser stores, or a rebuild and the live graph could disagree on a handle."""
+    if isinstance(raw, dict) and isinstance(normal, dict):
+        return [issue for key, value in raw.items() if key in normal and key not in UNAPPLIED
+                for issue in unnormalized(value, normal[key], f"{path}.{key}" if path else key)]
+    if isinstance(raw, list) and isinstance(normal, list) and len(raw) == len(normal):
+        return [issue for i, (a, b) in enumerate(zip(raw, normal, strict=True))
+                for issue in unnormalized(a, b, f"{path}.{i}")]
+    if raw == normal:
+        return []
+    return [FeedIssue(path, f"stored as {raw!r}, which the schema normalizes to {normal!r}; "
+                            "submit it through ingest.parser or the API, which store the "
+                            "normalized form")]
+
+
+def _checked(kind: str, model: type[BaseModel], body: dict[str, Any]) -> None:
+    try:
+        parsed = validate_model(model, body)
+    except FeedError as exc:
+        raise DocumentError(kind, exc.issues) from None
+    issues = unnormalized(body, parsed.model_dump(mode="json"))
+    if issues:
+        raise DocumentError(kind, issues)
+
+
 def check_feed(doc: Document) -> None:
-    """Raise DocumentError unless the feed is valid (or the parser stored it, validated)."""
+    """Raise DocumentError unless the feed is valid and normalized (or the parser stored it)."""
     if doc.meta.get("validated") == VALIDATED:
         return
-    try:
-        validate(doc.body)
-    except FeedError as exc:
-        raise DocumentError("feed", exc.issues) from None
+    _checked("feed", Feed, doc.body)
 
 
 def _model(kind: str, model: type[BaseModel]) -> Validator:
     def check(doc: Document) -> None:
-        try:
-            validate_model(model, doc.body)
-        except FeedError as exc:
-            raise DocumentError(kind, exc.issues) from None
+        _checked(kind, model, doc.body)
 
     check.__doc__ = f"Raise DocumentError unless the body is a valid {model.__name__}."
     return check

@@ -85,6 +85,18 @@ def test_feed_with_an_unknown_field_or_a_bad_node_type(engine):
     assert "source: source is empty" in reason
 
 
+def test_feed_that_is_not_normalized(engine):
+    """The builder applies the body as stored: it must be what the parser would store."""
+    reason = rejected(engine, "feed", {"source": "alpha", "nodes": [{"handle": "egg"},
+                                                                    {"name": "Coffee  Mug"}]})
+    assert "nodes.1.name: stored as 'Coffee  Mug', which the schema normalizes to " \
+        "'Coffee Mug'" in reason
+    assert "source: stored as ' alpha'" in rejected(
+        engine, "feed", {"source": " alpha", "nodes": [{"handle": "egg"}]})
+    assert "node.handle: stored as 'Mug '" in rejected(
+        engine, "edit", {"op": "add_node", "node": {"handle": "Mug "}})
+
+
 def test_feed_without_nodes_or_not_an_object(engine):
     assert "nodes: wrong type" in rejected(engine, "feed", {"source": "x", "nodes": "egg"})
     assert "at least one node" in rejected(engine, "feed", {"source": "x", "nodes": []})

@@ -9,7 +9,11 @@ holder's lease is free at once on its own host (its pid is gone) and after ``ttl
 elsewhere.
 
 These functions run inside the caller's transaction (``BEGIN IMMEDIATE``), so taking the
-lease is atomic: of two processes that try at once, one gets it.
+lease is atomic: of two processes that try at once, one gets it. A PostgreSQL KB (the
+scale-out issue) keeps the same row and the same three operations (``acquire``, ``fence``,
+``release``) in its own transactions, reading the row ``FOR UPDATE``; the KB protocol's
+methods are ``acquire_builder``, ``release_builder``, ``builder_lease`` and the fence inside
+``mark_applied`` / ``mark_rejected`` / ``rewrite_ops``.
 """
 
 from __future__ import annotations
@@ -175,15 +179,21 @@ class Heartbeat:
         self._thread.start()
 
     def _run(self) -> None:
-        db = sqlite3.connect(self.path, isolation_level=None, timeout=30.0)
+        try:
+            db = sqlite3.connect(self.path, isolation_level=None, timeout=self.ttl_s / 3)
+        except sqlite3.Error:  # the KB went away: the fence decides
+            return
         try:
             while not self._stop.wait(self.ttl_s / 3):
                 now = time.time()
-                cur = db.execute(
-                    "UPDATE builder_lease SET heartbeat_at = ?, expires_at = ? "
-                    "WHERE name = ? AND holder = ?",
-                    (now, now + self.ttl_s, _NAME, self.holder),
-                )
+                try:
+                    cur = db.execute(
+                        "UPDATE builder_lease SET heartbeat_at = ?, expires_at = ? "
+                        "WHERE name = ? AND holder = ?",
+                        (now, now + self.ttl_s, _NAME, self.holder),
+                    )
+                except sqlite3.OperationalError:  # busy for now (a long write): try again
+                    continue
                 if cur.rowcount == 0:
                     self.lost = True
                     return

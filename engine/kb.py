@@ -11,6 +11,7 @@ import hashlib
 import sqlite3
 import threading
 import time
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -115,6 +116,8 @@ class KB:
         self.holder = _lease.new_holder_id()
         self._holding = False
         self._heartbeat: _lease.Heartbeat | None = None
+        _lease.register(self.holder)
+        weakref.finalize(self, _lease.forget, self.holder)  # a KB never closed frees it too
         self._lock = threading.RLock()
         self._db = sqlite3.connect(
             self.path, check_same_thread=False, isolation_level=None, timeout=30.0
@@ -130,6 +133,7 @@ class KB:
                     self.release_builder()
                 except sqlite3.Error:  # closing anyway: the lease expires by itself
                     pass
+            _lease.forget(self.holder)
             self._db.close()
 
     # -- the builder lease ----------------------------------------------------------------
@@ -170,12 +174,14 @@ class KB:
         self._holding = True
         if self._heartbeat is None:
             self._heartbeat = _lease.Heartbeat(str(self.path), self.holder, self.lease_s)
+            _lease.holding(self.holder, self._heartbeat)
 
     def _unhold(self) -> None:
         self._holding = False
         if self._heartbeat is not None:
             self._heartbeat.stop()
             self._heartbeat = None
+            _lease.holding(self.holder, None)
 
     @contextmanager
     def _builder_tx(self) -> Iterator[sqlite3.Connection]:

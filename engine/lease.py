@@ -46,6 +46,9 @@ CREATE TABLE IF NOT EXISTS builder_lease (
 DEFAULT_TTL_S = 30.0
 _NAME = "builder"
 HOST = socket.gethostname()
+# Holders (KB objects) alive in this process, with their heartbeat while they hold the lease:
+# a lease of this pid whose holder is gone (closed, or garbage-collected) is free at once.
+_LIVE: dict[str, Heartbeat | None] = {}
 
 
 class LeaseError(RuntimeError):
@@ -121,11 +124,33 @@ def read(db: sqlite3.Connection, holder: str) -> Lease | None:
 
 
 def is_free(lease: Lease | None, now: float) -> bool:
-    """Whether a lease held by someone else may be taken: none, expired, or its holder's
-    process is gone (checked only on the same host)."""
+    """Whether a lease held by someone else may be taken: none, expired, or its holder is
+    gone: its process (checked on the same host), or its KB object in this process."""
     if lease is None or lease.expires_at <= now:
         return True
-    return lease.host == HOST and lease.pid != os.getpid() and not _pid_alive(lease.pid)
+    if lease.host != HOST:
+        return False
+    if lease.pid == os.getpid():
+        return lease.holder not in _LIVE
+    return not _pid_alive(lease.pid)
+
+
+def register(holder: str) -> None:
+    """A KB object of this process exists under ``holder`` (it may hold the lease)."""
+    _LIVE.setdefault(holder, None)
+
+
+def holding(holder: str, heartbeat: Heartbeat | None) -> None:
+    """Record (or clear) the heartbeat of a registered holder."""
+    if holder in _LIVE:
+        _LIVE[holder] = heartbeat
+
+
+def forget(holder: str) -> None:
+    """The KB object is closed or collected: stop its heartbeat, its lease is free here."""
+    heartbeat = _LIVE.pop(holder, None)
+    if heartbeat is not None:
+        heartbeat.stop(wait=False)
 
 
 def acquire(db: sqlite3.Connection, holder: str, ttl_s: float) -> Lease:
@@ -202,9 +227,9 @@ class Heartbeat:
         finally:
             db.close()
 
-    def stop(self) -> None:
+    def stop(self, *, wait: bool = True) -> None:
         self._stop.set()
-        if self._thread is not threading.current_thread():
+        if wait and self._thread is not threading.current_thread():
             self._thread.join(timeout=5)
 
 

@@ -358,3 +358,19 @@ def test_cli_commands_beside_a_builder_say_who_builds(tmp_path: Path) -> None:
     holder_kb.close()
     assert run("worker").exit_code == 0
     assert KB(data / "kb.sqlite").counts() == {"applied": 1}
+
+
+def test_a_holder_never_closed_frees_the_lease_when_collected(tmp_path: Path) -> None:
+    """A KB object dropped without close() (a script, a test) leaves no lease behind in its
+    process: its heartbeat stops and the lease is free at once."""
+    import gc
+
+    path = tmp_path / "kb.sqlite"
+    first = KB(path)
+    assert first.acquire_builder().mine
+    other = KB(path)
+    assert not other.acquire_builder().mine
+    del first
+    gc.collect()
+    assert other.acquire_builder().mine
+    other.close()

@@ -81,6 +81,14 @@ class MediaRef(BaseModel):
     mime: str | None = Field(None, description="MIME type, e.g. image/jpeg")
     show: bool = Field(True, description="whether viewers should display it")
 
+    @field_validator("key", "uri", "mime")
+    @classmethod
+    def _one_line(cls, v: str | None) -> str | None:
+        problem = None if v is None else policy.name_problem(v, "a media reference")
+        if problem is not None:
+            raise ValueError(problem)
+        return v
+
     @model_validator(mode="after")
     def _key_or_uri(self) -> MediaRef:
         if not self.key and not self.uri:

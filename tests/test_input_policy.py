@@ -118,6 +118,8 @@ def test_the_kb_names_the_field_it_cannot_store(tmp_path: Path) -> None:
     ('{"source": "s", "nodes": [{"handle": "a", "type": "concept"}]}', "nodes.0.type",
      "CamelCase"),
     ('{"source": "s\\u202e", "nodes": [{"handle": "a"}]}', "source", "U+202E"),
+    ('{"source": "s", "nodes": [{"handle": "a", "media": [{"key": "\\u0000"}]}]}',
+     "nodes.0.media.0.key", "U+0000"),
     ('{"source": "s", "nodes": [{"handle": "a", "props": ' + nest(300) + "}]}",
      "nodes.0.props.a.a", "nested deeper"),
     ('{"source": "s", "nodes": [{"handle": "a", "props": ' + nest(3000) + "}]}", "",

@@ -195,3 +195,15 @@ cases:
   - name: syntax, not needs parentheses after a comparison
     program: "true == not false"
     error: {kind: syntax, line: 1, column: 9, hint: "(not x)"}
+  # -- edge conditions get the checks node predicates get ------------------------------------
+  - name: analysis, an edge condition on a variable of the template
+    program: "fetch (a) -[:HasPart {k: a}]-> (b)"
+    error: {kind: analysis, line: 1, column: 26, message: "'a' is a variable of this template",
+            hint: "filter the matches afterwards"}
+  - name: analysis, an edge condition given twice
+    program: "fetch (a) -[:HasPart {k: 1, k: 2}]-> (b)"
+    error: {kind: analysis, line: 1, column: 29, message: "property 'k' is given twice"}
+  - name: type at run time, a list in an edge condition
+    program: "fetch (a) -[:HasPart {k: [1, 2]}]-> (b)"
+    error: {kind: type, line: 1, column: 26, message: "the predicate 'k' needs one value, but gets a list of 2 values",
+            hint: map over the list}

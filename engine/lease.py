@@ -103,13 +103,19 @@ def new_holder_id() -> str:
 
 
 def _pid_alive(pid: int) -> bool:
+    """Whether ``pid`` runs on this host (a zombie, killed but not yet reaped, does not)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:  # alive, owned by someone else
         return True
-    return True
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            state = f.read().rsplit(b")", 1)[1].split()[0]
+    except (OSError, IndexError):  # no /proc (not Linux): kill(0) is the answer
+        return True
+    return state not in (b"Z", b"X")
 
 
 def read(db: sqlite3.Connection, holder: str) -> Lease | None:

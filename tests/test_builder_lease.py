@@ -227,10 +227,13 @@ def test_a_killed_holder_frees_the_lease_at_once(tmp_path: Path) -> None:
     kb = KB(path)
     try:
         assert not kb.acquire_builder().mine
-        proc.kill()
-        proc.wait(30)
+        proc.kill()  # not reaped yet: a zombie holds nothing either
+        deadline = time.time() + 10
+        while kb.builder_lease() is not None and time.time() < deadline:
+            time.sleep(0.01)
         assert kb.builder_lease() is None
         assert kb.acquire_builder().mine, "a dead pid on this host holds nothing"
+        proc.wait(30)
     finally:
         kb.close()
 

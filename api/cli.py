@@ -239,6 +239,31 @@ def _builder_or_say(engine: Engine) -> bool:
     return True
 
 
+def apply_or_wait(engine: Engine, doc_id: str, *, timeout: float | None = None) -> None:
+    """Apply the queue here; while another process is the KB's builder, wait for it to apply
+    ``doc_id`` instead (at most ``apply_wait_s``), and if it has not, say so and exit 0: the
+    document is in the KB and will be applied."""
+    import time
+
+    from engine.lease import BuilderBusy
+
+    try:
+        engine.drain()
+        return
+    except BuilderBusy as exc:
+        builder = exc.lease.describe()
+    deadline = time.monotonic() + (engine.settings.apply_wait_s if timeout is None
+                                   else timeout)
+    while time.monotonic() < deadline:
+        doc = engine.kb.get(doc_id)
+        if doc is None or doc.status != "queued":
+            return
+        time.sleep(0.05)
+    err.print(f"queued: {builder} is the builder and applies it (document {doc_id})",
+              markup=False, highlight=False)
+    raise typer.Exit(0)
+
+
 @app.command()
 def rebuild(ctx: typer.Context) -> None:
     """Drop the graph and rebuild it from the KB (the single source of truth)."""

@@ -16,7 +16,7 @@ from engine.oplog import TrustOp
 
 
 def register(app: typer.Typer) -> None:
-    from api.cli import EXIT_INVALID, EXIT_NOT_FOUND, err, open_engine, out
+    from api.cli import EXIT_INVALID, EXIT_NOT_FOUND, apply_or_wait, err, open_engine, out
     from api.cli_output import error
 
     @app.command()
@@ -56,7 +56,7 @@ def register(app: typer.Typer) -> None:
         try:
             body = {"op": op, "user": user, "nonce": str(time.time_ns()), "force": force}
             doc_id = engine.kb.submit("undo", body, source=user).id
-            engine.drain()
+            apply_or_wait(engine, doc_id)
             doc = engine.kb.get(doc_id)
         finally:
             engine.close()
@@ -94,7 +94,7 @@ def register(app: typer.Typer) -> None:
             body = {"source": source, "trust": value, "user": user,
                     "nonce": str(time.time_ns())}
             doc_id = engine.kb.submit("trust", body, source=user).id
-            engine.drain()
+            apply_or_wait(engine, doc_id)
             doc = engine.kb.get(doc_id)
             if doc is None or doc.status != "applied":
                 error(doc.reason if doc else "not applied")

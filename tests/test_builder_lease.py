@@ -334,8 +334,8 @@ def test_rebuild_beside_a_builder_changes_nothing(tmp_path: Path) -> None:
 
 
 def test_cli_commands_beside_a_builder_say_who_builds(tmp_path: Path) -> None:
-    """With another holder of the lease: ingest queues and names it, rebuild and worker exit
-    1 and name it; nothing is applied by them."""
+    """With another holder of the lease: ingest and trust queue and name it, rebuild and worker
+    exit 1 and name it; nothing is applied by them."""
     from typer.testing import CliRunner
 
     from api.cli import app
@@ -358,9 +358,15 @@ def test_cli_commands_beside_a_builder_say_who_builds(tmp_path: Path) -> None:
         assert result.exit_code == 1, args
         assert f"pid {os.getpid()}" in result.stderr and "builder" in result.stderr, args
     assert holder_kb.queue_length() == 1 and holder_kb.counts() == {"queued": 1}
+    trusted = runner.invoke(app, ["--data-dir", str(data), "trust", "s", "0.9"],
+                            env={"ROBOBRAIN_APPLY_WAIT_S": "0.2"}, catch_exceptions=False)
+    assert trusted.exit_code == 0 and "is the builder and applies it" in trusted.stderr
+    assert holder_kb.counts() == {"queued": 2}
     holder_kb.close()
     assert run("worker").exit_code == 0
-    assert KB(data / "kb.sqlite").counts() == {"applied": 1}
+    kb = KB(data / "kb.sqlite")
+    assert kb.counts() == {"applied": 2} and kb.trust() == {"s": 0.9}
+    kb.close()
 
 
 def test_a_holder_never_closed_frees_the_lease_when_collected(tmp_path: Path) -> None:

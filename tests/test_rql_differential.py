@@ -87,7 +87,12 @@ def templates(draw: Any) -> str:
 @st.composite
 def programs(draw: Any) -> str:
     t = draw(templates())
-    shape = draw(st.sampled_from(["fetch", "fetch", "take", "count", "map", "filter"]))
+    shape = draw(st.sampled_from(["fetch", "fetch", "take", "count", "map", "filter",
+                                  "params"]))
+    if shape == "params":  # values from the caller ($n, $t: see PARAMS)
+        edge = draw(st.sampled_from(["-[:HasPart|IsTypeOf {paramtype: $t}]->", "<-[*0..2]-",
+                                     "-[e {paramtype: $t}]-"]))
+        return f"fetch ({{name: $n}}) {edge} (v)"
     if shape == "take":
         return f"take {draw(st.integers(1, 3))} (fetch {t})"
     if shape == "count":
@@ -109,10 +114,13 @@ LIMITS = st.sampled_from([{}, {"limit": 1}, {"limit": 2}, {"limit": 3}, {"max_li
                           {"max_limit": 2, "limit": 2}])
 
 
+PARAMS = {"n": "cup", "t": "pi"}
+
+
 def answer(store: Any, program: str, limits: dict[str, Any]) -> dict[str, Any]:
     """The whole answer (elapsed time left out), or the error's kind, message and place."""
     try:
-        a = rql.execute(store, program, limits=limits)
+        a = rql.execute(store, program, params=PARAMS, limits=limits)
     except rql.RQLError as err:
         d = err.to_dict()
         return {"error": {k: d[k] for k in ("kind", "message", "line", "column")}}

@@ -3,6 +3,10 @@ OMPL, DIRECT mode)."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -165,3 +169,16 @@ def test_layout_matches_the_indices_the_coactive_learners_use() -> None:
     assert all(e[i].startswith("object.t") and e[i].endswith("_high") for i in OSC_HIGH)
     assert FEATURE_NAMES[(ATTRIBUTES.index("fragile") * 6 + ATTRIBUTES.index("sharp")) * 4 + 3] \
         == "O[fragile,sharp].below"
+
+
+def test_no_binding_leak_report_at_exit_after_the_engine_froze_the_heap(tmp_path) -> None:
+    # the engine's bulk loads gc.freeze() the heap; OMPL's bindings must still be freed at
+    # exit, or nanobind prints ~1,600 lines over the end of the output (pytest's summary)
+    code = ("import planners.manipulation\n"
+            "from engine.runtime import Engine\nfrom engine.settings import Settings\n"
+            f"e = Engine(Settings(data_dir={str(tmp_path)!r}, starter_knowledge='none'))\n"
+            "e.close()\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, cwd=Path(__file__).resolve().parent.parent)
+    assert done.returncode == 0, done.stderr
+    assert "leaked" not in done.stderr

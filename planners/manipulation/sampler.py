@@ -12,6 +12,8 @@ clock.
 
 from __future__ import annotations
 
+import atexit
+import gc
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +22,12 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from planners.manipulation.world import DOF, World
+
+# engine.perf.gc_paused freezes the heap (gc.freeze) after bulk loads; frozen OMPL bindings
+# are then never collected at exit, and nanobind prints a leak report of some 1,600 lines
+# over the end of the process's output (pytest's summary included). Unfreezing at exit lets
+# the interpreter free them as it would without the freeze.
+atexit.register(gc.unfreeze)
 
 #: Waypoints per trajectory (the features split it into thirds of 10).
 N_WAYPOINTS = 30

@@ -14,6 +14,7 @@ through the protocol (:class:`ProtocolAccess`), with store failures reported as
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Callable, Iterable, Iterator
 from operator import attrgetter
 from typing import Any
@@ -61,7 +62,10 @@ class MemoryAccess:
     def by_type(self, type_: str) -> list[Node]:
         return self.store.find_nodes(type=type_)
 
-    def scan(self) -> list[Node]:
+    def scan(self, first: int | None = None) -> list[Node]:
+        """Every node by handle (only the ``first`` ones when given: O(n log first))."""
+        if first is not None:
+            return heapq.nsmallest(first, self.nodes.values(), key=_handle)
         return sorted(self.nodes.values(), key=_handle)
 
     def expand(self, h: str, types: tuple[str, ...] | None, direction: str) -> list:
@@ -133,8 +137,10 @@ class ProtocolAccess:
         except Exception as exc:
             raise self._fail(exc) from exc
 
-    def scan(self) -> list[Node]:
+    def scan(self, first: int | None = None) -> list[Node]:
         try:
+            if first is not None:
+                return heapq.nsmallest(first, self.store.iter_nodes(), key=_handle)
             return sorted(self.store.iter_nodes(), key=_handle)
         except Exception as exc:
             raise self._fail(exc) from exc
@@ -265,7 +271,9 @@ class MatchPlan:
                 if len(out) >= cap:
                     return
             return
-        for start in self._anchors(ctx, checks[spec.anchor]):
+        # a one-node template without conditions, cut at cap: only the first cap nodes
+        first = cap if not spec.steps and not checks[spec.anchor] else None
+        for start in self._anchors(ctx, checks[spec.anchor], first):
             self._from(ctx, start, checks, echecks, out, cap)
             if len(out) >= cap:
                 return
@@ -303,7 +311,8 @@ class MatchPlan:
             c.append(("handle", spec.bound_at(np.var, i, ctx, env)))
         return c
 
-    def _anchors(self, ctx: Any, c: list[tuple[str, Any]]) -> Iterable[Node]:
+    def _anchors(self, ctx: Any, c: list[tuple[str, Any]], first: int | None = None
+                 ) -> Iterable[Node]:
         """The anchor's candidates, by handle."""
         acc = ctx.access
         if len(c) == 1 and c[0][0] == "handle":  # the common case: one index hit
@@ -327,7 +336,7 @@ class MatchPlan:
                 return ()
             cands = acc.by_type(keys["type"])
         else:
-            cands = acc.scan()
+            cands = acc.scan(first)
         return _ticked(ctx.fetch_tick, cands, c)
 
     def _from(self, ctx: Any, start: Node, checks: list, echecks: list | None, out: list,

@@ -5,6 +5,7 @@ operations log and its rewrite, and persistence across a reopen."""
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -210,3 +211,25 @@ def test_everything_survives_a_reopen(tmp_path):
         assert len(list(again.ops(doc_id=a))) == 1
     finally:
         again.close()
+
+
+def test_a_kb_in_a_new_folder_shared_between_threads(tmp_path):
+    kb = KB(tmp_path / "a" / "b" / "kb.sqlite")  # the folders are created
+    try:
+        got: list[Any] = []
+        worker = threading.Thread(target=lambda: got.append(
+            kb.submit("feed", feed(1), source="s").id))
+        worker.start()
+        worker.join()
+        assert kb.get(got[0]).status == "queued"  # written in one thread, read in another
+    finally:
+        kb.close()
+
+
+def test_documents_are_numbered_and_listed_a_page_at_a_time(kb):
+    subs = kb.submit_many([("feed", feed(i), "s", None, None) for i in range(101)])
+    listed = kb.list_documents()
+    assert len(listed) == 100  # the default page
+    assert [d.seq for d in listed] == sorted(d.seq for d in listed)
+    assert len({d.seq for d in listed}) == 100
+    assert kb.get(subs[-1].id).seq > listed[-1].seq

@@ -19,6 +19,7 @@ from rql_conformance import build_graph
 import rql
 from engine.bolt import BoltStore
 from engine.memory import MemoryStore
+from rql.interpreter import backend_for
 
 HANDLES = ("a", "b", "c", "d", "e")
 NAMES = ("cup", "mug")
@@ -216,3 +217,18 @@ def test_a_filtered_fetch_is_cut_before_the_filter(rql_store: Any) -> None:
     assert a["reason"] == "a fetch stopped at 2 matches (rql_max_limit)"
     b = rql.execute(rql_store, prog)
     assert [n["handle"] for n in b["result"]] == ["a", "c"] and not b["truncated"]
+
+
+def test_the_backend_is_chosen_once_per_store_kind(bolt: BoltStore) -> None:
+    """A prepared program is compiled once per backend (memory matcher, protocol matcher,
+    Cypher); running it again on a store of a kind it has seen reuses that code."""
+    prep = rql.prepare("fetch ({name: 'cup'}) -[:IsTypeOf]-> (v)")
+    memory = MemoryStore()
+    stores = {"memory": memory, "protocol": ProtocolOnly(memory), "cypher": bolt}
+    for name, store in stores.items():
+        assert backend_for(store).name == name
+        rql.execute(store, prep)
+        code = prep.compiled.code(backend_for(store))
+        rql.execute(store, prep)
+        assert prep.compiled.code(backend_for(store)) is code
+    assert prep.compiled.code(backend_for(memory)) is not prep.compiled.code(backend_for(bolt))

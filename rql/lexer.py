@@ -81,7 +81,8 @@ class RQLLexer(Lexer):
     them (priority, longest possible match, longest literal, name), one compiled regex,
     keywords the NAME regex also matches looked up in a dict, lines counted only in the
     terminals that can hold a newline. lark's own loop makes about ten Python calls a
-    token; this one makes two, which for RQL's short programs is a third of the parse.
+    token, this one two: lark's parse of the paper's examples takes a fifth to a quarter
+    less time (bench/lexer_bench.py: 6.6.1 107 -> 84 us, 6.7.1 352 -> 260 us).
     """
 
     def __init__(self, lexer_conf: Any) -> None:

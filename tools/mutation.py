@@ -29,17 +29,21 @@ ROOT = Path(__file__).resolve().parent.parent
 # module (a file or a package folder) -> the fast test files that exercise it (and pytest
 # options: the WordNet evaluation is a benchmark, minutes per mutant, not a unit test).
 NOT_SLOW = ("-k", "not wordnet_names_only")
+MEMORY_ONLY = ("-k", "not bolt and not protocol")  # the interpreter's cases, not the backends
 MODULES: dict[str, tuple[str, ...]] = {
     "engine/belief.py": ("tests/test_beliefs.py", "tests/test_builder.py",
                          "tests/test_inference.py", *NOT_SLOW),
-    "engine/builder.py": ("tests/test_builder.py", "tests/test_beliefs.py",
-                          "tests/test_documents.py", "tests/test_feeds.py"),
+    "engine/builder.py": ("tests/test_builder_records.py", "tests/test_builder.py",
+                          "tests/test_beliefs.py", "tests/test_documents.py",
+                          "tests/test_feeds.py"),
     "engine/kb.py": ("tests/test_kb.py", "tests/test_builder.py", "tests/test_documents.py"),
-    "engine/feedback.py": ("tests/test_beliefs.py", "tests/test_documents.py"),
+    "engine/feedback.py": ("tests/test_beliefs.py", "tests/test_documents.py",
+                           "tests/test_builder.py"),
     "engine/inference/": ("tests/test_inference.py", "tests/test_beliefs.py",
                           "tests/test_documents.py", *NOT_SLOW),
-    "rql/analyzer.py": ("tests/test_rql_conformance.py", "tests/test_rql_docs.py"),
-    "rql/matcher.py": ("tests/test_rql_conformance.py",),
+    "rql/analyzer.py": ("tests/test_rql_conformance.py", "tests/test_rql_runtime.py",
+                        *MEMORY_ONLY),
+    "rql/matcher.py": ("tests/test_rql_conformance.py", *MEMORY_ONLY),
     "rql/cypher.py": ("tests/test_cypher.py",),
     "ingest/legacy.py": ("tests/test_legacy.py",),
 }
@@ -53,6 +57,7 @@ class ModuleResult:
     tests: list[str]
     counts: dict[str, int] = field(default_factory=dict)
     survivors: list[str] = field(default_factory=list)
+    case_only: list[str] = field(default_factory=list)  # survivors that only change case
     seconds: float = 0.0
     error: str | None = None
 
@@ -127,7 +132,19 @@ def run_module(module: str, work_root: Path, max_children: int,
                             text=True).stdout
     result.survivors = sorted(line.split(":")[0].strip() for line in listed.splitlines()
                               if line.strip().endswith(": survived"))
+    result.case_only = sorted(name for name in result.survivors if case_only(
+        subprocess.run([*mutmut, "show", name], cwd=work, env=env, capture_output=True,
+                       text=True).stdout))
     return result
+
+
+def case_only(diff: str) -> bool:
+    """A mutant that only changes the letter case of text (SQL keywords and names: SQLite
+    ignores their case), which docs/mutation.md counts as equivalent."""
+    removed = [ln[1:] for ln in diff.splitlines() if ln.startswith("-") and not ln.startswith("---")]
+    added = [ln[1:] for ln in diff.splitlines() if ln.startswith("+") and not ln.startswith("+++")]
+    return bool(removed) and removed != added and [r.lower() for r in removed] == [
+        a.lower() for a in added]
 
 
 def report(results: list[ModuleResult]) -> str:
@@ -144,7 +161,8 @@ def report(results: list[ModuleResult]) -> str:
                      f"{other:>6} {r.total:>6} {r.score:>6.1%} {r.seconds:>6}")
     for r in results:
         if r.survivors:
-            lines.append(f"survivors in {r.module}: " + ", ".join(r.survivors))
+            lines.append(f"survivors in {r.module} ({len(r.case_only)} only change letter case): "
+                         + ", ".join(r.survivors))
     return "\n".join(lines)
 
 

@@ -142,8 +142,9 @@ def _number(tok: Token) -> int | float:
     digits = raw.lstrip("0") or "0"
     if len(digits) > 19:  # past 64 bits, and past what int() may read (4300 digits)
         shown = raw if len(raw) <= 24 else raw[:20] + "..."
-        raise RQLSyntaxError(f"integer {shown} is too large", span=_tok_span(tok),
-                             expected=["an integer of at most 19 digits"])
+        raise RQLLimitError(f"the integer {shown} does not fit in 64 bits",
+                            span=_tok_span(tok), hint="RQL integers are 64-bit, as Cypher's; "
+                            "use a decimal number (1.0e30) for larger magnitudes")
     return int(digits)
 
 

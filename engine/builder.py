@@ -217,12 +217,11 @@ class GraphBuilder:
         fresh: float, ops: list[Op],
     ) -> list[Node]:
         """Beliefs of the merged nodes; the new and changed ones (appends ``~n`` ops)."""
-        only_this = [doc.id]
         changed: list[Node] = []
         for handle, node in pending.items():
             old = existing.get(handle)
-            if old is None:
-                node.belief = fresh if node.sources == only_this else self.belief(node)
+            if old is None:  # new: this document is its only evidence, no feedback yet
+                node.belief = fresh
                 changed.append(node)
                 continue
             node.belief = self.belief(node)

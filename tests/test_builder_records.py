@@ -182,8 +182,30 @@ def test_a_fresh_builder_reads_sources_and_trust_from_the_kb(kb, builder):
     assert later.source_prior([a, b]) == pytest.approx(1 - 0.1 * 0.4)
     assert later.source_prior([b, b]) == pytest.approx(0.6)  # the default trust, once
     assert later.source_prior(["f" * 32]) == pytest.approx(0.6)  # unknown: default trust
+    assert later.source_prior([a, "f" * 32]) == pytest.approx(1 - 0.1 * 0.4)
     later.set_trust("crawler", 0.5)
     assert later.source_prior([a, b]) == pytest.approx(1 - 0.1 * 0.5)
     assert kb.trust() == {"lab": 0.9, "crawler": 0.5}
     assert GraphBuilder(kb, MemoryStore(), default_trust=0.3).source_prior(
         ["f" * 32]) == pytest.approx(0.3)
+
+
+def test_two_specs_of_one_handle_in_one_feed_make_one_node(kb, builder):
+    doc = submit(kb, {"source": "s", "nodes": [
+        {"ref": "a", "handle": "x", "props": {"p": 1}},
+        {"ref": "b", "handle": "x", "props": {"q": 2}, "media": [{"uri": "x.png"}]},
+        {"name": "cup"}, {"ref": "cup2", "name": "Cup"}]})
+    builder.run()
+    x = builder.store.get_nodes(["x"])["x"]
+    assert x.props == {"p": 1, "q": 2} and x.media == ["x.png"] and x.sources == [doc]
+    assert builder.store.count_nodes() == 2  # x and cup: 'Cup' is the same name as 'cup'
+    assert ops_of(kb, doc) == [NodeOp("+n", "x"), NodeOp("+n", "cup")]
+
+
+def test_max_docs_counts_rejected_documents_too(kb, builder):
+    bad = submit(kb, {"source": "s", "nodes": [{"handle": "x"}],
+                      "edges": [{"src": "x", "type": "NoSuchType", "dst": "x"}]})
+    ids = [submit(kb, {"source": "s", "nodes": [{"handle": f"n{i}"}]}) for i in range(2)]
+    report = builder.run(max_docs=2)
+    assert (report.applied, report.rejected) == (1, 1)
+    assert kb.get(bad).status == "rejected" and [d.id for d in kb.queued(10)] == ids[1:]

@@ -21,6 +21,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api.errors import CatchAll, error_response, error_responses, install_error_handlers
+from api.limits import KeyLimits, RateLimit, serve_fairly
 from api.routers import ROUTERS
 from api.service import Service
 from engine.runtime import Engine
@@ -107,6 +108,7 @@ def create_app(settings: Settings, engine: Engine | None = None, *,
         eng = engine if engine is not None else Engine(settings)
         service = Service(settings, eng, owns_engine=engine is None)
         service.start(background=background)
+        serve_fairly(settings, app.state.key_limits)
         app.state.service = service
         try:
             yield
@@ -124,12 +126,11 @@ def create_app(settings: Settings, engine: Engine | None = None, *,
         module = importlib.import_module(f"api.routers.{name}")
         app.include_router(module.router)
     _mount_static(app)
-    from api.routers.rql import FastRQL
-
-    app.add_middleware(FastRQL, owner=app)  # innermost: inside the body limit and CORS
+    app.state.key_limits = KeyLimits(settings)  # per-client rate and RQL slots
     app.add_middleware(CatchAll)  # a 500 from any layer inside keeps the connection open
     app.add_middleware(BodyLimit, max_bytes=settings.max_request_bytes,
                        media_max_bytes=settings.media_max_bytes)
+    app.add_middleware(RateLimit, limits=app.state.key_limits)  # before any body is read
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["*"], allow_headers=["*"],

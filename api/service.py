@@ -44,7 +44,10 @@ def _freeze_heap() -> None:
 
 
 class RWLock:
-    """Many readers or one writer; a waiting writer blocks new readers (no writer starvation)."""
+    """Many readers or one writer, phase-fair: a waiting writer blocks new readers (writers
+    are not starved), and when a writer lets go, the readers that were waiting go in before
+    the next writer (readers are not starved by a builder that takes the lock again right
+    after each batch)."""
 
     def __init__(self) -> None:
         self._cond = threading.Condition(threading.Lock())
@@ -52,6 +55,8 @@ class RWLock:
         self._writer: int | None = None
         self._writer_depth = 0
         self._waiting_writers = 0
+        self._waiting_readers = 0
+        self._admitted = 0  # readers let in by the last writer's release, not yet in
 
     def acquire_read(self, blocking: bool = True) -> bool:
         me = threading.get_ident()
@@ -59,10 +64,20 @@ class RWLock:
             if self._writer == me:  # a writer may read what it writes
                 self._writer_depth += 1
                 return True
-            if not blocking and (self._writer is not None or self._waiting_writers):
+            if self._writer is None and not self._waiting_writers:
+                self._readers += 1
+                return True
+            if not blocking:
                 return False
-            while self._writer is not None or self._waiting_writers:
-                self._cond.wait()
+            self._waiting_readers += 1
+            try:
+                while self._writer is not None or (self._waiting_writers and
+                                                   not self._admitted):
+                    self._cond.wait()
+            finally:
+                self._waiting_readers -= 1
+            if self._admitted:
+                self._admitted -= 1
             self._readers += 1
             return True
 
@@ -82,7 +97,7 @@ class RWLock:
                 self._writer_depth += 1
                 return
             self._waiting_writers += 1
-            while self._writer is not None or self._readers:
+            while self._writer is not None or self._readers or self._admitted:
                 self._cond.wait()
             self._waiting_writers -= 1
             self._writer, self._writer_depth = me, 1
@@ -92,6 +107,7 @@ class RWLock:
             self._writer_depth -= 1
             if self._writer_depth == 0:
                 self._writer = None
+                self._admitted = self._waiting_readers  # their turn before the next writer
                 self._cond.notify_all()
 
     @contextmanager
@@ -155,6 +171,8 @@ class Service:
         self._media: Any = None
         self.last_error: str | None = None
         self.cache: dict[str, Any] = {}  # per-version caches of the routers (e.g. /stats)
+        self._chunk = min(8, settings.builder_batch)  # documents per builder call (adaptive)
+        self.status: dict[str, Any] = {"nodes": 0, "edges": 0, "queued": 0, "builder": False}
         from api.definitions import DefinitionLibrary
         from api.search import SearchIndex
 
@@ -169,6 +187,7 @@ class Service:
             self.search.rebuild(self.engine.store)
         self.definitions.refresh()
         self.sync_once()
+        self.refresh_status()
         if self.engine.store.count_nodes() >= FREEZE_MIN_NODES:
             _freeze_heap()
         if background:
@@ -233,6 +252,7 @@ class Service:
             try:
                 self.sync_once()
                 self.definitions.refresh()
+                self.refresh_status()
                 self.last_error = None
             except Exception as exc:  # keep serving; the next round retries
                 self.last_error = f"{type(exc).__name__}: {exc}"
@@ -255,11 +275,9 @@ class Service:
                 return  # nothing to do: do not hold up readers for the write lock
             while True:
                 with self.lock.write():
-                    report = self.engine.builder.run(batch=self.settings.builder_batch,
-                                                     max_docs=self.settings.builder_batch,
-                                                     on_applied=self._applied_here)
+                    done = self._apply_batch()
                     self._follow()
-                if report.applied + report.rejected == 0:
+                if not done:
                     break
                 if self._ops_since_snapshot >= self.settings.snapshot_every_ops:
                     self.snapshot()
@@ -269,6 +287,42 @@ class Service:
                         break
                 if deadline is not None and time.monotonic() >= deadline:
                     break  # the rest waits for the sync thread
+
+    def _apply_batch(self) -> int:
+        """Apply queued documents for about ``builder_batch_max_s`` (at most
+        ``builder_batch``), in chunks sized by how long the last ones took; the count done.
+        Called under the write lock, which readers get between two batches."""
+        settings = self.settings
+        limit = settings.builder_batch
+        deadline = time.monotonic() + settings.builder_batch_max_s
+        chunk = self._chunk
+        done = 0
+        while done < limit:
+            t0 = time.monotonic()
+            report = self.engine.builder.run(batch=chunk, max_docs=chunk,
+                                             on_applied=self._applied_here)
+            n = report.applied + report.rejected
+            if n == 0:
+                break
+            done += n
+            now = time.monotonic()
+            per_doc = max((now - t0) / n, 1e-6)
+            # the next batch starts with what fits in one batch time at this pace
+            self._chunk = max(1, min(limit, int(settings.builder_batch_max_s / per_doc)))
+            fits = int((deadline - now) / per_doc)
+            if fits < 1:
+                break
+            chunk = min(fits, limit - done)
+        return done
+
+    def refresh_status(self) -> None:
+        """Take what /readyz reports (counts, queue, builder role) here, off the event loop,
+        so the probe itself never waits for the graph's lock, the KB or a build."""
+        store = self.engine.store
+        with self.lock.read():
+            nodes, edges = store.count_nodes(), store.count_edges()
+        self.status = {"nodes": nodes, "edges": edges,
+                       "queued": self.engine.kb.queue_length(), "builder": self.is_builder}
 
     def snapshot(self) -> None:
         """Write the memory graph's snapshot (readers go on; writers wait)."""
@@ -313,6 +367,7 @@ class Service:
             n = self.engine.rebuild()
             self.search.rebuild(self.engine.store)
             self.version += 1
+        self.refresh_status()
         if self.engine.store.count_nodes() >= FREEZE_MIN_NODES:
             _freeze_heap()
         return n
@@ -340,6 +395,7 @@ class Service:
             done = doc.status == "rejected" or (
                 doc.status == "applied" and (doc.applied_order or 0) <= self.position)
             if done or time.monotonic() >= deadline:
+                self.refresh_status()
                 return Outcome(doc.id, created, doc.status, doc.reason)
             self.notify()
             time.sleep(0.02)

@@ -83,6 +83,11 @@ class Settings(BaseSettings):
         4, ge=1, description="RQL requests one API key (or one keyless client address) may "
         "have running at once; more answer 429 with Retry-After"
     )
+    rql_max_long_runs: int = Field(
+        1, ge=0, description="RQL programs past 10 ms (or programs over 4 KB being parsed) "
+        "that may go on at once in one server process; the others wait their turn within "
+        "their own time budget; 0: no limit"
+    )
     rate_limit_per_s: float = Field(
         200.0, ge=0, description="requests per second one API key (or keyless client address) "
         "may make, with bursts of twice that; more answer 429 with Retry-After; 0: no limit"

@@ -28,6 +28,7 @@ from rql import ast
 from rql.analyzer import Analysis, check_params
 from rql.analyzer import analyze as _analyze
 from rql.answer import make_answer, to_json
+from rql.budget import end_run
 from rql.errors import (
     RQLAnalysisError,
     RQLError,
@@ -154,6 +155,8 @@ def evaluate(
         if prep.source is not None:
             err.attach_source(prep.source)
         raise
+    finally:
+        end_run()  # a long-run turn (rql/budget.py) goes to the next program
     return Result(value, ctx.reasons, time.perf_counter() - t0)
 
 

@@ -20,6 +20,13 @@ The slack is ``max(SLACK_MIN_S, SLACK_RATIO * time_budget_s)`` (50 ms, or 10 % o
 budget): after the soft deadline the rest of the program still runs on what the fetches
 returned (a sort, a count), and it gets that much more time before it is aborted.
 
+Long runs take turns (``configure_long_runs``, set by the API server): a run still going
+after ``LONG_RUN_S`` must hold one of a few process-wide slots to go on, waiting for one
+within its own deadline. Python runs one thread at a time, so a handful of slow programs
+would otherwise take the interpreter from every short query and the event loop; this way
+they queue behind each other while quick queries pass. A slot is given back by
+``end_run()`` or, at the latest, when the same thread starts its next run.
+
 Example::
 
     >>> b = Budget(0.2, 1 << 20)
@@ -30,7 +37,10 @@ Example::
 
 from __future__ import annotations
 
+import threading
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from engine.model import Edge, Node
@@ -40,6 +50,66 @@ CHECK_EVERY = 64  # units of work between two reads of the clock
 SLACK_MIN_S = 0.05
 SLACK_RATIO = 0.1
 INT_BITS = 64  # integers are 64-bit, as in Cypher: larger results are an error
+LONG_RUN_S = 0.01  # a run past this needs a long-run slot (when slots are configured)
+YIELD_EVERY_S = 0.002  # a long run steps aside this often ...
+YIELD_S = 0.0002  # ... for this long
+
+YIELD_MAX_S = 0.02  # ... or, while others wait, up to this long
+
+_gate: threading.BoundedSemaphore | None = None
+
+
+def _none_in_flight() -> int:
+    return 0
+
+
+_in_flight: Callable[[], int] = _none_in_flight  # requests the process is answering
+_long_now = [0]  # long-run turns held now
+_held = threading.local()  # .slot: the semaphore this thread holds a slot of
+
+
+def configure_long_runs(slots: int | None, in_flight: Callable[[], int] | None = None) -> None:
+    """How many runs past ``LONG_RUN_S`` may go on at once in this process (None: no
+    limit, the default for in-process use), and how many requests the process is answering
+    (while there are more than the long runs, a long run steps aside, up to
+    ``YIELD_MAX_S`` at a time)."""
+    global _gate, _in_flight
+    _gate = threading.BoundedSemaphore(slots) if slots else None
+    _in_flight = in_flight or _none_in_flight
+
+
+def _others_waiting() -> bool:
+    return _in_flight() > _long_now[0]
+
+
+def end_run() -> None:
+    """Give back this thread's long-run slot, if it holds one (callers that run programs
+    for others call it when a run ends; the next run on the thread does it anyway)."""
+    slot = getattr(_held, "slot", None)
+    if slot is not None:
+        _held.slot = None
+        _long_now[0] -= 1
+        slot.release()
+
+
+@contextmanager
+def long_turn(timeout_s: float) -> Iterator[None]:
+    """Hold a long-run slot for work known to be long before it starts (parsing a large
+    program), waiting at most ``timeout_s`` for one."""
+    gate = _gate
+    if gate is None or getattr(_held, "slot", None) is not None:
+        yield
+        return
+    if not gate.acquire(timeout=timeout_s):
+        raise RQLLimitError(
+            f"waited more than {timeout_s:g} s (rql_time_budget_s) for a turn among the "
+            "long-running programs", hint="other slow programs are running; retry later")
+    _long_now[0] += 1
+    try:
+        yield
+    finally:
+        _long_now[0] -= 1
+        gate.release()
 
 
 class Stop(Exception):
@@ -60,9 +130,10 @@ class Budget:
     """Time and memory left to one run (see the module doc); not thread-safe (one run)."""
 
     __slots__ = ("time_budget_s", "memory_bytes", "t0", "soft", "hard", "left",
-                 "mem_left", "spent")
+                 "mem_left", "spent", "long_at")
 
     def __init__(self, time_budget_s: float, memory_bytes: int) -> None:
+        end_run()  # a slot the previous run on this thread left behind
         self.time_budget_s = time_budget_s
         self.memory_bytes = memory_bytes
         self.t0 = time.perf_counter()
@@ -71,6 +142,8 @@ class Budget:
         self.left = CHECK_EVERY
         self.mem_left = memory_bytes
         self.spent = False  # the soft deadline has passed: fetches return at once
+        # when this run must hold a long-run slot to go on (never, without slots)
+        self.long_at = self.t0 + LONG_RUN_S if _gate is not None else float("inf")
 
     # -- time -----------------------------------------------------------------------------
     def tick(self, n: int = 1) -> None:
@@ -90,6 +163,9 @@ class Budget:
 
     def _check(self) -> None:
         now = time.perf_counter()
+        if now > self.long_at:
+            self._wait_turn(now)
+            now = time.perf_counter()
         if now <= self.soft:
             self.left = CHECK_EVERY
             return
@@ -100,6 +176,30 @@ class Budget:
         # now on every call looks at the clock, so fetches stop at once
         self.spent = True
         self.left = 1
+
+    def _wait_turn(self, now: float) -> None:
+        """Take a long-run slot, waiting at most until the hard deadline; once held, step
+        aside for ``YIELD_S`` every ``YIELD_EVERY_S`` (longer while other requests wait), so
+        short queries find the interpreter free."""
+        gate = _gate
+        if gate is None:
+            self.long_at = float("inf")
+            return
+        if getattr(_held, "slot", None) is not None:
+            until = now + YIELD_MAX_S
+            time.sleep(YIELD_S)
+            while _others_waiting() and time.perf_counter() < until:
+                time.sleep(YIELD_S)
+            self.long_at = time.perf_counter() + YIELD_EVERY_S
+            return
+        if not gate.acquire(timeout=max(self.hard - now, 0.0)):
+            raise RQLLimitError(
+                f"the run waited past its time budget of {self.time_budget_s:g} s "
+                "(rql_time_budget_s) for a turn among the long-running programs",
+                hint="other slow programs are running; retry, or make this one faster")
+        _held.slot = gate
+        _long_now[0] += 1
+        self.long_at = time.perf_counter() + YIELD_EVERY_S
 
     def remaining_s(self) -> float:
         """Seconds until the hard deadline (at least 1 ms): the timeout of a store query."""

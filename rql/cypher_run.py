@@ -19,7 +19,7 @@ from engine.model import Edge, Node
 from rql import ast as A
 from rql.cypher import Names, TemplateCypher, fetch_query, pred_param
 from rql.cypher_fuse import MapPlan, builtin_call, plan_filter, plan_map, slot_value
-from rql.errors import RQLError, RQLStoreError, RQLUnsupportedError
+from rql.errors import RQLError, RQLLimitError, RQLStoreError, RQLUnsupportedError
 from rql.fetch import Compiled, FetchRunner, FetchSpec, capped
 from rql.matcher import PROTOCOL, ProtocolAccess
 
@@ -28,6 +28,11 @@ def runner(store: Any) -> Callable[..., list[dict]] | None:
     """The store's ``run_cypher``, when it has one."""
     fn = getattr(store, "run_cypher", None)
     return fn if callable(fn) else None
+
+
+# how the servers say a query went over their memory bound (ArcadeDB, Neo4j 5)
+_STORE_MEMORY = ("Query heap budget exceeded", "MemoryPoolOutOfMemoryError",
+                 "MemoryLimitExceeded")
 
 
 def query(ctx: Any, text: str, params: dict[str, Any]) -> list[dict]:
@@ -44,6 +49,11 @@ def query(ctx: Any, text: str, params: dict[str, Any]) -> list[dict]:
     except Exception as exc:
         if "timed" in str(exc).lower() or "timeout" in type(exc).__name__.lower():
             raise budget.time_error() from exc
+        if any(m in str(exc) for m in _STORE_MEMORY):  # the server's own memory bound
+            raise RQLLimitError(
+                "the query needs more memory than the graph store allows one query "
+                f"({type(exc).__name__}: {str(exc)[:200]})",
+                hint="take fewer results, or narrow the templates") from exc
         raise RQLStoreError(f"the graph store failed: {type(exc).__name__}: {exc}",
                             hint="the program may be fine; retry, or check the store") from exc
     budget.tick(len(rows))

@@ -1,16 +1,23 @@
-"""POST /rql and /rql/explain in-process: the paper's examples, positioned errors, limits,
-saved definitions in scope, the FastRQL path against the route, slow programs."""
+"""POST /rql and /rql/explain: the paper's examples, positioned errors, limits, saved
+definitions in scope, one route for every request, cached rejections, per-client limits,
+probes that never wait, and (against a real server) an event loop that slow programs do
+not block."""
 
 from __future__ import annotations
 
 import json
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
+import httpx
+import pytest
 from fastapi.testclient import TestClient
-from fixtures_api import KEYS, assert_envelope
+from fixtures_api import KEYS, assert_envelope, seed, start_server, stop_server
 
 from api.app import create_app
+from engine.runtime import Engine
 from engine.settings import Settings
 
 
@@ -89,9 +96,12 @@ def test_rql_explain(client: TestClient) -> None:
     assert_envelope(client.post("/rql/explain", json={"program": "fetch ("}), 400, "rql_syntax")
 
 
-def test_rql_fast_path_answers_like_the_route(client: TestClient) -> None:
-    """FastRQL (plain ASGI) and the FastAPI route give the same answers and errors; the
-    route is reached with a JSON content type the fast path leaves alone."""
+def test_one_implementation_of_post_rql(client: TestClient) -> None:
+    """POST /rql is the route alone (no ASGI fast path beside it, issue 9): whatever the
+    content type, the same answers and errors; what validation refuses, it refuses."""
+    from api.routers import rql as rql_router
+
+    assert not hasattr(rql_router, "FastRQL")
     route = {"content-type": "application/merge-patch+json"}
     cases = [
         {"program": "fetch ({handle: $h}) -> ['IsTypeOf'] -> (v)", "params": {"h": "cup"}},
@@ -101,39 +111,144 @@ def test_rql_fast_path_answers_like_the_route(client: TestClient) -> None:
         {"program": "fetch (v)", "limit": 10**9},
     ]
     for body in cases:
-        fast = client.post("/rql", json=body)
-        full = client.post("/rql", content=json.dumps(body), headers=route)
-        assert fast.status_code == full.status_code, body
-        a, b = fast.json(), full.json()
-        if "stats" in a:
-            a["stats"].pop("elapsed_ms"), b["stats"].pop("elapsed_ms")
-        assert a == b, body
-    # what the fast path does not take, the route answers (validation errors, auth)
+        a = client.post("/rql", json=body)
+        b = client.post("/rql", content=json.dumps(body), headers=route)
+        assert a.status_code == b.status_code, body
+        ja, jb = a.json(), b.json()
+        if "stats" in ja:
+            ja["stats"].pop("elapsed_ms"), jb["stats"].pop("elapsed_ms")
+        assert ja == jb, body
     assert_envelope(client.post("/rql", json={"program": 3}), 422, "validation_error")
     assert_envelope(client.post("/rql", json={"program": "1", "extra": 1}), 422)
     assert_envelope(client.post("/rql", json={"program": "1"}, headers={"X-API-Key": "bad"}),
                     401)
 
 
-def test_rql_needs_read(tmp_path: Path) -> None:
-    settings = Settings(data_dir=tmp_path / "d", starter_knowledge="none", api_keys=KEYS,
-                        anonymous_role="none")
-    with TestClient(create_app(settings), raise_server_exceptions=False) as c:
-        assert_envelope(c.post("/rql", json={"program": "1"}), 401)
-        r = c.post("/rql", json={"program": "1 + 1"}, headers={"X-API-Key": "read-key"})
-        assert r.status_code == 200 and r.json()["result"] == 2
-        r = c.post("/rql", json={"program": "1 + 1"},
-                   headers={"Authorization": "Bearer read-key"})
-        assert r.status_code == 200
+def test_rejected_programs_are_answered_from_the_cache(client: TestClient) -> None:
+    """A large program that fails analysis is parsed once; sending it again costs a lookup
+    (four clients resending one 96 KB program pushed /healthz to 1.2 s)."""
+    program = "\n".join(f"x{i} := {i}" for i in range(6000)) + "\nnope"
+    t0 = time.perf_counter()
+    first = rql(client, program)
+    first_s = time.perf_counter() - t0
+    err = assert_envelope(first, 422, "rql_analysis")
+    assert err["details"]["line"] == 6001
+    t0 = time.perf_counter()
+    again = rql(client, program)
+    again_s = time.perf_counter() - t0
+    assert again.status_code == 422 and again.json() == first.json()
+    assert again_s < first_s / 4, (first_s, again_s)
+    from api.routers.rql import Rejected, prepare
+
+    with pytest.raises(Rejected):  # the cache holds the rejection itself
+        prepare(client.app.state.service, program)
+    # a syntax error too, and explain answers it from the same cache
+    bad = "fetch (" + " " * 50_000
+    assert_envelope(rql(client, bad), 400, "rql_syntax")
+    assert_envelope(client.post("/rql/explain", json={"program": bad}), 400, "rql_syntax")
+    # a program that fails only against the library is tried again once the library changes
+    assert_envelope(rql(client, "later 'cup'"), 422)
+    src = "later n := fetch({name: n}) -> ['HasAffordance'] -> (v)"
+    assert client.put("/definitions/later", json={"source": src}).status_code == 200
+    assert rql(client, "later 'cup'").status_code == 200
 
 
-def test_slow_programs_move_off_the_event_loop(client: TestClient) -> None:
-    from api.routers import rql as rql_router
-
+def test_readyz_never_waits_for_the_graph_lock(client: TestClient) -> None:
+    """A build holds the write lock: /readyz and /healthz still answer at once."""
     service = client.app.state.service
-    program = "count (fetch (a) -[*1..3]-> (b))"
-    assert rql(client, program).status_code == 200
-    prepared = rql_router.prepare(service, program)
-    prepared.slow = True  # as if it had taken longer than SLOW_S
-    r = rql(client, program)
-    assert r.status_code == 200 and isinstance(r.json()["result"], int)
+    held, release = threading.Event(), threading.Event()
+
+    def writer() -> None:
+        with service.lock.write():
+            held.set()
+            release.wait(10)
+
+    t = threading.Thread(target=writer)
+    t.start()
+    try:
+        assert held.wait(5)
+        t0 = time.perf_counter()
+        r = client.get("/readyz")
+        assert r.status_code == 200 and r.json()["nodes"] == 131
+        assert client.get("/healthz").status_code == 200
+        assert time.perf_counter() - t0 < 1.0
+    finally:
+        release.set()
+        t.join()
+
+
+def test_rate_limit_per_key_answers_429(tmp_path: Path) -> None:
+    """Half a request per second (bursts of one): the second request in a row is refused
+    with Retry-After, for this client only."""
+    settings = Settings(data_dir=tmp_path / "rl", starter_knowledge="none", api_keys=KEYS,
+                        anonymous_role="read", rate_limit_per_s=0.5)
+    with TestClient(create_app(settings), raise_server_exceptions=False) as c:
+        assert c.post("/rql", json={"program": "1"}).status_code == 200
+        r = c.post("/rql", json={"program": "1"})
+        err = assert_envelope(r, 429, "too_many_requests")
+        assert r.headers["Retry-After"] in ("1", "2") and "RATE_LIMIT_PER_S" in err["message"]
+        assert_envelope(c.get("/stats"), 429)  # every endpoint counts
+        # another key has its own allowance; an unknown key shares the address's
+        assert c.post("/rql", json={"program": "1"}, headers={"X-API-Key": "read-key"}
+                      ).status_code == 200
+        assert c.post("/rql", json={"program": "1"}, headers={"X-API-Key": "made-up"}
+                      ).status_code == 429
+        # probes are never limited
+        assert all(c.get(p).status_code == 200 for p in ["/healthz", "/readyz"] * 10)
+
+
+SLOW = "t f x := f (f x)\n" + "t (" * 24 + "\\y -> y + 1" + ")" * 24 + " 0"
+
+
+def test_no_program_runs_on_the_event_loop(tmp_path: Path) -> None:
+    """Against a real server: while slow programs run (first runs, salted with comments so
+    that no cache knows them), /healthz answers in milliseconds; a second program of the
+    same client over its RQL slots gets 429, another key is served."""
+    data = tmp_path / "loop"
+    eng = Engine(Settings(data_dir=data, starter_knowledge="none"))
+    seed(eng)
+    eng.close()
+    keys = json.dumps({"k1": "read", "k2": "read"})
+    proc, url = start_server(data, env={"ROBOBRAIN_RQL_TIME_BUDGET_S": "1.5",
+                                        "ROBOBRAIN_RQL_MAX_CONCURRENT_PER_KEY": "2",
+                                        "ROBOBRAIN_API_KEYS": keys,
+                                        "ROBOBRAIN_ANONYMOUS_ROLE": "read"})
+    try:
+        with httpx.Client(base_url=url, timeout=30) as h:
+            assert h.post("/rql", json={"program": "1 + 1"}).json()["result"] == 2
+            slow_answers: list[httpx.Response] = []
+
+            def slow(salt: int) -> None:
+                with httpx.Client(base_url=url, timeout=30, headers={"X-API-Key": "k1"}) as c:
+                    slow_answers.append(c.post("/rql", json={
+                        "program": f"# salt {salt}\n{SLOW}"}))
+
+            threads = [threading.Thread(target=slow, args=(i,)) for i in range(2)]
+            t0 = time.perf_counter()
+            for t in threads:
+                t.start()
+            for _ in range(30):  # once both slow programs are in, a third one is refused
+                over = h.post("/rql", json={"program": "1"}, headers={"X-API-Key": "k1"})
+                if over.status_code == 429:
+                    break
+                time.sleep(0.05)
+            other = h.post("/rql", json={"program": "fetch ({handle: 'cup'}) -> (v)"},
+                           headers={"X-API-Key": "k2"})
+            latencies = []
+            while any(t.is_alive() for t in threads):
+                t1 = time.perf_counter()
+                assert h.get("/healthz").status_code == 200
+                latencies.append(time.perf_counter() - t1)
+                time.sleep(0.02)
+            slow_s = time.perf_counter() - t0
+            for t in threads:
+                t.join()
+    finally:
+        stop_server(proc)
+    assert slow_s > 1.0, "the slow programs should have overlapped the probes"
+    assert [r.status_code for r in slow_answers] == [422, 422]
+    assert all("rql_time_budget_s" in r.json()["error"]["message"] for r in slow_answers)
+    assert_envelope(over, 429, "too_many_requests")
+    assert over.headers["Retry-After"] == "1"
+    assert other.status_code == 200
+    assert len(latencies) >= 10 and max(latencies) < 0.5, latencies

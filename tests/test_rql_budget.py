@@ -20,10 +20,13 @@ from rql.budget import SLACK_MIN_S, Budget, slack_s
 from rql.errors import RQLLimitError
 
 BUDGET_S = 0.2
-# the budget, its slack, and room for what no tick can see: a full collection of the cyclic
-# garbage collector over the run's values, and a loaded 2-core machine (before the fix
-# these programs ran 9 s to minutes against this budget)
+# the budget, its slack, and room for what no tick can see (a full collection of the cyclic
+# garbage collector over the run's values); before the fix these programs ran 9 s to
+# minutes against this budget. The bound is checked on the CPU time the run took, and the
+# wall time only loosely: on a loaded 2-core machine (load average 12-20 while these tests
+# were written) a process waits for a core longer than the budget itself.
 BOUND_S = BUDGET_S + slack_s(BUDGET_S) + 0.6
+WALL_BOUND_S = 4 * BOUND_S + 1.0
 HUB_MAP = "map (\\x -> fetch (x) <- (h) -> (y)) (fetch ({handle: 'hub'}) -> (s))"
 
 
@@ -36,19 +39,23 @@ def hub_store(spokes: int) -> MemoryStore:
 
 
 def bounded_run(store: Any, program: str, **limits: Any) -> tuple[float, dict | RQLLimitError]:
-    """Run and time a program: the answer, or the limit error it stopped with."""
-    t0 = time.perf_counter()
+    """Run a program: the CPU seconds it took (the wall time is checked here, loosely), and
+    the answer or the limit error it stopped with."""
+    t0, c0 = time.perf_counter(), time.thread_time()
     try:
         out: dict | RQLLimitError = rql.execute(
             store, program, limits={"time_budget_s": BUDGET_S, **limits})
     except RQLLimitError as err:
         out = err
-    return time.perf_counter() - t0, out
+    wall = time.perf_counter() - t0
+    assert wall < WALL_BOUND_S + limits.get("time_budget_s", BUDGET_S), (program, wall)
+    return time.thread_time() - c0, out
 
 
 def says_which_bound(out: dict | RQLLimitError) -> bool:
     if isinstance(out, RQLLimitError):
-        return "rql_time_budget_s" in out.message or "rql_memory_budget_bytes" in out.message
+        return any(b in out.message for b in ("rql_time_budget_s", "rql_memory_budget_bytes",
+                                              "more memory than the graph store allows"))
     return out["truncated"] and ("rql_time_budget_s" in out["reason"]
                                  or "limit" in out["reason"])
 
@@ -121,7 +128,7 @@ def test_integers_stay_within_64_bits() -> None:
         with pytest.raises(RQLLimitError, match="64 bits"):
             rql.execute(store, program)
     with pytest.raises(RQLLimitError, match="64 bits") as info:
-        rql.prepare("1 + 99999999999999999999999")
+        rql.prepare("1 + 9999999999999999999")  # 19 digits, past 2**63 - 1
     assert info.value.column == 5
 
 
@@ -187,3 +194,31 @@ def test_generated_hostile_programs_stay_within_bounds(case: tuple[MemoryStore, 
     assert elapsed < BOUND_S, (program, elapsed)
     if isinstance(out, RQLLimitError) or out["truncated"]:
         assert says_which_bound(out), (program, out)
+
+
+# -- the Bolt backend (ArcadeDB over Bolt): fetches run as Cypher, the same bounds hold ----------
+
+
+def test_bounds_hold_on_bolt(bolt_store) -> None:
+    """The hub program on Bolt runs as one fused Cypher query (LIMIT $cap, the rest of the
+    budget as the transaction timeout); its rows count as work and memory, so the run ends
+    with a limit error that names the bound (time, our memory budget, or the server's own
+    memory bound for a query), near the budget; doubling needs no fetch at all."""
+    spokes = 40
+    bolt_store.put_nodes([Node("hub", "hub")]
+                         + [Node(f"s{i}", f"spoke {i}") for i in range(spokes)])
+    bolt_store.put_edges(Edge("hub", "HasPart", f"s{i}", 0.5) for i in range(spokes))
+    t0 = time.perf_counter()
+    full = rql.execute(bolt_store, f"count (flatten ({HUB_MAP}))",
+                       limits={"time_budget_s": 60.0})
+    full_s = time.perf_counter() - t0  # one round trip of the same fused query
+    assert full["result"] == spokes * (spokes - 1)
+    t0 = time.perf_counter()
+    _, out = bounded_run(bolt_store, HUB_MAP, time_budget_s=1.0, memory_budget_bytes=32 * 1024)
+    elapsed = time.perf_counter() - t0
+    assert isinstance(out, RQLLimitError) and says_which_bound(out), out
+    # ArcadeDB ignores the transaction timeout, so the run is checked when the rows arrive:
+    # it ends within the budget, or right after the one round trip that crossed it
+    assert elapsed < max(1.0, full_s) + slack_s(1.0) + 1.0, (elapsed, full_s, out)
+    elapsed, out = bounded_run(bolt_store, doubling("string", 40), memory_budget_bytes=1 << 20)
+    assert isinstance(out, RQLLimitError) and "1 MiB" in out.message

@@ -1,12 +1,17 @@
 """Liveness and readiness: /healthz says the process answers, /readyz that the graph is loaded
-and current."""
+and current.
+
+Both are answered on the event loop from memory only: no graph lock, no KB query, no store
+round trip (the counts are taken by the sync thread, ``Service.refresh_status``), so a probe
+never waits for a query, a build or a rate limit (api/limits.py exempts both).
+"""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
-from api.deps import ServiceDep
+from api.errors import Unavailable
 from api.schemas import Health, Ready
 
 router = APIRouter(tags=["health"])
@@ -19,12 +24,15 @@ async def healthz() -> Health:
 
 @router.get("/readyz", response_model=Ready, summary="The graph is loaded and being kept current",
             responses={503: {"model": Ready, "description": "still starting"}})
-def readyz(service: ServiceDep) -> JSONResponse:
-    engine = service.engine
-    with service.lock.read():
-        nodes, edges = engine.store.count_nodes(), engine.store.count_edges()
-    ready = Ready(status="ready" if service.ready else "starting", nodes=nodes, edges=edges,
-                  queued=engine.kb.queue_length(), builder=service.is_builder,
-                  store=engine.store.kind, position=service.position, version=service.version,
-                  error=service.last_error)
+async def readyz(request: Request) -> JSONResponse:
+    # the service straight from the app's state: a dependency function would run in the
+    # thread pool, where a probe could queue behind busy workers
+    service = getattr(request.app.state, "service", None)
+    if service is None:
+        raise Unavailable("the service is starting; try again in a moment")
+    st = service.status
+    ready = Ready(status="ready" if service.ready else "starting", nodes=st["nodes"],
+                  edges=st["edges"], queued=st["queued"], builder=st["builder"],
+                  store=service.engine.store.kind, position=service.position,
+                  version=service.version, error=service.last_error)
     return JSONResponse(ready.model_dump(), status_code=200 if service.ready else 503)

@@ -4,49 +4,49 @@ The program runs after the library's prelude (api.definitions); positions in err
 caller's own (the prelude's lines are taken off). Definitions the program makes itself
 replace saved ones of the same name for that request.
 
-Why this endpoint is lean: it is the one robots call in a loop. Programs are prepared
-(parsed, analyzed, compiled) once per (library version, text) and cached; the answer is
-serialized with orjson straight from the compiler's JSON shape; a query runs on the event
-loop when the graph's read lock is free (no thread hop) unless the program once took more
-than ``SLOW_S`` (then in the thread pool, so slow programs do not hold up fast ones), and
-every run is bounded by ``rql_time_budget_s``. ``FastRQL`` answers well-formed requests as plain
-ASGI, before FastAPI's routing, dependency and validation layers; anything it does not
-recognize (a bad body, a missing key, another content type) goes on to the route below,
-which gives the full answers and errors. Both call the same ``prepare`` and ``_run``.
+Why it never blocks the event loop: parsing, analysis and evaluation all run in the thread
+pool, whatever the program (a salted text or a first run cannot slip onto the loop), so
+``/healthz`` and other clients' requests are answered while programs run. Prepared programs
+are cached per (library version, edge-type registry, text), and so are rejected ones: a
+program that fails to parse or analyze is answered from the cache the next time, without
+parsing it again. Each client (API key, or address without one) may run
+``rql_max_concurrent_per_key`` programs at once (api/limits.py checks it before the body is
+read; 429 with Retry-After beyond that), and every run is bounded by ``rql_time_budget_s``
+and ``rql_memory_budget_bytes``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import re
-import time
 from collections import OrderedDict
+from contextlib import nullcontext
 from typing import Any
 
 import orjson
 from fastapi import APIRouter, Body
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
-from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.deps import Reader, ServiceDep, principal_of
+from api.deps import Reader, ServiceDep
 from api.errors import (
     APIError,
     Unavailable,
-    error_response,
     error_responses,
     rql_error_response,
 )
 from api.schemas import RQLRequest
 from api.service import Service
-from engine import input_policy
+from engine import input_policy, model
+from rql.budget import end_run, long_turn
 
 router = APIRouter(tags=["rql"])
 
 _DEFINES = re.compile(r"(?:^|[;\n])[ \t]*([A-Za-z_][A-Za-z0-9_]*)(?:[ \t]+[A-Za-z_][A-Za-z0-9_]*)*"
                       r"[ \t]*:=")
 CACHE_SIZE = 1024
+LONG_PROGRAM = 4096  # characters: a program this long is parsed in a long-run turn
 
 ANSWER_EXAMPLE = {
     "result": [{"kind": "node", "id": "n1c9d2e3f4a5b6c7d", "handle": "drinking_vessel.n.01",
@@ -77,16 +77,36 @@ def rql_module() -> Any:
     return rql
 
 
-SLOW_S = 0.005  # a program that once ran longer than this runs off the event loop
-
-
 class _Prepared:
-    __slots__ = ("prepared", "offset", "slow")
+    __slots__ = ("prepared", "offset")
 
     def __init__(self, prepared: Any, offset: int) -> None:
         self.prepared = prepared
         self.offset = offset  # lines of prelude ahead of the caller's program
-        self.slow = False  # set once a run took more than SLOW_S
+
+
+class _Rejected:
+    """A program that failed to parse or analyze: its error answer, kept so that sending
+    the same text again costs a dictionary lookup, not another parse."""
+
+    __slots__ = ("status", "body")
+
+    def __init__(self, exc: Any) -> None:
+        resp = rql_error_response(exc)
+        self.status = resp.status_code
+        self.body = bytes(resp.body)
+
+
+class Rejected(Exception):
+    """Raised by ``prepare`` for a program rejected before (answered from the cache)."""
+
+    def __init__(self, entry: _Rejected) -> None:
+        super().__init__("rejected")
+        self.entry = entry
+
+    def response(self) -> Response:
+        return Response(self.entry.body, status_code=self.entry.status,
+                        media_type="application/json")
 
 
 def _prelude_for(service: Service, program: str) -> tuple[str, int]:
@@ -100,29 +120,50 @@ def _prelude_for(service: Service, program: str) -> tuple[str, int]:
     return (text + "\n", text.count("\n") + 1) if text else ("", 0)
 
 
+def _cache_key(service: Service, program: str) -> tuple[int, int, bytes]:
+    # a digest, not the text: a flood of distinct 100 KB programs must not pin 100 MB of keys
+    return (service.definitions.version, len(model.EDGE_TYPES),
+            hashlib.blake2b(program.encode("utf-8", "surrogatepass"), digest_size=16).digest())
+
+
 def prepare(service: Service, program: str) -> _Prepared:
-    """The prepared program (cached per library version and text); RQLErrors positioned in
-    the caller's text."""
+    """The prepared program (cached per library version, registry and text); RQLErrors
+    positioned in the caller's text; a program rejected before raises :class:`Rejected`.
+    Parses: call it off the event loop."""
     rql = rql_module()
-    cache: OrderedDict[tuple[int, str], _Prepared] = service.cache.setdefault(
+    cache: OrderedDict[tuple[int, int, bytes], _Prepared | _Rejected] = service.cache.setdefault(
         "rql", OrderedDict())
-    key = (service.definitions.version, program)
+    key = _cache_key(service, program)
     hit = cache.get(key)
     if hit is not None:
+        if isinstance(hit, _Rejected):
+            raise Rejected(hit)
         return hit
     prelude, offset = _prelude_for(service, program)
+    # a large text takes a long-run turn to be parsed (a flood of them queues up)
+    turn = long_turn(service.settings.rql_time_budget_s) if len(program) > LONG_PROGRAM \
+        else nullcontext()
     try:
-        prep = rql.prepare(prelude + program,
-                           max_path_length=service.settings.rql_max_path_length)
+        with turn:
+            prep = rql.prepare(prelude + program,
+                               max_path_length=service.settings.rql_max_path_length)
     except rql.RQLError as exc:
-        raise _shifted(exc, offset, program) from None
+        err = _shifted(exc, offset, program)
+        _remember(cache, key, _Rejected(err))
+        raise err from None
     except RecursionError:  # the input policy: nesting is bounded, never a 500
-        raise rql.RQLLimitError(input_policy.NESTED_PROGRAM) from None
+        err = rql.RQLLimitError(input_policy.NESTED_PROGRAM)
+        _remember(cache, key, _Rejected(err))
+        raise err from None
     out = _Prepared(prep, offset)
-    cache[key] = out
+    _remember(cache, key, out)
+    return out
+
+
+def _remember(cache: OrderedDict, key: tuple, entry: Any) -> None:
+    cache[key] = entry
     if len(cache) > CACHE_SIZE:
         cache.popitem(last=False)
-    return out
 
 
 def _shifted(exc: Any, offset: int, program: str) -> Any:
@@ -152,32 +193,26 @@ def check_library(prelude: str, name: str) -> None:
                        type=f"rql_{exc.kind}", details=exc.to_dict()) from None
 
 
-def _run(service: Service, prepared: _Prepared, params: dict[str, Any], limit: int | None,
-         program: str) -> bytes:
+def _run(service: Service, program: str, params: dict[str, Any], limit: int | None) -> bytes:
+    """Prepare (or find) and run a program under the graph's read lock; the answer's JSON.
+    Runs in a worker thread."""
     rql = rql_module()
-    settings = service.settings
-    limits = rql.limits_from({"limit": limit} if limit is not None else None, settings)
-    t0 = time.perf_counter()
-    try:
-        answer = rql.execute(service.engine.store, prepared.prepared, params=params,
-                             limits=limits)
-    except rql.RQLError as exc:
-        raise _shifted(exc, prepared.offset, program) from None
-    except RecursionError:
-        raise rql.RQLLimitError(input_policy.NESTED_PROGRAM) from None
-    finally:
-        if time.perf_counter() - t0 > SLOW_S:
-            prepared.slow = True
+    prepared = prepare(service, program)
+    limits = rql.limits_from({"limit": limit} if limit is not None else None, service.settings)
+    with service.lock.read():
+        try:
+            answer = rql.execute(service.engine.store, prepared.prepared, params=params,
+                                 limits=limits)
+        except rql.RQLError as exc:
+            raise _shifted(exc, prepared.offset, program) from None
+        except RecursionError:
+            raise rql.RQLLimitError(input_policy.NESTED_PROGRAM) from None
+        finally:
+            end_run()  # a long-run turn goes to the next program now
     try:
         return orjson.dumps(answer, option=orjson.OPT_NON_STR_KEYS)
     except TypeError as exc:  # too deep, or a number JSON cannot hold: a limit, not a 500
         raise rql.RQLLimitError(input_policy.answer_problem(exc)) from None
-
-
-def _locked_run(service: Service, prepared: _Prepared, params: dict[str, Any],
-                limit: int | None, program: str) -> bytes:
-    with service.lock.read():
-        return _run(service, prepared, params, limit, program)
 
 
 @router.post(
@@ -187,136 +222,44 @@ def _locked_run(service: Service, prepared: _Prepared, params: dict[str, Any],
     "(node, edge, path, record, map). `params` binds `$names`. Saved definitions "
     "(GET /definitions) are in scope. Errors are positioned: `details` has line, column, "
     "excerpt (with a caret), expected and hint.",
-    responses=error_responses(400, 401, 404, 413, 422, 503)
+    responses=error_responses(400, 401, 404, 413, 422, 429, 503)
     | {200: {"content": {"application/json": {"example": ANSWER_EXAMPLE}},
              "description": "the answer"}})
 async def run_query(service: ServiceDep, _: Reader,
-                    request: RQLRequest = Body(openapi_examples=EXAMPLES)) -> Response:
+                    body: RQLRequest = Body(openapi_examples=EXAMPLES)) -> Response:
+    rql = rql_module()  # (the client's RQL slot is held by api.limits.RateLimit)
     try:
-        prepared = prepare(service, request.program)
-        if not prepared.slow and service.lock.acquire_read(blocking=False):
-            try:
-                body = _run(service, prepared, request.params, request.limit, request.program)
-            finally:
-                service.lock.release_read()
-        else:  # a slow program, or the builder is writing: off the event loop
-            body = await run_in_threadpool(_locked_run, service, prepared, request.params,
-                                           request.limit, request.program)
-    except Exception as exc:
-        rql = rql_module()
-        if isinstance(exc, rql.RQLError):
-            return rql_error_response(exc)
-        raise
-    return Response(body, media_type="application/json")
+        out = await run_in_threadpool(_run, service, body.program, body.params, body.limit)
+    except Rejected as rej:
+        return rej.response()
+    except rql.RQLError as exc:
+        return rql_error_response(exc)
+    return Response(out, media_type="application/json")
 
 
 @router.post("/rql/explain", summary="How a program would run: plan and Cypher (nothing runs)",
-             responses=error_responses(400, 401, 413, 422, 503)
+             responses=error_responses(400, 401, 413, 422, 429, 503)
              | {200: {"content": {"application/json": {"example": {
                  "program": "fetch ({handle: $h}) -[IsTypeOf]-> (v)",
                  "plan": "fetch by handle $h, then out IsTypeOf",
                  "cypher": "MATCH (u {handle: $h})-[:IsTypeOf]->(v) RETURN v"}}}}})
 async def explain(service: ServiceDep, _: Reader,
-                  request: RQLRequest = Body(openapi_examples=EXAMPLES)) -> JSONResponse:
+                  body: RQLRequest = Body(openapi_examples=EXAMPLES)) -> Response:
     rql = rql_module()
     try:
-        prepared = prepare(service, request.program)
-        limits = rql.limits_from({"limit": request.limit} if request.limit else None,
-                                 service.settings)
-        out = rql.explain(prepared.prepared.analysis.program, params=request.params,
-                          limits=limits)
+        out = await run_in_threadpool(_explain, service, body)
+    except Rejected as rej:
+        return rej.response()
     except rql.RQLError as exc:
-        return rql_error_response(_shifted(exc, 0, request.program))
-    out["definitions"] = [d.name for d in service.definitions.list()]
+        return rql_error_response(_shifted(exc, 0, body.program))
     return JSONResponse(out)
 
 
-class FastRQL:
-    """ASGI middleware: the happy path of ``POST /rql`` without the framework's per-request
-    layers (about 3x the requests per second); everything else falls through unchanged."""
-
-    FIELDS = frozenset(("program", "params", "limit"))
-
-    def __init__(self, app: ASGIApp, *, owner: Any) -> None:
-        self.app = app
-        self.owner = owner  # the FastAPI app, whose state holds the service
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if (scope["type"] != "http" or scope["path"] != "/rql" or scope["method"] != "POST"
-                or self.owner.state.service is None):
-            await self.app(scope, receive, send)
-            return
-        service: Service = self.owner.state.service
-        key = None
-        json_body = False
-        for name, value in scope["headers"]:
-            if name == b"x-api-key":
-                key = value.decode("latin-1")
-            elif name == b"authorization" and value[:7].lower() == b"bearer ":
-                key = key or value[7:].decode("latin-1").strip()
-            elif name == b"content-type":
-                json_body = value.split(b";")[0].strip().lower() == b"application/json"
-        chunks: list[bytes] = []
-        more = True
-        try:
-            while more:
-                message = await receive()
-                if message["type"] != "http.request":
-                    break
-                chunks.append(message.get("body", b""))
-                more = message.get("more_body", False)
-        except StarletteHTTPException as exc:  # the body limit, while streaming
-            await error_response(exc.status_code, "payload_too_large", str(exc.detail),
-                                 None)(scope, receive, send)
-            return
-        body = b"".join(chunks)
-        answer = self._answer(service, key, json_body, body)
-        if answer is None:  # not ours: replay the body to the full route
-
-            async def replay() -> Message:
-                nonlocal body
-                if body is None:
-                    return await receive()
-                out, body = body, None
-                return {"type": "http.request", "body": out, "more_body": False}
-
-            await self.app(scope, replay, send)
-            return
-        status, payload = answer
-        await send({"type": "http.response.start", "status": status, "headers": [
-            (b"content-type", b"application/json"),
-            (b"content-length", str(len(payload)).encode())]})
-        await send({"type": "http.response.body", "body": payload})
-
-    def _answer(self, service: Service, key: str | None, json_body: bool, body: bytes
-                ) -> tuple[int, bytes] | None:
-        if not json_body or len(body) > service.settings.max_request_bytes:
-            return None
-        try:
-            if not principal_of(service.settings, key).can("read"):
-                return None
-            data = orjson.loads(body)
-        except Exception:  # an unknown key or bad JSON: the route explains
-            return None
-        if type(data) is not dict or not data.keys() <= self.FIELDS:
-            return None
-        program, params, limit = data.get("program"), data.get("params", {}), data.get("limit")
-        if (type(program) is not str or len(program) > 100_000 or type(params) is not dict
-                or not (limit is None or (type(limit) is int and limit >= 1))
-                or (params and input_policy.json_issues(params))):
-            return None
-        try:
-            rql = rql_module()
-        except Unavailable:
-            return None
-        try:
-            prepared = prepare(service, program)
-            if prepared.slow or not service.lock.acquire_read(blocking=False):
-                return None  # the route runs it in a thread
-            try:
-                return 200, _run(service, prepared, params, limit, program)
-            finally:
-                service.lock.release_read()
-        except rql.RQLError as exc:
-            resp = rql_error_response(exc)
-            return resp.status_code, bytes(resp.body)
+def _explain(service: Service, request: RQLRequest) -> dict[str, Any]:
+    rql = rql_module()
+    prepared = prepare(service, request.program)
+    limits = rql.limits_from({"limit": request.limit} if request.limit else None,
+                             service.settings)
+    out = rql.explain(prepared.prepared.analysis.program, params=request.params, limits=limits)
+    out["definitions"] = [d.name for d in service.definitions.list()]
+    return out

@@ -1,0 +1,262 @@
+"""Eight well-behaved robots beside one hostile client, against a real server on loopback.
+
+Issue 16, section 2: one client must not stall the others. The bench builds a small graph
+(a hub with HUB spokes, a kitchen), starts ``robobrain serve`` on a free loopback port with
+nine read keys, and runs the robots twice, the same way each time: 8 clients (one key each,
+one keep-alive connection each) sending a one-hop query by handle in a loop, bounded by
+``--requests`` per client and ``--seconds``. In the second run a hostile client (its own
+key, ``--hostile-conns`` connections) sends, round robin: slow programs salted with a
+comment (each text new, so no cache knows it), the issue's hub-map program, and parse floods
+(96 KB programs that fail analysis, new and repeated). The bench prints the robots' p50 /
+p99 / max latency and /healthz latency for both runs, and what the hostile client got
+(answers, limit errors, 429s). Goal: robots' p99 under 50 ms with the hostile client.
+
+    .venv/bin/python bench/hostile_bench.py [--requests 400] [--seconds 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import multiprocessing as mp
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+ROBOTS = 8
+HUB = 3000
+GOOD = {"program": "fetch ({handle: $h}) -> ['IsTypeOf'] -> (v)"}
+SLOW = "t f x := f (f x)\n" + "t (" * 26 + "\\y -> y + 1" + ")" * 26 + " 0"
+HUB_MAP = "map (\\x -> fetch (x) <- (h) -> (y)) (fetch ({handle: 'hub'}) -> (s))"
+FLOOD = "\n".join(f"x{i} := {i}" for i in range(9000)) + "\nnope"  # ~96 KB, fails analysis
+
+
+def keys() -> dict[str, str]:
+    return {**{f"robot-{i}": "read" for i in range(ROBOTS)}, "hostile": "read"}
+
+
+def build_graph(data_dir: Path) -> list[str]:
+    """The graph the robots query; returns the handles they ask about."""
+    sys.path.insert(0, str(ROOT))
+    from engine.runtime import Engine
+    from engine.settings import Settings
+    from ingest.parser import submit_feeds
+
+    eng = Engine(Settings(data_dir=data_dir, starter_knowledge="none"))
+    objects = [f"obj{i}" for i in range(200)]
+    feeds = [{"source": "hub-lab", "nodes": [{"handle": "hub", "name": "hub"}]
+              + [{"handle": f"s{i}", "name": f"spoke {i}"} for i in range(HUB)],
+              "edges": [{"src": "hub", "type": "HasPart", "dst": f"s{i}"} for i in range(HUB)]},
+             {"source": "kitchen", "nodes": [{"handle": "vessel", "name": "vessel"}]
+              + [{"handle": h, "name": h} for h in objects],
+              "edges": [{"src": h, "type": "IsTypeOf", "dst": "vessel"} for h in objects]}]
+    submit_feeds(eng.kb, feeds)
+    eng.drain()
+    eng.close()
+    return objects
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(data_dir: Path, port: int) -> subprocess.Popen:
+    env = {**os.environ, "ROBOBRAIN_DATA_DIR": str(data_dir), "ROBOBRAIN_STARTER_KNOWLEDGE":
+           "none", "ROBOBRAIN_API_KEYS": json.dumps(keys()), "ROBOBRAIN_ANONYMOUS_ROLE": "read"}
+    cmd = [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')", "serve",
+           "--port", str(port), "--workers", "1", "--log-level", "warning"]
+    return subprocess.Popen(cmd, env=env, cwd=ROOT)
+
+
+def wait_ready(url: str, proc: subprocess.Popen, timeout: float = 60) -> None:
+    import httpx
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise SystemExit(f"the server exited with {proc.returncode}")
+        try:
+            if httpx.get(url + "/readyz", timeout=2).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    raise SystemExit(f"{url} not ready after {timeout:.0f} s")
+
+
+# -- the well-behaved robots (one process, asyncio) ------------------------------------------
+async def _robot(url: str, key: str, handles: list[str], n: int, stop_at: float,
+                 lat: list[float], codes: Counter) -> None:
+    import httpx
+
+    async with httpx.AsyncClient(base_url=url, headers={"X-API-Key": key}, timeout=10) as c:
+        for i in range(n):
+            if time.monotonic() > stop_at:
+                break
+            body = {**GOOD, "params": {"h": handles[i % len(handles)]}}
+            t0 = time.perf_counter()
+            try:
+                codes[(await c.post("/rql", json=body)).status_code] += 1
+            except httpx.HTTPError as exc:  # a stalled server: counted, not fatal
+                codes[type(exc).__name__] += 1
+            lat.append(time.perf_counter() - t0)
+
+
+async def _prober(url: str, stop: asyncio.Event, lat: list[float]) -> None:
+    import httpx
+
+    async with httpx.AsyncClient(base_url=url, timeout=10) as c:
+        while not stop.is_set():
+            t0 = time.perf_counter()
+            try:
+                await c.get("/healthz")
+            except httpx.HTTPError:
+                pass
+            lat.append(time.perf_counter() - t0)
+            await asyncio.sleep(0.02)
+
+
+async def _robots(url: str, handles: list[str], n: int, seconds: float) -> dict[str, Any]:
+    lat: list[float] = []
+    health: list[float] = []
+    codes: Counter = Counter()
+    stop = asyncio.Event()
+    stop_at = time.monotonic() + seconds
+    probe = asyncio.create_task(_prober(url, stop, health))
+    await asyncio.gather(*(_robot(url, f"robot-{i}", handles, n, stop_at, lat, codes)
+                           for i in range(ROBOTS)))
+    stop.set()
+    await probe
+    return {"lat": lat, "health": health, "codes": dict(codes)}
+
+
+def robots_process(url: str, handles: list[str], n: int, seconds: float, out: Any) -> None:
+    out.put(asyncio.run(_robots(url, handles, n, seconds)))
+
+
+# -- the hostile client (another process, threads) --------------------------------------------
+KINDS = ("salted slow", "hub map", "new parse flood", "same parse flood")
+
+
+def hostile_process(url: str, conns: int, stop_at: float, kinds: tuple[str, ...],
+                    out: Any) -> None:
+    import httpx
+
+    outcomes: Counter = Counter()
+    lock = threading.Lock()
+
+    def worker(w: int) -> None:
+        with httpx.Client(base_url=url, headers={"X-API-Key": "hostile"}, timeout=60) as c:
+            i = 0
+            while time.monotonic() < stop_at:
+                kind = kinds[i % len(kinds)]
+                program = {"salted slow": f"# {w}.{i}\n{SLOW}", "hub map": HUB_MAP,
+                           "new parse flood": f"# {w}.{i}\n{FLOOD}",
+                           "same parse flood": FLOOD}[kind]
+                i += 1
+                try:
+                    r = c.post("/rql", json={"program": program})
+                    what = f"{kind}: {r.status_code}"
+                except httpx.HTTPError as exc:
+                    what = f"{kind}: {type(exc).__name__}"
+                with lock:
+                    outcomes[what] += 1
+
+    threads = [threading.Thread(target=worker, args=(w,)) for w in range(conns)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    out.put(dict(outcomes))
+
+
+def pct(xs: list[float], p: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(p * len(xs)))] * 1000 if xs else float("nan")
+
+
+def run(url: str, handles: list[str], n: int, seconds: float, hostile_conns: int,
+        kinds: tuple[str, ...] = KINDS) -> dict:
+    q: Any = mp.Queue()
+    hq: Any = mp.Queue()
+    hostile = None
+    if hostile_conns:
+        hostile = mp.Process(target=hostile_process,
+                             args=(url, hostile_conns, time.monotonic() + seconds, kinds, hq))
+        hostile.start()
+        time.sleep(1.0)  # let it get going: the robots start into a hostile server
+    robots = mp.Process(target=robots_process, args=(url, handles, n, seconds, q))
+    robots.start()
+    res = q.get()
+    robots.join()
+    if hostile is not None:
+        res["hostile"] = hq.get()
+        hostile.join()
+    return res
+
+
+def report(name: str, res: dict) -> None:
+    lat, health = res["lat"], res["health"]
+    print(f"{name:26s} {len(lat):6d} {pct(lat, 0.5):8.2f} {pct(lat, 0.99):8.2f} "
+          f"{max(lat) * 1000:8.1f} {pct(health, 0.5):8.2f} {pct(health, 0.99):8.2f}   "
+          f"{res['codes']}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--requests", type=int, default=400, help="per robot and run")
+    ap.add_argument("--seconds", type=float, default=20.0, help="at most, per run")
+    ap.add_argument("--hostile-conns", type=int, default=6)
+    ap.add_argument("--kinds", default=",".join(KINDS),
+                    help="what the hostile client sends, comma-separated: " + ", ".join(KINDS))
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "data"
+        handles = build_graph(data)
+        port = free_port()
+        url = f"http://127.0.0.1:{port}"
+        proc = start_server(data, port)
+        try:
+            wait_ready(url, proc)
+            import httpx
+
+            for h in handles[:20]:  # warm the caches the robots rely on
+                httpx.post(url + "/rql", json={**GOOD, "params": {"h": h}},
+                           headers={"X-API-Key": "robot-0"})
+            base = run(url, handles, args.requests, args.seconds, 0)
+            kinds = tuple(k.strip() for k in args.kinds.split(","))
+            hostile = run(url, handles, args.requests, args.seconds, args.hostile_conns, kinds)
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:  # a server whose event loop is stuck
+                proc.kill()
+                proc.wait(30)
+    print(f"{ROBOTS} robots x <= {args.requests} one-hop queries, <= {args.seconds:g} s per "
+          f"run; hostile client: {args.hostile_conns} connections; load average of the "
+          f"machine at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"{'run':26s} {'reqs':>6s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s} "
+          f"{'hz p50':>8s} {'hz p99':>8s}   robots' status codes")
+    report("robots alone", base)
+    report("robots + hostile client", hostile)
+    ratio = pct(hostile["lat"], 0.99) / pct(base["lat"], 0.99)
+    print(f"p99 with the hostile client / alone: {ratio:.2f}x; goal p99 < 50 ms: "
+          f"{'met' if pct(hostile['lat'], 0.99) < 50 else 'NOT met'}")
+    print("hostile client got:", ", ".join(f"{k} x{v}" for k, v in
+                                          sorted(hostile.get("hostile", {}).items())))
+
+
+if __name__ == "__main__":
+    main()

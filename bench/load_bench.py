@@ -175,7 +175,10 @@ def free_port() -> int:
 
 
 def start_server(data_dir: Path, port: int, workers: int) -> subprocess.Popen:
-    env = {**os.environ, "ROBOBRAIN_DATA_DIR": str(data_dir)}
+    # all clients come from one loopback address without a key: lift the per-client limits
+    # (api/limits.py), which would otherwise count the 32 clients as one
+    env = {**os.environ, "ROBOBRAIN_DATA_DIR": str(data_dir), "ROBOBRAIN_RATE_LIMIT_PER_S": "0",
+           "ROBOBRAIN_RQL_MAX_CONCURRENT_PER_KEY": "64"}
     cmd = [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')", "serve",
            "--port", str(port), "--workers", str(workers), "--log-level", "warning"]
     return subprocess.Popen(cmd, env=env, cwd=ROOT)

@@ -1,0 +1,99 @@
+"""The analyzer's type pass (rql/analyzer.py, the typer): each kind of type error with its
+message, position and hint, the kinds it knows of fields (node, edge, path, record), how it
+names kinds in messages, and the programs it must accept. Fast: the mutation run of
+rql/analyzer.py uses it (docs/mutation.md)."""
+
+from __future__ import annotations
+
+import pytest
+
+import rql
+from rql.errors import RQLTypeError
+
+FETCH_EDGE = "(fetch (u) -[e]-> (v))"
+FETCH_PATH = "(fetch p = (u)-[*1..2]->(v))"
+CASES = [
+    # program, line, column, message, hint (None: no hint)
+    ("[1, 2].name", 1, 1, "a list of numbers has no field 'name'",
+     "take it from each element: map (λx → x.name) ..."),
+    ("1.name", 1, 1, "a number has no field 'name'", None),
+    ("'a'.name", 1, 1, "a string has no field 'name'", None),
+    ("true.name", 1, 1, "a boolean has no field 'name'", None),
+    ("(λx → x).name", 1, 1, "a function has no field 'name'", None),
+    ("'a' - 1", 1, 1, "'-' needs numbers, not a string", None),
+    ("1 * 'b'", 1, 1, "'*' needs numbers, not a string", None),
+    ("true % 2", 1, 1, "'%' needs numbers, not a boolean", None),
+    ("-'a'", 1, 1, "'-' needs numbers, not a string", None),
+    ("(λx → x) - 1", 1, 1, "'-' needs numbers, not a function", None),
+    ("(fetch ({name: 'a'}) -> ['IsTypeOf'] -> (v)) - 1", 1, 1,
+     "'-' needs numbers, not a list of nodes", None),
+    ("[1] < 2", 1, 1, "'<' compares numbers or strings, not a list of numbers",
+     "compare a field, e.g. v.belief > 0.5"),
+    ("(λx → x) > 1", 1, 1, "'>' compares numbers or strings, not a function",
+     "compare a field, e.g. v.belief > 0.5"),
+    ("1 in 2", 1, 6, "'in' needs a list, a string or a map on its right, not a number", None),
+    ("'a' in true", 1, 8, "'in' needs a list, a string or a map on its right, not a boolean",
+     None),
+    ("1 + 'a'", 1, 1, "cannot add a number and a string",
+     "'+' adds numbers, joins strings or joins lists"),
+    ("[1] + 1", 1, 1, "cannot add a list of numbers and a number",
+     "'+' adds numbers, joins strings or joins lists"),
+    ("null + 1", 1, 1, "cannot add null and a number",
+     "'+' adds numbers, joins strings or joins lists"),
+    ("f x := x - 1\nf 'a'", 2, 1, "in this call of 'f' (x is a string): '-' needs numbers, "
+     "not a string", None),
+    ("f x := x.name\nf [1]", 2, 1, "in this call of 'f' (x is a list of numbers): a list of "
+     "numbers has no field 'name'", "apply it to each element: map (λx → f x) ..."),
+    ("f x y := x + y\nf 1 'a'", 2, 1, "in this call of 'f' (x is a number, y is a string): "
+     "cannot add a number and a string", "'+' adds numbers, joins strings or joins lists"),
+    ("g x := x\ng 1 2", 2, 1, "'g' takes 1 argument but is given 2",
+     "parenthesize to pass a call as one argument: f (g x)"),
+    # the kinds of fields
+    (f"map (λr → r.e - 1) {FETCH_EDGE}", 1, 11, "'-' needs numbers, not an edge", None),
+    (f"map (λr → r.u - 1) {FETCH_EDGE}", 1, 11, "'-' needs numbers, not a node", None),
+    (f"map (λr → r - 1) {FETCH_EDGE}", 1, 11, "'-' needs numbers, not a record", None),
+    (f"map (λr → r.e.belief - 'a') {FETCH_EDGE}", 1, 11, "'-' needs numbers, not a string",
+     None),
+    (f"map (λr → r.e.src - 1) {FETCH_EDGE}", 1, 11, "'-' needs numbers, not a string", None),
+    (f"map (λr → r.u.sources - 1) {FETCH_EDGE}", 1, 11,
+     "'-' needs numbers, not a list of strings", None),
+    (f"map (λr → r.u.props - 1) {FETCH_EDGE}", 1, 11, "'-' needs numbers, not a map", None),
+    (f"map (λr → r.p.start - 1) {FETCH_PATH}", 1, 11, "'-' needs numbers, not a node", None),
+    (f"map (λr → r.p.edges - 1) {FETCH_PATH}", 1, 11,
+     "'-' needs numbers, not a list of edges", None),
+]
+
+
+def type_error(program: str) -> RQLTypeError:
+    with pytest.raises(RQLTypeError) as info:
+        rql.analyze(rql.parse(program))
+    return info.value
+
+
+@pytest.mark.parametrize(("program", "line", "column", "message", "hint"), CASES,
+                         ids=[c[0] for c in CASES])
+def test_type_errors(program: str, line: int, column: int, message: str, hint: str | None
+                     ) -> None:
+    got = type_error(program).to_dict()
+    assert (got["kind"], got["line"], got["column"], got["message"], got["hint"]) == (
+        "type", line, column, message, hint)
+
+
+def test_a_missing_record_or_path_field_lists_the_fields():
+    got = type_error(f"map (λr → r.nope) {FETCH_EDGE}").to_dict()
+    assert (got["message"], got["expected"]) == ("the record has no field 'nope'",
+                                                 ["'u'", "'e'", "'v'"])  # template order
+    got = type_error(f"map (λr → r.p.nope) {FETCH_PATH}").to_dict()
+    assert got["message"] == "a path has no field 'nope'"
+    assert got["expected"] == ["'nodes'", "'edges'", "'length'", "'belief'", "'start'",
+                               "'end'"]
+
+
+@pytest.mark.parametrize("program", [
+    "'a' + 'b'", "[1] + [2]", "1 + 2", "null - 1", "1 - null", "'a' < 'b'", "1 in [1]",
+    "'a' in 'abc'", f"map (λr → r.e.belief + 1) {FETCH_EDGE}",
+    f"map (λr → r.p.length * 2) {FETCH_PATH}", f"map (λr → r.u.name + '!') {FETCH_EDGE}",
+    "f x := x + 1\nf 2", "f x := x.name\nmap f (fetch (v))",
+])
+def test_well_typed_programs_pass(program: str) -> None:
+    rql.analyze(rql.parse(program))

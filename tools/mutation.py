@@ -41,8 +41,8 @@ MODULES: dict[str, tuple[str, ...]] = {
                            "tests/test_builder.py"),
     "engine/inference/": ("tests/test_inference.py", "tests/test_beliefs.py",
                           "tests/test_documents.py", *NOT_SLOW),
-    "rql/analyzer.py": ("tests/test_rql_conformance.py", "tests/test_rql_runtime.py",
-                        *MEMORY_ONLY),
+    "rql/analyzer.py": ("tests/test_rql_types.py", "tests/test_rql_conformance.py",
+                        "tests/test_rql_runtime.py", *MEMORY_ONLY),
     "rql/matcher.py": ("tests/test_rql_conformance.py", *MEMORY_ONLY),
     "rql/cypher.py": ("tests/test_cypher.py",),
     "ingest/legacy.py": ("tests/test_legacy.py",),
@@ -107,7 +107,8 @@ def prepare(module: str, tests: tuple[str, ...], work: Path) -> Path:
 
 
 def run_module(module: str, work_root: Path, max_children: int,
-               without: frozenset[str] = frozenset()) -> ModuleResult:
+               without: frozenset[str] = frozenset(), only: tuple[str, ...] = ()
+               ) -> ModuleResult:
     tests = tuple(t for t in MODULES[module] if t not in without)
     result = ModuleResult(module, [t for t in tests if not t.endswith(".py")
                                    or (ROOT / t).exists()])
@@ -117,8 +118,8 @@ def run_module(module: str, work_root: Path, max_children: int,
     t0 = time.perf_counter()
     log = work / "mutmut-run.log"  # mutmut's own progress, while it runs
     with log.open("w", encoding="utf-8") as out:
-        run = subprocess.run([*mutmut, "run", "--max-children", str(max_children)], cwd=work,
-                             env=env, stdout=out, stderr=subprocess.STDOUT)
+        run = subprocess.run([*mutmut, "run", "--max-children", str(max_children), *only],
+                             cwd=work, env=env, stdout=out, stderr=subprocess.STDOUT)
     result.seconds = round(time.perf_counter() - t0, 1)
     subprocess.run([*mutmut, "export-cicd-stats"], cwd=work, env=env, capture_output=True)
     stats = work / "mutants" / "mutmut-cicd-stats.json"
@@ -175,6 +176,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, help="also write the results as JSON here")
     ap.add_argument("--without", action="append", default=[], metavar="TEST_FILE",
                     help="leave this test file out (a 'before' figure for new tests)")
+    ap.add_argument("--only", action="append", default=[], metavar="PATTERN",
+                    help="only the mutants whose names match (fnmatch), e.g. "
+                         "'rql.analyzer.xǁ_Typerǁ*': part of a large module")
     args = ap.parse_args(argv)
     unknown = [m for m in args.modules if m not in MODULES]
     if unknown:
@@ -183,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     for module in args.modules or list(MODULES):
         print(f"mutating {module} ...", flush=True)
         results.append(run_module(module, args.work, args.max_children,
-                                  frozenset(args.without)))
+                                  frozenset(args.without), tuple(args.only)))
         print(report(results[-1:]).splitlines()[1], flush=True)
     print()
     print(report(results))

@@ -105,22 +105,31 @@ def create_app(settings: Settings, engine: Engine | None = None, *,
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        eng = engine if engine is not None else Engine(settings)
-        service = Service(settings, eng, owns_engine=engine is None)
-        service.start(background=background)
-        serve_fairly(settings, app.state.key_limits)
-        app.state.service = service
+        # One Service per app: a second lifespan of the same app (test transports start one
+        # per client) shares it. Two Services on one engine would both build and replay into
+        # one graph, each with its own position.
+        if app.state.service is None:
+            eng = engine if engine is not None else Engine(settings)
+            service = Service(settings, eng, owns_engine=engine is None)
+            service.start(background=background)
+            serve_fairly(settings, app.state.key_limits)
+            app.state.service = service
+            app.state.lifespans = 0
+        app.state.lifespans += 1
         try:
             yield
         finally:
-            app.state.service = None
-            service.stop()
+            app.state.lifespans -= 1
+            if app.state.lifespans == 0:
+                service, app.state.service = app.state.service, None
+                service.stop()
 
     app = FastAPI(title="RoboBrain", version="0.1.0", description=DESCRIPTION,
                   openapi_tags=TAGS, lifespan=lifespan,
                   responses=error_responses(400, 422, 500))
     app.state.settings = settings
     app.state.service = None
+    app.state.lifespans = 0
     install_error_handlers(app)
     for name in ROUTERS:
         module = importlib.import_module(f"api.routers.{name}")

@@ -383,3 +383,28 @@ def test_a_holder_never_closed_frees_the_lease_when_collected(tmp_path: Path) ->
     gc.collect()
     assert other.acquire_builder().mine
     other.close()
+
+
+def test_two_lifespans_of_one_app_share_one_service(tmp_path: Path) -> None:
+    """Test transports start a lifespan per client; two Services on one engine would both
+    build (a document marked twice) and replay into one graph."""
+    from fastapi.testclient import TestClient
+
+    from api.app import create_app
+
+    settings = Settings(data_dir=tmp_path / "data", starter_knowledge="none")
+    engine = Engine(settings)
+    app = create_app(settings, engine)
+    with TestClient(app) as outer:
+        service = app.state.service
+        with TestClient(app) as inner:
+            assert app.state.service is service
+            assert inner.post("/feeds", json=chain_feed("s", 0)).status_code == 202
+        assert app.state.service is service, "the inner client's exit keeps it running"
+        assert outer.get("/healthz").status_code == 200
+        deadline = time.time() + 30
+        while engine.kb.queue_length() and time.time() < deadline:
+            time.sleep(0.05)
+        assert engine.kb.counts() == {"applied": 1}
+    assert app.state.service is None
+    engine.close()

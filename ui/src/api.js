@@ -111,7 +111,8 @@ export function normalizeNeighborhood(data, offset, limit) {
   const total = page.total ?? data.total ?? edges.length;
   let next = page.next_offset;
   if (next === undefined) next = offset + edges.length < total ? offset + edges.length : null;
-  return { node, edges, neighbors, counts, total, degree: data.degree ?? total, nextOffset: next, limit };
+  const evidence = data.evidence || {};
+  return { node, edges, neighbors, counts, total, degree: data.degree ?? total, nextOffset: next, limit, evidence };
 }
 
 /** Edge counts per type, {type: {out, in, total}}, from {out: {type: n}, in: {type: n}}. */
@@ -159,6 +160,16 @@ export async function stats() {
 
 export function feedUrl(id) {
   return `/feeds/${enc(id)}`;
+}
+
+/** A contributor's back pointer as a link target, only when it is http(s) (never javascript:). */
+export function safeLink(url) {
+  try {
+    const u = new URL(url, window.location.href);
+    return u.protocol === "http:" || u.protocol === "https:" ? u.href : null;
+  } catch {
+    return null;
+  }
 }
 
 export function mediaUrl(ref) {

@@ -264,7 +264,8 @@ class App {
     if (!nb || nb.nextOffset === null) return;
     await this._task(`loading more of ${handle}…`, async () => {
       const more = await api.node(handle, { limit: FANOUT, offset: nb.nextOffset, type: this.typeFilter });
-      const merged = { ...more, edges: [...nb.edges, ...more.edges], neighbors: { ...nb.neighbors, ...more.neighbors } };
+      const merged = { ...more, edges: [...nb.edges, ...more.edges], neighbors: { ...nb.neighbors, ...more.neighbors },
+        evidence: { ...(nb.evidence || {}), ...(more.evidence || {}) } };
       this.pages.set(handle, merged);
       if (this.view.mode === "explore") {
         this._addNeighbors(handle, merged, more.edges);

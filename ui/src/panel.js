@@ -85,14 +85,39 @@ export class NodePanel {
     out.push(sources.length
       ? h("ol.sources", {}, sources.map((s) => {
         const id = typeof s === "string" ? s : s.id;
-        const label = typeof s === "object" && s.source ? `${s.source} · ${id.slice(0, 12)}` : id;
-        return h("li", {}, h("a.mono.feed-link", { href: api.feedUrl(id), target: "_blank", rel: "noopener", text: label }));
+        const ev = (nb.evidence || {})[id];
+        const src = (typeof s === "object" && s.source) || (ev && ev.source);
+        const label = src ? `${src} · ${id.slice(0, 12)}` : id;
+        return h("li", {}, h("a.mono.feed-link", { href: api.feedUrl(id), target: "_blank", rel: "noopener", text: label }),
+          ...this._evidenceBits(ev));
       }))
       : h("div.muted", { text: "no source feeds recorded" }));
 
     out.push(...this._renderEdges(nb));
     out.push(...this._renderAddEdge(n));
     return out;
+  }
+
+  /** Where a document's assertion comes from: its back pointer (http(s) only) and keywords. */
+  _evidenceBits(ev) {
+    if (!ev) return [];
+    const bits = [];
+    const link = ev.source_url ? api.safeLink(ev.source_url) : null;
+    if (link) bits.push(" ", h("a.source-url", { href: link, target: "_blank", rel: "noopener noreferrer", text: "source" }));
+    else if (ev.source_url) bits.push(" ", h("span.muted", { text: ev.source_url }));
+    if (ev.keywords && ev.keywords.length) bits.push(" ", h("span.keywords", { text: ev.keywords.join(", ") }));
+    return bits;
+  }
+
+  /** The evidence of one edge: a line per source document that asserted it. */
+  _edgeEvidence(e, evidence) {
+    const docs = (e.sources || []).filter((id) => evidence[id]);
+    if (!docs.length) return "";
+    return h("ul.evidence", {}, docs.map((id) => {
+      const ev = evidence[id];
+      return h("li", {}, h("a.mono.feed-link", { href: api.feedUrl(id), target: "_blank", rel: "noopener",
+        text: `${ev.source || "?"} · ${id.slice(0, 12)}` }), ...this._evidenceBits(ev));
+    }));
   }
 
   _renderEdges(nb) {
@@ -127,7 +152,8 @@ export class NodePanel {
             onclick: (ev) => this._confirmDelete(ev.currentTarget, e) }, "del")),
         h("div.meta", {}, "belief ", h("span.edge-belief", { text: fmtBelief(e.belief) }),
           e.sources ? ` · ${e.sources.length} source${e.sources.length === 1 ? "" : "s"}` : "",
-          e.approvals || e.disapprovals ? ` · ${e.approvals || 0}✓ ${e.disapprovals || 0}✗` : ""));
+          e.approvals || e.disapprovals ? ` · ${e.approvals || 0}✓ ${e.disapprovals || 0}✗` : ""),
+        this._edgeEvidence(e, nb.evidence || {}));
       if (this.app.view.highlightEdges.has(`${e.src}\u0001${e.type}\u0001${e.dst}`)) li.classList.add("hl");
       list.append(li);
     }

@@ -59,7 +59,8 @@ def manipulation(
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
 ) -> None:
     """Top three trajectories for moving OBJECT, ranked by parameters from RoboBrain."""
-    from api.cli import EXIT_FAILURE, EXIT_NOT_FOUND, err, out
+    from api.cli import EXIT_FAILURE, EXIT_NOT_FOUND, out
+    from api.cli_output import error
     from planners.manipulation import (
         CATALOG,
         TASK_CLASSES,
@@ -76,15 +77,15 @@ def manipulation(
     from planners.manipulation.render import render
 
     if obj not in CATALOG:
-        err.print(f"[red]error:[/] unknown object '{obj}'; known: {', '.join(sorted(CATALOG))}")
+        error(f"unknown object '{obj}'; known: {', '.join(sorted(CATALOG))}")
         raise typer.Exit(2)
     task = task or _default_task(obj)
     if task not in TASK_CLASSES:
-        err.print(f"[red]error:[/] unknown task class '{task}'; use one of "
+        error(f"unknown task class '{task}'; use one of "
                   f"{', '.join(TASK_CLASSES)}")
         raise typer.Exit(2)
     if candidates < 3:
-        err.print(f"[red]error:[/] --candidates must be at least 3 (the top three), got "
+        error(f"--candidates must be at least 3 (the top three), got "
                   f"{candidates}")
         raise typer.Exit(2)
     context = make_context(task, seed, held=obj)
@@ -98,10 +99,10 @@ def manipulation(
             if execute:
                 planner.act(result)
     except MissingKnowledge as exc:
-        err.print(f"[red]error:[/] {exc}")
+        error(exc)
         raise typer.Exit(EXIT_NOT_FOUND) from None
     except (PlannerError, PlanningError, RoboBrainError) as exc:
-        err.print(f"[red]error:[/] {exc}")
+        error(exc)
         raise typer.Exit(EXIT_FAILURE) from None
     picture = render(context, [r.candidate.joints for r in result.top],
                      png or Path(f"plan-{obj}-{seed}.png"))

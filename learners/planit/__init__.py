@@ -1,0 +1,1 @@
+"""PlanIt (ch. 3): planning affordances learned from crowd labels, as a knowledge producer."""

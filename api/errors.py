@@ -26,7 +26,7 @@ from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from engine.input_policy import InputRejected
+from engine.input_policy import InputRejected, max_depth
 from engine.lease import LeaseError
 
 log = logging.getLogger("robobrain.api")
@@ -182,6 +182,10 @@ def install_error_handlers(app: FastAPI) -> None:
             message = f"no such endpoint: {request.method} {request.url.path} (see /docs)"
         elif exc.status_code == 405:
             message = f"method {request.method} is not allowed on {request.url.path}"
+        elif exc.status_code == 400 and message == "There was an error parsing the body":
+            message = (f"the body could not be read as JSON: nested deeper than the parser "
+                       f"allows (at most {max_depth()} levels are accepted: the "
+                       "input_max_depth setting), or an integer of over 4300 digits")
         return error_response(exc.status_code, type_, message, None,
                               getattr(exc, "headers", None))
 

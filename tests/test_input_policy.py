@@ -211,6 +211,14 @@ def test_hostile_input_answers_4xx_in_the_envelope(api, name: str) -> None:
     assert eng.kb.counts() == before, "refused input changes nothing"
 
 
+def test_a_body_too_deep_for_the_json_parser_says_why(api) -> None:
+    client, _ = api
+    r = client.post("/edits", content=('{"op": "add_node", "node": {"handle": "z", "props": '
+                                       + nest(5000) + "}}").encode(),
+                    headers={"content-type": "application/json"})
+    assert r.status_code == 400 and "input_max_depth" in r.json()["error"]["message"]
+
+
 def test_trust_refuses_a_source_with_control_characters(api) -> None:
     client, eng = api
     r = client.put("/admin/trust/bad%00source", json={"trust": 0.5},

@@ -65,6 +65,13 @@ def _none_in_flight() -> int:
 
 _in_flight: Callable[[], int] = _none_in_flight  # requests the process is answering
 _long_now = [0]  # long-run turns held now
+_turn_waiters = [0]  # runs waiting for a turn (they could not use the interpreter anyway)
+_counts = threading.Lock()
+
+
+def _bump(counter: list[int], by: int) -> None:
+    with _counts:
+        counter[0] += by
 _held = threading.local()  # .slot: the semaphore this thread holds a slot of
 
 
@@ -79,7 +86,15 @@ def configure_long_runs(slots: int | None, in_flight: Callable[[], int] | None =
 
 
 def _others_waiting() -> bool:
-    return _in_flight() > _long_now[0]
+    return _in_flight() > _long_now[0] + _turn_waiters[0]
+
+
+def _acquire(gate: threading.BoundedSemaphore, timeout_s: float) -> bool:
+    _bump(_turn_waiters, 1)
+    try:
+        return gate.acquire(timeout=timeout_s)
+    finally:
+        _bump(_turn_waiters, -1)
 
 
 def end_run() -> None:
@@ -88,7 +103,7 @@ def end_run() -> None:
     slot = getattr(_held, "slot", None)
     if slot is not None:
         _held.slot = None
-        _long_now[0] -= 1
+        _bump(_long_now, -1)
         slot.release()
 
 
@@ -100,15 +115,15 @@ def long_turn(timeout_s: float) -> Iterator[None]:
     if gate is None or getattr(_held, "slot", None) is not None:
         yield
         return
-    if not gate.acquire(timeout=timeout_s):
+    if not _acquire(gate, timeout_s):
         raise RQLLimitError(
             f"waited more than {timeout_s:g} s (rql_time_budget_s) for a turn among the "
             "long-running programs", hint="other slow programs are running; retry later")
-    _long_now[0] += 1
+    _bump(_long_now, 1)
     try:
         yield
     finally:
-        _long_now[0] -= 1
+        _bump(_long_now, -1)
         gate.release()
 
 
@@ -192,13 +207,13 @@ class Budget:
                 time.sleep(YIELD_S)
             self.long_at = time.perf_counter() + YIELD_EVERY_S
             return
-        if not gate.acquire(timeout=max(self.hard - now, 0.0)):
+        if not _acquire(gate, max(self.hard - now, 0.0)):
             raise RQLLimitError(
                 f"the run waited past its time budget of {self.time_budget_s:g} s "
                 "(rql_time_budget_s) for a turn among the long-running programs",
                 hint="other slow programs are running; retry, or make this one faster")
         _held.slot = gate
-        _long_now[0] += 1
+        _bump(_long_now, 1)
         self.long_at = time.perf_counter() + YIELD_EVERY_S
 
     def remaining_s(self) -> float:

@@ -5,6 +5,7 @@ neighbourhood per element, string and list doubling) and generated ones (hypothe
 
 from __future__ import annotations
 
+import threading
 import time
 from typing import Any
 
@@ -222,3 +223,32 @@ def test_bounds_hold_on_bolt(bolt_store) -> None:
     assert elapsed < max(1.0, full_s) + slack_s(1.0) + 1.0, (elapsed, full_s, out)
     elapsed, out = bounded_run(bolt_store, doubling("string", 40), memory_budget_bytes=1 << 20)
     assert isinstance(out, RQLLimitError) and "1 MiB" in out.message
+
+
+def test_long_runs_take_turns() -> None:
+    """With one long-run turn (as the API server sets it), a second slow program waits for
+    it within its own deadline, and the turn is free again once the first run ends."""
+    from rql.budget import configure_long_runs
+
+    slow = "t f x := f (f x)\n" + "t (" * 24 + "\\y -> y + 1" + ")" * 24 + " 0"
+    outcomes: dict[str, Any] = {}
+
+    def first() -> None:
+        try:
+            rql.execute(MemoryStore(), slow, limits={"time_budget_s": 1.5})
+        except RQLLimitError as err:
+            outcomes["first"] = err.message
+
+    configure_long_runs(1)
+    try:
+        t = threading.Thread(target=first)
+        t.start()
+        time.sleep(0.3)  # the first run holds the turn by now
+        with pytest.raises(RQLLimitError, match="for a turn among the long-running"):
+            rql.execute(MemoryStore(), slow, limits={"time_budget_s": 0.2})
+        t.join()
+        assert "rql_time_budget_s" in outcomes["first"]
+        with pytest.raises(RQLLimitError, match="plus 0.05 s of slack"):  # its turn now
+            rql.execute(MemoryStore(), slow, limits={"time_budget_s": 0.2})
+    finally:
+        configure_long_runs(None)

@@ -58,8 +58,15 @@ def _tpp() -> Producer:
     return TPPProducer()
 
 
+def _planit() -> Producer:
+    from learners.planit.producer import PlanItProducer
+
+    return PlanItProducer()
+
+
 _BUILTIN: dict[str, Callable[[], Producer]] = {
     "tpp": _tpp,
+    "planit": _planit,
 }
 
 

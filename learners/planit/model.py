@@ -28,7 +28,7 @@ from scipy.special import betaln, i0e
 
 from planners.navigation.scene import ACTIVITIES, DISTANCE_ACTIVITIES, Activity, Scene
 
-__all__ = ["Affordance", "AffordanceModel", "THETA_FIELDS", "activity_features",
+__all__ = ["Affordance", "AffordanceModel", "THETA_FIELDS", "activity_features", "canonical_heatmap",
            "vonmises_pdf"]
 
 #: The order of an affordance's parameters in its published ``theta`` array.
@@ -172,3 +172,22 @@ class AffordanceModel:
         pts = np.column_stack([gx.ravel(), gy.ravel()])
         p, dens = self.components(scene, pts)
         return (p[1:] @ dens[1:]).reshape(gy.shape) if len(p) > 1 else np.zeros(gy.shape)
+
+
+def canonical_heatmap(aff: Affordance, cells: int = 64, extent: float = 2.0) -> np.ndarray:
+    """Fig. 3.5's view of one affordance: ``extent`` x ``extent`` m, the human at the centre
+    facing +x and the object 1 m ahead; rows along y, float32 densities."""
+    from planners.navigation.scene import ACTIVITY_OBJECT, Furniture, Human
+
+    c = extent / 2
+    other = ACTIVITY_OBJECT[aff.kind]
+    humans = (Human(c, c, 0.0),) + ((Human(c + 1.0, c, math.pi),) if other == "human" else ())
+    furniture = () if other == "human" else (Furniture(other, c + 1.0, c, math.pi / 2),)
+    scene = Scene("canonical", "living_room", max(extent, 1.0), max(extent, 1.0), furniture,
+                  humans, (Activity(aff.kind, 0, 1 if other == "human" else 0),))
+    xs = (np.arange(cells) + 0.5) * extent / cells
+    gx, gy = np.meshgrid(xs, xs)
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    act = scene.activities[0]
+    return aff.density(activity_features(scene, act, pts)).reshape(cells, cells).astype(
+        np.float32)

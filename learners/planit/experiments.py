@@ -1,0 +1,190 @@
+"""Table 3.1's protocol: baselines, misclassification rate and nDCG, within- and cross-env.
+
+Data: scenes, crowd-labelled trajectories per scene (one labeller each, as on PlanIt). Every
+method gives each trajectory a cost (lower is better); metrics compare costs within a test
+scene against the crowd's scores. "Ours" is EM on the bad-labelled waypoints of the training
+scenes only, its background weight chosen by an inner split of those training scenes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from learners.planit.crowd import Crowd, Labelled, sample_trajectories
+from learners.planit.em import fit_em
+from learners.planit.model import AffordanceModel
+from planners.navigation.scene import DISTANCE_ACTIVITIES, Scene
+
+__all__ = ["BASELINES", "Labelled", "PUBLISHED", "Scored", "hic", "label_dataset", "resample", "select_eta0",
+           "learn", "misclassification", "ndcg", "run_table"]
+
+Cost = Callable[[Scene, np.ndarray], float]
+#: Table 3.1 (misclassification rate, standard error) of the dissertation.
+PUBLISHED = {
+    "Chance": ((.52, None), (.48, None)), "MCP": ((.46, .04), (.42, .06)),
+    "MCC": ((.44, .03), (.42, .06)), "HIC": ((.30, .04), (.23, .06)),
+    "HICMCC": ((.32, .04), (.29, .05)), "TPP": ((.33, .03), (.34, .05)),
+    "Ours within-env": ((.32, .05), (.19, .03)), "Ours cross-env": ((.27, .04), (.17, .05)),
+}
+ETA_0_GRID = (0.05, 0.2, 0.5)
+
+
+def _obstacles(scene: Scene) -> np.ndarray:
+    return np.array([[f.x, f.y] for f in scene.furniture] + [[h.x, h.y] for h in scene.humans])
+
+
+def _nearest(scene: Scene, pts: np.ndarray) -> np.ndarray:
+    obs = _obstacles(scene)
+    return np.min(np.hypot(pts[:, None, 0] - obs[None, :, 0], pts[:, None, 1] - obs[None, :, 1]),
+                  axis=1)
+
+
+def mcp(scene: Scene, pts: np.ndarray) -> float:
+    """Maximum clearance (Sisbot et al.): negated RMS distance to the nearest object."""
+    return -float(np.sqrt(np.mean(_nearest(scene, pts) ** 2)))
+
+
+def mcc(scene: Scene, pts: np.ndarray) -> float:
+    """Metropolis criterion costmap (Mainprice et al.): mean of exp(-c) within 1 m."""
+    c = _nearest(scene, pts)
+    return float(np.mean(np.where(c < 1.0, np.exp(-c), 0.0)))
+
+
+def hic(scene: Scene, pts: np.ndarray) -> float:
+    """Human interference count: entries into hand-designed interference zones (within
+    0.4 m of a human-object edge of a distance activity, 0.7 m of a close-proximity human)."""
+    inside = np.zeros(len(pts), dtype=bool)
+    for act in scene.activities:
+        h, o = scene.human_xy(act), scene.object_xy(act)
+        if act.kind in DISTANCE_ACTIVITIES:
+            e = o - h
+            t = np.clip(((pts - h) @ e) / max(float(e @ e), 1e-9), 0.0, 1.0)
+            d = np.hypot(*(pts - (h + t[:, None] * e)).T)
+            inside |= d < 0.4
+        else:
+            inside |= np.hypot(*(pts - h).T) < 0.7
+    return float(np.sum(inside[1:] & ~inside[:-1]) + inside[0])
+
+
+def hicmcc(scene: Scene, pts: np.ndarray) -> float:
+    """HIC scaled by MCC."""
+    return hic(scene, pts) * mcc(scene, pts)
+
+
+BASELINES: dict[str, Cost] = {"MCP": mcp, "MCC": mcc, "HIC": hic, "HICMCC": hicmcc}
+
+
+def label_dataset(scenes: Sequence[Scene], per_scene: int, crowd: Crowd, seed: int
+                  ) -> dict[str, list[Labelled]]:
+    """``per_scene`` trajectories per scene, each labelled by one random labeller."""
+    return {s.name: [crowd.label(s, t) for t in sample_trajectories(s, per_scene, seed)]
+            for s in scenes}
+
+
+def learn(scenes: Sequence[Scene], labels: dict[str, list[Labelled]], eta_0: float,
+          iterations: int = 25) -> AffordanceModel:
+    """EM on the bad waypoints of ``scenes`` (eq. 3.6)."""
+    data = [(s, np.vstack([lab.bad_points() for lab in labels[s.name]])) for s in scenes]
+    return fit_em(data, eta_0=eta_0, iterations=iterations).model
+
+
+def resample(pts: np.ndarray, k: int = 40) -> np.ndarray:
+    idx = np.linspace(0, len(pts) - 1, k).round().astype(int)
+    return pts[idx]
+
+
+def misclassification(costs: Sequence[float], scores: Sequence[int]) -> float | None:
+    """Share of better-scored trajectories given a higher cost (ties count half), averaged
+    over the trajectories that have better ones; None when all scores are equal."""
+    c, s = np.asarray(costs, float), np.asarray(scores)
+    rates = []
+    for i in range(len(c)):
+        better = s > s[i]
+        if better.any():
+            rates.append(float(np.mean((c[better] > c[i]) + 0.5 * (c[better] == c[i]))))
+    return float(np.mean(rates)) if rates else None
+
+
+def ndcg(costs: Sequence[float], scores: Sequence[int], k: int) -> float | None:
+    """nDCG@k of the ranking by ascending cost, gains the crowd's scores."""
+    c, s = np.asarray(costs, float), np.asarray(scores, float)
+    if len(c) < 2 or s.max() == s.min():
+        return None
+    disc = 1.0 / np.log2(np.arange(2, min(k, len(c)) + 2))
+    dcg = float(s[np.argsort(c, kind="stable")][:k] @ disc)
+    ideal = float(np.sort(s)[::-1][:k] @ disc)
+    return dcg / ideal
+
+
+@dataclass(frozen=True)
+class Scored:
+    """Per method: per-test-scene misclassification and nDCG@1 / @3."""
+
+    miscls: dict[str, list[float]]
+    ndcg1: dict[str, list[float]]
+    ndcg3: dict[str, list[float]]
+
+
+def _score(methods: dict[str, Cost], test: Sequence[Scene], labels: dict[str, list[Labelled]],
+           out: Scored, rng: np.random.Generator) -> None:
+    for s in test:
+        labs = labels[s.name]
+        scores = [lab.score for lab in labs]
+        for name, cost in methods.items():
+            if name == "Chance":
+                costs = list(rng.random(len(labs)))
+            else:
+                costs = [cost(s, resample(lab.trajectory.points)) for lab in labs]
+            for metric, value in ((out.miscls, misclassification(costs, scores)),
+                                  (out.ndcg1, ndcg(costs, scores, 1)),
+                                  (out.ndcg3, ndcg(costs, scores, 3))):
+                if value is not None:
+                    metric.setdefault(name, []).append(value)
+
+
+def select_eta0(train: Sequence[Scene], labels: dict[str, list[Labelled]]) -> float:
+    """The background weight with the lowest misclassification on an inner split of the
+    training scenes (the test scenes never take part)."""
+    half = max(1, len(train) // 2)
+    fit, val = train[:half], train[half:] or train[:half]
+    best, best_rate = ETA_0_GRID[0], math.inf
+    for eta_0 in ETA_0_GRID:
+        model = learn(fit, labels, eta_0)
+        rates = [misclassification([model.log_cost(s, resample(lab.trajectory.points))
+                                    for lab in labels[s.name]],
+                                   [lab.score for lab in labels[s.name]]) for s in val]
+        rate = float(np.mean([r for r in rates if r is not None] or [1.0]))
+        if rate < best_rate:
+            best, best_rate = eta_0, rate
+    return best
+
+
+def run_table(scenes: Sequence[Scene], labels: dict[str, list[Labelled]], *, folds: int = 5,
+              seed: int = 0) -> dict[str, dict[str, Scored]]:
+    """Per room kind, per setting ('within', 'cross'), every method's scores on test scenes."""
+    rng = np.random.default_rng([seed, 7])
+    out: dict[str, dict[str, Scored]] = {}
+    kinds = sorted({s.kind for s in scenes})
+    for kind in kinds:
+        mine = [s for s in scenes if s.kind == kind]
+        other = [s for s in scenes if s.kind != kind]
+        base = {"Chance": mcp, **BASELINES}
+        within = Scored({}, {}, {})
+        order = [mine[i] for i in rng.permutation(len(mine))]
+        for f in range(folds):
+            test = order[f::folds]
+            train = [s for s in order if s not in test]
+            if not test or not train:
+                continue
+            model = learn(train, labels, select_eta0(train, labels))
+            _score({**base, "Ours": model.log_cost}, test, labels, within, rng)
+        cross = Scored({}, {}, {})
+        if other:
+            model = learn(other, labels, select_eta0(other, labels))
+            _score({"Ours": model.log_cost}, mine, labels, cross, rng)
+        out[kind] = {"within": within, "cross": cross}
+    return out

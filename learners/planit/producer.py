@@ -1,0 +1,127 @@
+"""PlanIt as a knowledge producer (``robobrain learn planit``): affordances per activity.
+
+A run draws the rooms (planners.navigation.scene), lets the simulated crowd label
+trajectories in them, learns the affordances by EM on the training rooms (the background
+weight chosen on an inner split of those) and evaluates on held-out rooms of each kind.
+``publish`` makes, per activity seen in training, ``watching -SpatiallyDistributedAs->
+planit.watching@<hash>``: a Parameters node whose props carry the named parameters (as the
+original PlanIt feeds' ``nodeProps`` did) and whose npz holds ``theta`` and the Fig. 3.5
+``heatmap`` (docs/planit.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from learners.planit.crowd import TRUE_MODEL, Crowd
+from learners.planit.em import recovery_error
+from learners.planit.experiments import (
+    label_dataset,
+    learn,
+    misclassification,
+    ndcg,
+    resample,
+    select_eta0,
+)
+from learners.planit.model import THETA_FIELDS, canonical_heatmap
+from learners.producer import Model, ParameterSet, ProducerError, Progress
+from learners.publish import Publication, build_publication, now
+from planners.navigation.scene import KINDS, make_dataset
+
+__all__ = ["HEATMAP", "PlanItProducer"]
+
+#: How the published heatmap array is laid out (Fig. 3.5).
+HEATMAP = {"cells": 64, "extent_m": 2.0,
+           "frame": "human at the centre facing +x, the object 1 m ahead; rows along y"}
+
+
+class PlanItProducer:
+    """Planning affordances of chapter 3 learned from simulated crowd labels."""
+
+    name = "planit"
+    version = "1"
+    trust_prior = 0.7
+    description = ("PlanIt (ch. 3): per-activity planning affordances (von Mises, Gaussian, "
+                   "Beta; eqs. 3.1-3.5) learned by EM from crowd labels")
+
+    def config(self, *, quick: bool = False, seed: int = 0) -> dict[str, Any]:
+        """Quick: 8 rooms, 8 trajectories each (a second); else the chapter's 112 rooms."""
+        return {"seed": seed, "environments": 8 if quick else 112,
+                "trajectories_per_environment": 8 if quick else 22,
+                "held_out_share": 0.25, "em_iterations": 8 if quick else 25,
+                "labellers": 20, "careless": 0.2}
+
+    def _check(self, config: Mapping[str, Any]) -> None:
+        for key in ("environments", "trajectories_per_environment", "em_iterations",
+                    "labellers"):
+            if not isinstance(config.get(key), int) or config[key] < 1:
+                raise ProducerError(f"planit: config.{key} must be a positive integer, got "
+                                    f"{config.get(key)!r}")
+        if config["environments"] < 4:
+            raise ProducerError("planit: config.environments must be >= 4 (train and held-out "
+                                "rooms of both kinds)")
+        for key in ("held_out_share", "careless"):
+            v = config.get(key)
+            if not isinstance(v, int | float) or not 0.0 <= v < 1.0:
+                raise ProducerError(f"planit: config.{key} must be in [0, 1), got {v!r}")
+
+    def train(self, config: Mapping[str, Any], progress: Progress | None = None) -> Model:
+        self._check(config)
+        seed = int(config["seed"])
+        scenes = make_dataset(int(config["environments"]), seed)
+        crowd = Crowd(int(config["labellers"]), float(config["careless"]), seed=seed)
+        labels = label_dataset(scenes, int(config["trajectories_per_environment"]), crowd, seed)
+        if progress is not None:
+            progress("crowd labels", len(scenes), len(scenes))
+        train, held = [], []
+        for kind in KINDS:
+            mine = [s for s in scenes if s.kind == kind]
+            n_held = max(1, round(len(mine) * float(config["held_out_share"])))
+            train += mine[:-n_held]
+            held += mine[-n_held:]
+        eta_0 = select_eta0(train, labels)
+        model = learn(train, labels, eta_0, int(config["em_iterations"]))
+        seen = sorted({a.kind for s in train for a in s.activities})
+        params = tuple(
+            ParameterSet(concept=k, edge="SpatiallyDistributedAs", concept_type="Activity",
+                         arrays={"theta": model.affordances[k].theta(),
+                                 "heatmap": canonical_heatmap(model.affordances[k],
+                                                              HEATMAP["cells"],
+                                                              HEATMAP["extent_m"])},
+                         props={"affordance": model.affordances[k].props(), "eta_0": eta_0,
+                                "theta_fields": list(THETA_FIELDS), "heatmap": HEATMAP})
+            for k in seen)
+        bad = sum(len(lab.bad_points()) for s in train for lab in labels[s.name])
+        data = {"environments": len(scenes), "train_environments": len(train),
+                "held_out_environments": len(held), "labelled_trajectories":
+                sum(len(v) for v in labels.values()), "bad_waypoints": bad, "seed": seed,
+                "crowd": "learners.planit.crowd (simulated)"}
+        return Model(self.name, params, dict(config), data, now(),
+                     state={"model": model, "labels": labels, "held_out": held,
+                            "seen": seen})
+
+    def evaluate(self, model: Model) -> dict[str, float]:
+        state = model.state or {}
+        if "model" not in state:
+            raise ProducerError("planit: evaluate needs a model returned by train in this "
+                                "process")
+        learned, labels = state["model"], state["labels"]
+        rates, gains = [], []
+        for s in state["held_out"]:
+            labs = labels[s.name]
+            costs = [learned.log_cost(s, resample(lab.trajectory.points)) for lab in labs]
+            scores = [lab.score for lab in labs]
+            if (r := misclassification(costs, scores)) is not None:
+                rates.append(r)
+            if (g := ndcg(costs, scores, 3)) is not None:
+                gains.append(g)
+        err = recovery_error(learned, TRUE_MODEL, state["seen"])
+        return {"misclassification": round(float(np.mean(rates or [0.5])), 6),
+                "ndcg@3": round(float(np.mean(gains or [0.0])), 6),
+                "recovery_error": round(err["mean"], 6)}
+
+    def publish(self, model: Model) -> Publication:
+        return build_publication(self, model)

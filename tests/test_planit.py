@@ -1,0 +1,175 @@
+"""PlanIt (ch. 3): scenes, the affordance equations by hand, EM recovery, the table's protocol
+and the producer's published props, on tiny configurations."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+from learners.planit.crowd import TRUE_MODEL, Crowd, sample_trajectories
+from learners.planit.em import fit_em, recovery_error, sra_kappa
+from learners.planit.experiments import label_dataset, misclassification, ndcg, run_table
+from learners.planit.model import (
+    Affordance,
+    AffordanceModel,
+    activity_features,
+    beta_pdf,
+    canonical_heatmap,
+    vonmises_pdf,
+)
+from learners.planit.producer import PlanItProducer
+from planners.navigation.scene import (
+    ACTIVITIES,
+    Activity,
+    Furniture,
+    Human,
+    Scene,
+    SceneError,
+    load_scene,
+    make_dataset,
+    make_scene,
+    save_dataset,
+)
+
+
+def watching_scene() -> Scene:
+    """A human at (1, 2) watching a TV at (4, 2) (Fig. 3.15 style)."""
+    return Scene("watch", "living_room", 5.0, 4.0, (Furniture("tv", 4.0, 2.0, math.pi / 2),),
+                 (Human(1.0, 2.0, 0.0),), (Activity("watching", 0, 0),))
+
+
+def test_dataset_is_112_rooms_deterministic_and_round_trips_as_scene_files(tmp_path: Path
+                                                                           ) -> None:
+    scenes = make_dataset(112, seed=0)
+    assert len(scenes) == 112 and {s.kind for s in scenes} == {"bedroom", "living_room"}
+    assert make_dataset(112, seed=0) == scenes and make_dataset(112, seed=1) != scenes
+    kinds = {a.kind for s in scenes for a in s.activities}
+    assert kinds == set(ACTIVITIES)
+    per_kind = {k: np.mean([len(s.activities) for s in scenes if s.kind == k])
+                for k in ("bedroom", "living_room")}
+    assert per_kind["bedroom"] > per_kind["living_room"]  # as in the chapter's data set
+    paths = save_dataset(scenes[:5], tmp_path)
+    assert [load_scene(p) for p in paths] == scenes[:5]
+    assert paths[0].read_bytes() == save_dataset(scenes[:1], tmp_path / "again")[0].read_bytes()
+
+
+def test_bad_scene_files_are_refused_by_name(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(SceneError, match="not readable JSON"):
+        load_scene(bad)
+    d = make_scene("bedroom", 1).to_dict()
+    d["activities"] = [["juggling", 0, 0]]
+    bad.write_text(json.dumps(d))
+    with pytest.raises(SceneError, match=r"activities\[0\].*juggling"):
+        load_scene(bad)
+    del d["humans"]
+    bad.write_text(json.dumps(d))
+    with pytest.raises(SceneError, match=r"missing field\(s\) \['humans'\]"):
+        load_scene(bad)
+    with pytest.raises(SceneError, match="does not exist"):
+        load_scene(tmp_path / "nope.json")
+
+
+def test_von_mises_and_beta_terms_are_densities() -> None:
+    for mu, kappa in ((0.0, 0.5), (1.0, 4.0), (math.pi, 30.0)):
+        area, _ = integrate.quad(lambda t, m=mu, k=kappa:
+                                 float(vonmises_pdf(np.array([t]), m, k)[0]),
+                                 -math.pi, math.pi, points=[mu], limit=200)
+        assert area == pytest.approx(1.0, abs=1e-6)
+    area, _ = integrate.quad(lambda d: float(beta_pdf(np.array([d]), 2.5, 1.4)[0]), 0, 1)
+    assert area == pytest.approx(1.0, abs=1e-6)
+    assert beta_pdf(np.array([-0.1, 1.2]), 2.0, 2.0).tolist() == [0.0, 0.0]
+
+
+def test_waypoint_and_trajectory_cost_follow_eqs_3_2_3_5_by_hand() -> None:
+    scene = watching_scene()
+    a = Affordance("watching", 0.0, 2.0, 0.0, 3.0, 2.0, 3.0, eta=1.0)
+    model = AffordanceModel({"watching": a}, eta_0=0.25)
+    pt = np.array([[2.0, 2.5]])  # 1 m ahead of the human, 0.5 m to the side
+    ang_h, ang_o = math.atan2(0.5, 1.0), -math.atan2(0.5, 2.0)
+    d = 1.0 / 3.0
+    vm = lambda t, k: math.exp(k * math.cos(t)) / (2 * math.pi * np.i0(k))  # noqa: E731
+    beta = d * (1 - d) ** 2 / (math.gamma(2) * math.gamma(3) / math.gamma(5))
+    psi = vm(ang_h, 2.0) * vm(ang_o, 3.0) * beta
+    f = activity_features(scene, scene.activities[0], pt)
+    assert float(a.density(f)[0]) == pytest.approx(psi, rel=1e-9)
+    want = 0.2 * (1 / 20.0) + 0.8 * psi  # priors 0.25 : 1 normalised; background 1 / area
+    assert float(model.waypoint_cost(scene, pt)[0]) == pytest.approx(want, rel=1e-9)
+    two = np.array([[2.0, 2.5], [4.5, 3.5]])
+    assert model.log_cost(scene, two) == pytest.approx(
+        float(np.log(model.waypoint_cost(scene, two)).sum()))
+
+
+def test_the_space_between_human_and_tv_costs_more_than_behind_the_human() -> None:
+    scene = watching_scene()
+    between, behind = np.array([[2.5, 2.0]]), np.array([[0.4, 2.0]])
+    assert TRUE_MODEL.waypoint_cost(scene, between)[0] > 10 * TRUE_MODEL.waypoint_cost(
+        scene, behind)[0]
+    heat = canonical_heatmap(TRUE_MODEL.affordances["watching"])
+    assert heat.shape == (64, 64) and heat.dtype == np.float32
+    assert heat[32, 48] > heat[32, 16]  # ahead of the human (towards the object) > behind
+
+
+def test_sra_kappa_inverts_the_mean_resultant_length() -> None:
+    from scipy.special import i0e, i1e
+
+    for kappa in (0.3, 1.0, 4.0, 20.0):
+        r_bar = float(i1e(kappa) / i0e(kappa))
+        assert sra_kappa(r_bar) == pytest.approx(kappa, rel=0.02)
+
+
+def test_em_recovers_hidden_parameters_better_with_more_labels() -> None:
+    scenes = make_dataset(40, seed=3)
+    crowd = Crowd(seed=3)
+    errors = []
+    for n in (6, 40):
+        data = [(s, np.vstack([crowd.label(s, t).bad_points()
+                               for t in sample_trajectories(s, 12, 3)])) for s in scenes[:n]]
+        res = fit_em(data, iterations=15)
+        assert res.log_likelihood[-1] > res.log_likelihood[0]
+        errors.append(recovery_error(res.model, TRUE_MODEL)["mean"])
+    assert errors[1] < errors[0]
+    with pytest.raises(ValueError, match="no bad-labelled waypoints"):
+        fit_em([(scenes[0], np.zeros((0, 2)))])
+
+
+def test_metrics_by_hand() -> None:
+    # scores 5 > 3 > 1; costs order them perfectly, then reversed
+    assert misclassification([0.1, 0.5, 0.9], [5, 3, 1]) == 0.0
+    assert misclassification([0.9, 0.5, 0.1], [5, 3, 1]) == 1.0
+    assert misclassification([1.0, 1.0], [5, 1]) == 0.5
+    assert misclassification([1.0, 2.0], [3, 3]) is None
+    assert ndcg([0.1, 0.5, 0.9], [5, 3, 1], 3) == pytest.approx(1.0)
+    assert ndcg([0.9, 0.5, 0.1], [5, 3, 1], 1) == pytest.approx(1 / 5)
+
+
+def test_learned_model_beats_chance_on_held_out_rooms() -> None:
+    scenes = make_dataset(16, seed=5)
+    labels = label_dataset(scenes, 10, Crowd(seed=5), 5)
+    table = run_table(scenes, labels, folds=2, seed=5)
+    for kind in ("bedroom", "living_room"):
+        within = table[kind]["within"].miscls
+        assert np.mean(within["Ours"]) < np.mean(within["Chance"])
+        assert table[kind]["cross"].miscls["Ours"]
+
+
+def test_producer_publishes_named_parameters_in_props() -> None:
+    producer = PlanItProducer()
+    model = producer.train(producer.config(quick=True))
+    metrics = producer.evaluate(model)
+    assert set(metrics) == {"misclassification", "ndcg@3", "recovery_error"}
+    pub = producer.publish(model.with_metrics(metrics))
+    params = [n for n in pub.feed["nodes"] if n["type"] == "Parameters"]
+    assert params and all(n["handle"].startswith("planit.") for n in params)
+    for node in params:
+        aff = Affordance.from_props(node["props"]["affordance"])
+        assert aff.kind == node["props"]["concept"]
+    assert {e["type"] for e in pub.feed["edges"]} == {"SpatiallyDistributedAs"}
+    with pytest.raises(ValueError, match="kappa_h"):
+        Affordance.from_props({**params[0]["props"]["affordance"], "kappa_h": "x"})

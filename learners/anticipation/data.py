@@ -1,0 +1,161 @@
+"""Brain4Cars features: loading, stratified folds, the authors' augmentation, class balance.
+
+The released features are 7 steps of 0.8 s before each maneuver (README of the data). Folds
+are stratified over all events with a fixed seed, never the authors' single released split.
+Augmentation follows the authors' anticipation code as we read it: each training event also
+appears as random order-preserving sub-sequences of at least ``min_len`` steps that keep the
+first step, left zero-padded to the full length, so the model sees short contexts; balancing
+replicates those samples so every maneuver contributes the same number of sequences.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["DATA_FILES", "STEP_S", "STRAIGHT", "Dataset", "DataError", "augment",
+           "data_dir", "load", "stratified_folds", "validation_split"]
+
+STEP_S = 0.8
+"""Seconds between two feature steps (20 video frames)."""
+STRAIGHT = "end_action"
+"""The label of driving straight (no maneuver) in the released files."""
+
+DATA_FILES = {
+    ("all", 13): "brain4cars_all.npz",
+    ("all", 16): "brain4cars_all_new_features.npz",
+    ("lane", 13): "brain4cars_lane.npz",
+    ("turns", 13): "brain4cars_turns.npz",
+}
+# inside (driver) and outside (road) stream columns, dissertation section 4.7 / data README
+_STREAMS = {13: (tuple(range(0, 9)), tuple(range(9, 13))),
+            16: (tuple(range(0, 12)), tuple(range(12, 16)))}
+
+
+class DataError(ValueError):
+    """The Brain4Cars files are missing or not what the loader expects."""
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """Events of one setting: ``X`` (N, T, D) float32, ``y`` (N,) class indices.
+
+    ``classes[0]`` is always driving straight, so index 0 means "no maneuver".
+    """
+
+    name: str
+    X: np.ndarray
+    y: np.ndarray
+    classes: tuple[str, ...]
+    inside: tuple[int, ...]
+    outside: tuple[int, ...]
+    path: str
+
+    @property
+    def steps(self) -> int:
+        return int(self.X.shape[1])
+
+    def counts(self) -> dict[str, int]:
+        return {c: int((self.y == i).sum()) for i, c in enumerate(self.classes)}
+
+
+def data_dir(repo_root: Path | None = None) -> Path:
+    """``../shared/data/brain4cars`` beside the repository (where CI puts its copy)."""
+    root = repo_root or Path(__file__).resolve().parents[2]
+    return (root.parent / "shared" / "data" / "brain4cars").resolve()
+
+
+def load(setting: str = "all", dims: int = 13, directory: Path | None = None) -> Dataset:
+    """The events of ``setting`` (all / lane / turns) with 13- or 16-dim features."""
+    if (setting, dims) not in DATA_FILES:
+        known = ", ".join(f"{s}/{d}" for s, d in DATA_FILES)
+        raise DataError(f"no Brain4Cars file for setting {setting!r} with {dims}-dim features "
+                        f"(known: {known})")
+    directory = directory or data_dir()
+    path = directory / DATA_FILES[(setting, dims)]
+    if not path.is_file():
+        raise DataError(f"Brain4Cars features not found at {path}: put the released npz files "
+                        "(see shared/data/brain4cars/README.md) in ../shared/data/brain4cars "
+                        "beside the repository")
+    with np.load(path, allow_pickle=False) as z:
+        missing = {"features", "maneuver"} - set(z.files)
+        if missing:
+            raise DataError(f"{path}: arrays {sorted(missing)} missing (has {z.files})")
+        X = np.asarray(z["features"], dtype=np.float32)
+        names = np.asarray(z["maneuver"]).astype(str)
+    if X.ndim != 3 or X.shape[2] != dims or X.shape[0] != names.shape[0]:
+        raise DataError(f"{path}: features have shape {X.shape}, expected (N, T, {dims}) with "
+                        f"N = {names.shape[0]} maneuver labels")
+    if not np.isfinite(X).all():
+        raise DataError(f"{path}: features contain NaN or infinite values")
+    others = sorted(set(names) - {STRAIGHT})
+    if STRAIGHT not in set(names):
+        raise DataError(f"{path}: no '{STRAIGHT}' (driving straight) events")
+    classes = (STRAIGHT, *others)
+    y = np.array([classes.index(n) for n in names], dtype=np.int64)
+    inside, outside = _STREAMS[dims]
+    return Dataset(f"{setting}-{dims}", X, y, classes, inside, outside, str(path))
+
+
+def stratified_folds(y: np.ndarray, k: int = 5, seed: int = 0) -> list[np.ndarray]:
+    """``k`` test-index arrays, each with about the same share of every class."""
+    if k < 2:
+        raise DataError(f"need at least 2 folds, got {k}")
+    rng = np.random.default_rng(seed)
+    folds: list[list[int]] = [[] for _ in range(k)]
+    for c in np.unique(y):
+        idx = rng.permutation(np.flatnonzero(y == c))
+        if idx.size < k:
+            raise DataError(f"class {int(c)} has {idx.size} events, fewer than {k} folds")
+        offset = int(rng.integers(k))
+        for j, i in enumerate(idx):
+            folds[(j + offset) % k].append(int(i))
+    return [np.sort(np.array(f, dtype=np.int64)) for f in folds]
+
+
+def validation_split(idx: np.ndarray, y: np.ndarray, share: float = 0.2,
+                     seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(train, validation) of the training indices ``idx``, stratified: the nested part."""
+    rng = np.random.default_rng(seed)
+    val: list[int] = []
+    for c in np.unique(y[idx]):
+        members = rng.permutation(idx[y[idx] == c])
+        val.extend(members[:max(1, round(share * members.size))].tolist())
+    val_arr = np.sort(np.array(val, dtype=np.int64))
+    return np.setdiff1d(idx, val_arr), val_arr
+
+
+def augment(X: np.ndarray, y: np.ndarray, *, copies: int = 10, min_len: int = 4,
+            balance: bool = True, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Training sequences: each event as itself plus random sub-sequences, class-balanced.
+
+    A sub-sequence keeps step 0 and an ordered random subset of the later steps (``min_len``
+    steps at least), placed at the end of the window with zeros before it. With ``balance``
+    every class gets as many sequences as the largest one (more copies of rarer classes).
+    """
+    n, t, _ = X.shape
+    if not 1 <= min_len <= t:
+        raise DataError(f"min_len must be in 1..{t}, got {min_len}")
+    rng = np.random.default_rng(seed)
+    counts = np.bincount(y)
+    target = int(counts.max()) * (copies + 1)
+    out_x: list[np.ndarray] = []
+    out_y: list[int] = []
+    for c in np.unique(y):
+        members = np.flatnonzero(y == c)
+        need = target if balance else members.size * (copies + 1)
+        for j in range(need):
+            i = int(members[j % members.size])
+            if j < members.size:
+                out_x.append(X[i])  # every event once as it is
+            else:
+                length = int(rng.integers(min_len, t + 1))
+                later = np.sort(rng.choice(np.arange(1, t), size=length - 1, replace=False))
+                seq = np.zeros_like(X[i])
+                seq[t - length:] = X[i][np.concatenate(([0], later))]
+                out_x.append(seq)
+            out_y.append(int(c))
+    order = rng.permutation(len(out_y))
+    return np.stack(out_x)[order], np.array(out_y, dtype=np.int64)[order]

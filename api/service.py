@@ -22,7 +22,7 @@ from typing import Any
 
 from engine.builder import BuildError
 from engine.kb import Document, Submitted
-from engine.lease import loaded_position
+from engine.lease import LeaseLost, loaded_position
 from engine.oplog import OpRecord
 from engine.runtime import Engine
 from engine.settings import Settings
@@ -274,9 +274,14 @@ class Service:
             if not builder or not kb.queue_length():
                 return  # nothing to do: do not hold up readers for the write lock
             while True:
-                with self.lock.write():
-                    done = self._apply_batch()
-                    self._follow()
+                try:
+                    with self.lock.write():
+                        done = self._apply_batch()
+                        self._follow()
+                except LeaseLost as exc:  # frozen past the lease: another process builds now
+                    log.warning("%s; reloading the graph from the KB", exc)
+                    self._reload()
+                    return
                 if not done:
                     break
                 if self._ops_since_snapshot >= self.settings.snapshot_every_ops:
@@ -323,6 +328,18 @@ class Service:
             nodes, edges = store.count_nodes(), store.count_edges()
         self.status = {"nodes": nodes, "edges": edges,
                        "queued": self.engine.kb.queue_length(), "builder": self.is_builder}
+
+    def _reload(self) -> None:
+        """The graph again from the KB alone (a lost lease left an application the KB never
+        recorded in it); then follow from there."""
+        with self.lock.write():
+            gc.unfreeze()
+            self.engine.reload()
+            self.position = (loaded_position(self.engine) if self._local_graph
+                             else self.engine.kb.last_applied_order())
+            self._self_applied.clear()
+            self.search.rebuild(self.engine.store)
+            self.version += 1
 
     def snapshot(self) -> None:
         """Write the memory graph's snapshot (readers go on; writers wait)."""

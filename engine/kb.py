@@ -187,9 +187,13 @@ class KB:
     def _builder_tx(self) -> Iterator[sqlite3.Connection]:
         """A write transaction of the builder: fenced by the lease (taken here if free)."""
         with self._lock:
-            with self._tx() as db:
-                _lease.fence(db, self.holder, self._holding, self.lease_s)
-                yield db
+            try:
+                with self._tx() as db:
+                    _lease.fence(db, self.holder, self._holding, self.lease_s)
+                    yield db
+            except _lease.LeaseLost:
+                self._unhold()  # a follower from now on (it may take the lease again)
+                raise
             self._hold()
 
     # -- writing --------------------------------------------------------------------------

@@ -96,6 +96,17 @@ class Engine:
         return {"from": source, "snapshot_order": after, "replayed": replayed,
                 "seconds": time.perf_counter() - t0}
 
+    def reload(self) -> None:
+        """Drop the memory graph and load it again (snapshot, then the KB). Why: a process
+        that lost the builder lease in the middle of a document holds an application the KB
+        never recorded; the KB is the truth. No-op on a shared (Bolt) store."""
+        if not isinstance(self.store, MemoryStore):
+            return
+        self.store.clear()
+        self.builder.reset()
+        with gc_paused():
+            self.loaded = self._load_memory()
+
     def save_snapshot(self) -> None:
         """Write the memory graph with the KB position it reflects (no-op on other stores)."""
         if isinstance(self.store, MemoryStore):

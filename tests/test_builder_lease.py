@@ -408,3 +408,34 @@ def test_two_lifespans_of_one_app_share_one_service(tmp_path: Path) -> None:
         assert engine.kb.counts() == {"applied": 1}
     assert app.state.service is None
     engine.close()
+
+
+def test_a_server_that_lost_the_lease_reloads_its_graph(tmp_path: Path) -> None:
+    """A builder frozen past its lease applied a document in memory that the KB refused to
+    record: it reloads its graph from the KB and applies the document once it builds again."""
+    from api.service import Service
+
+    settings = Settings(data_dir=tmp_path / "data", starter_knowledge="none")
+    engine = Engine(settings)
+    engine.kb.submit("feed", chain_feed("s", 0), source="s")
+    engine.drain()
+    service = Service(settings, engine, owns_engine=False)
+    service.start(background=False)
+    thief = KB(engine.kb.path)
+    try:
+        with sqlite3.connect(engine.kb.path) as db:  # as if frozen past the lease
+            db.execute("UPDATE builder_lease SET expires_at = 0")
+        assert thief.acquire_builder().mine
+        doc = engine.kb.submit("feedback", {"target": {"handle": "c0"}, "verdict": "approve",
+                                            "user": "u", "nonce": "1"}, source="user:u").id
+        service.sync_once()  # applies it in memory, the KB refuses the mark: reload
+        assert engine.store.get_nodes(["c0"])["c0"].approvals == 0
+        assert engine.kb.get(doc).status == "queued" and not engine.kb.holds_builder
+        thief.release_builder()
+        service.sync_once()  # the builder again
+        assert engine.kb.get(doc).status == "applied"
+        assert engine.store.get_nodes(["c0"])["c0"].approvals == 1
+    finally:
+        thief.close()
+        service.stop()
+        engine.close()

@@ -149,8 +149,12 @@ ERROR_KINDS: tuple[type[RQLError], ...] = (
 )
 
 
+EXCERPT_MAX = 160  # characters of a long line shown around the span
+
+
 def caret_excerpt(source: str, span: Span) -> str:
-    """The span's first line and a caret line under it (``^`` for each spanned column)."""
+    """The span's first line and a caret line under it (``^`` for each spanned column);
+    of a line longer than ``EXCERPT_MAX``, the window around the span, with ``…`` marks."""
     if not span.line:
         return ""
     lines = source.split("\n")
@@ -163,6 +167,13 @@ def caret_excerpt(source: str, span: Span) -> str:
     else:
         stop = max(len(text), start + 1)
     stop = max(stop, start + 1)
+    if len(text) > EXCERPT_MAX:  # a window around the culprit, not a 100 KB line
+        lo = max(0, min(start - EXCERPT_MAX // 3, len(text) - EXCERPT_MAX))
+        hi = lo + EXCERPT_MAX
+        text = ("…" if lo else "") + text[lo:hi] + ("…" if hi < len(text) else "")
+        shift = lo - (1 if lo else 0)
+        start, stop = start - shift, min(stop, hi) - shift
+        stop = max(stop, start + 1)
     # keep tabs so the caret lines up under the text whatever the tab width
     pad = "".join(ch if ch == "\t" else " " for ch in text[:start])
     return f"{text}\n{pad}{'^' * (stop - start)}"

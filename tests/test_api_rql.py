@@ -252,3 +252,13 @@ def test_no_program_runs_on_the_event_loop(tmp_path: Path) -> None:
     assert over.headers["Retry-After"] == "1"
     assert other.status_code == 200
     assert len(latencies) >= 10 and max(latencies) < 0.5, latencies
+
+
+def test_an_error_on_a_long_line_shows_a_window_of_it(client: TestClient) -> None:
+    """The excerpt of a 60 KB one-line program is a window around the culprit, so an
+    answer (and the cached rejection) stays small."""
+    program = "x := [" + "1, " * 15_000 + "nope]"
+    err = assert_envelope(rql(client, program), 422, "rql_analysis")
+    text, caret = err["details"]["excerpt"].split("\n")
+    assert len(text) <= 200 and text.startswith("…") and text.endswith("nope]")
+    assert text[caret.index("^"):caret.index("^") + 4] == "nope"

@@ -24,11 +24,11 @@ _PI = math.pi
 #: The crowd's hidden preferences (the simulator's truth; learners never read it).
 TRUE_MODEL = AffordanceModel({
     "walking": Affordance("walking", 0.0, 6.0, 0.0, 2.0, 1.2, 2.5, eta=1.0),
-    "watching": Affordance("watching", 0.0, 4.0, 0.0, 4.0, 2.5, 1.4, eta=1.5),
+    "watching": Affordance("watching", 0.0, 4.0, 0.0, 4.0, 1.4, 2.5, eta=1.5),
     "interacting": Affordance("interacting", 0.0, 5.0, 0.0, 5.0, 2.5, 2.5, eta=1.2),
     "dancing": Affordance("dancing", 0.0, 2.5, 0.0, 2.5, 1.6, 1.6, eta=1.0),
     "reaching": Affordance("reaching", _PI, 1.5, dist_mean=0.5, dist_std=0.25, eta=0.8),
-    "sitting": Affordance("sitting", _PI, 2.0, dist_mean=0.5, dist_std=0.25, eta=0.8),
+    "sitting": Affordance("sitting", 0.0, 2.0, dist_mean=0.5, dist_std=0.25, eta=0.8),
     "working": Affordance("working", _PI, 3.0, dist_mean=0.45, dist_std=0.2, eta=1.0),
     "relaxing": Affordance("relaxing", 0.0, 1.0, dist_mean=0.9, dist_std=0.35, eta=0.6),
 }, eta_0=0.05)

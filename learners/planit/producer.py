@@ -26,16 +26,26 @@ from learners.planit.experiments import (
     resample,
     select_eta0,
 )
-from learners.planit.model import THETA_FIELDS, canonical_heatmap
+from learners.planit.model import THETA_FIELDS, Affordance, canonical_heatmap
 from learners.producer import Model, ParameterSet, ProducerError, Progress
 from learners.publish import Publication, build_publication, now
 from planners.navigation.scene import KINDS, make_dataset
 
-__all__ = ["HEATMAP", "PlanItProducer"]
+__all__ = ["HEATMAP", "PlanItProducer", "affordance_parameters"]
 
 #: How the published heatmap array is laid out (Fig. 3.5).
 HEATMAP = {"cells": 64, "extent_m": 2.0,
            "frame": "human at the centre facing +x, the object 1 m ahead; rows along y"}
+
+
+def affordance_parameters(aff: Affordance, eta_0: float) -> ParameterSet:
+    """The published form of one activity's affordance (docs/planit.md)."""
+    return ParameterSet(concept=aff.kind, edge="SpatiallyDistributedAs", concept_type="Activity",
+                        arrays={"theta": aff.theta(),
+                                "heatmap": canonical_heatmap(aff, HEATMAP["cells"],
+                                                             HEATMAP["extent_m"])},
+                        props={"affordance": aff.props(), "eta_0": eta_0,
+                               "theta_fields": list(THETA_FIELDS), "heatmap": HEATMAP})
 
 
 class PlanItProducer:
@@ -85,15 +95,7 @@ class PlanItProducer:
         eta_0 = select_eta0(train, labels)
         model = learn(train, labels, eta_0, int(config["em_iterations"]))
         seen = sorted({a.kind for s in train for a in s.activities})
-        params = tuple(
-            ParameterSet(concept=k, edge="SpatiallyDistributedAs", concept_type="Activity",
-                         arrays={"theta": model.affordances[k].theta(),
-                                 "heatmap": canonical_heatmap(model.affordances[k],
-                                                              HEATMAP["cells"],
-                                                              HEATMAP["extent_m"])},
-                         props={"affordance": model.affordances[k].props(), "eta_0": eta_0,
-                                "theta_fields": list(THETA_FIELDS), "heatmap": HEATMAP})
-            for k in seen)
+        params = tuple(affordance_parameters(model.affordances[k], eta_0) for k in seen)
         bad = sum(len(lab.bad_points()) for s in train for lab in labels[s.name])
         data = {"environments": len(scenes), "train_environments": len(train),
                 "held_out_environments": len(held), "labelled_trajectories":

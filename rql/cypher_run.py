@@ -12,6 +12,8 @@ included, are the matcher's.
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any
 
 from engine.bolt import edge_from_props, node_from_props
@@ -35,17 +37,30 @@ _STORE_MEMORY = ("Query heap budget exceeded", "MemoryPoolOutOfMemoryError",
                  "MemoryLimitExceeded")
 
 
+# Bolt round trips run here, so that a run can stop waiting at its deadline even on a server
+# that ignores the transaction timeout (ArcadeDB): the abandoned query finishes in the
+# background, at most _BOLT_THREADS of them at once (more wait their turn, within budget).
+_BOLT_THREADS = 8
+_bolt_pool = ThreadPoolExecutor(max_workers=_BOLT_THREADS, thread_name_prefix="rql-bolt")
+
+
 def query(ctx: Any, text: str, params: dict[str, Any]) -> list[dict]:
     """One round trip, with what is left of the run's time budget as the server-side
-    transaction timeout (Neo4j enforces it); the rows count as work and memory of the run
-    (rql/budget.py), so a run over its bounds stops right after the round trip."""
+    transaction timeout (Neo4j enforces it) and as how long the run waits for the rows
+    (which bounds it on servers that ignore the timeout); the rows count as work and memory
+    of the run (rql/budget.py)."""
     run = runner(ctx.store)
     assert run is not None
     budget = ctx.budget
+    left = budget.remaining_s()
+    future = _bolt_pool.submit(run, text, params, timeout_s=left)
     try:
-        rows = run(text, params, timeout_s=budget.remaining_s())
+        rows = future.result(timeout=left)
     except RQLError:
         raise
+    except FutureTimeout as exc:
+        future.cancel()  # not sent yet: never sent
+        raise budget.time_error() from exc
     except Exception as exc:
         if "timed" in str(exc).lower() or "timeout" in type(exc).__name__.lower():
             raise budget.time_error() from exc

@@ -218,9 +218,9 @@ def test_bounds_hold_on_bolt(bolt_store) -> None:
     _, out = bounded_run(bolt_store, HUB_MAP, time_budget_s=1.0, memory_budget_bytes=32 * 1024)
     elapsed = time.perf_counter() - t0
     assert isinstance(out, RQLLimitError) and says_which_bound(out), out
-    # ArcadeDB ignores the transaction timeout, so the run is checked when the rows arrive:
-    # it ends within the budget, or right after the one round trip that crossed it
-    assert elapsed < max(1.0, full_s) + slack_s(1.0) + 1.0, (elapsed, full_s, out)
+    # ArcadeDB ignores the transaction timeout; the run stops waiting for the rows at its
+    # deadline all the same (rql/cypher_run.py), however long the round trip (full_s)
+    assert elapsed < 1.0 + slack_s(1.0) + 1.0, (elapsed, full_s, out)
     elapsed, out = bounded_run(bolt_store, doubling("string", 40), memory_budget_bytes=1 << 20)
     assert isinstance(out, RQLLimitError) and "1 MiB" in out.message
 

@@ -64,9 +64,16 @@ def _planit() -> Producer:
     return PlanItProducer()
 
 
+def _frnn_el() -> Producer:
+    from learners.anticipation.producer import FRNNELProducer
+
+    return FRNNELProducer()
+
+
 _BUILTIN: dict[str, Callable[[], Producer]] = {
     "tpp": _tpp,
     "planit": _planit,
+    "frnn_el": _frnn_el,
 }
 
 

@@ -53,7 +53,7 @@ class Chance:
 
 @dataclass
 class FlatClassifier:
-    """SVM (RBF, Platt probabilities) or random forest (150 trees, depth 10) on contexts."""
+    """SVM (RBF, calibrated probabilities) or random forest (150 trees, depth 10) on contexts."""
 
     kind: str
     classes: int
@@ -63,9 +63,10 @@ class FlatClassifier:
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> FlatClassifier:
         if self.kind == "svm":
+            from sklearn.calibration import CalibratedClassifierCV
             from sklearn.svm import SVC
 
-            self.model = SVC(C=self.C, kernel="rbf", probability=True, random_state=self.seed)
+            self.model = CalibratedClassifierCV(SVC(C=self.C, kernel="rbf"), ensemble=False)
         elif self.kind == "random_forest":
             from sklearn.ensemble import RandomForestClassifier
 

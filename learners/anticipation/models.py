@@ -95,6 +95,7 @@ class RNNAnticipator:
     batch: int = 64
     eval_every: int = 5
     seed: int = 0
+    threads: int = 1
     net: nn.Module | None = None
     checkpoints: dict[int, dict[str, torch.Tensor]] = field(default_factory=dict)
 
@@ -108,6 +109,15 @@ class RNNAnticipator:
             ) -> RNNAnticipator:
         """RMSprop on the (augmented) sequences; ``on_checkpoint(epoch, self)`` after each
         ``eval_every`` epochs (the nested selection scores validation events there)."""
+        threads = torch.get_num_threads()
+        torch.set_num_threads(self.threads)  # small nets: more threads only contend
+        try:
+            return self._fit(X, y, on_checkpoint)
+        finally:
+            torch.set_num_threads(threads)
+
+    def _fit(self, X: np.ndarray, y: np.ndarray,
+             on_checkpoint: Callable[[int, RNNAnticipator], None] | None) -> RNNAnticipator:
         net = self._new_net()
         self.net = net
         opt = torch.optim.RMSprop(net.parameters(), lr=self.lr)

@@ -18,7 +18,6 @@ from learners.planit.crowd import TRUE_MODEL
 from learners.planit.model import Affordance
 from learners.planit.producer import PlanItProducer, affordance_parameters
 from learners.producer import Model
-from learners.publish import build_publication
 from planners.navigation.planner import MissingKnowledge, NavigationPlanner, PlannerError, render
 from planners.navigation.scene import Activity, Furniture, Human, Scene
 
@@ -34,7 +33,7 @@ def publish_affordances(url: str, *affs: Affordance, trained_at: float) -> list[
     model = Model("planit", tuple(affordance_parameters(a, 0.05) for a in affs), {"seed": 0},
                   {"test": True}, trained_at)
     with RoboBrainClient(url) as rb:
-        return list(publish(build_publication(producer, model), ClientSink(rb)).handles)
+        return list(publish(producer.publish(model), ClientSink(rb)).handles)
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +60,10 @@ def test_the_path_avoids_the_space_between_a_watching_human_and_the_tv(server: s
                                    trained_at=1_800_000_000.0)
     with RoboBrainClient(server) as rb:
         plan = NavigationPlanner(rb).plan(WATCH, (3.2, 0.4), (3.2, 4.6))
+        heat = rb.query("fetch ({handle: 'watching'}) -> ['SpatiallyDistributedAs'] -> "
+                        "(v:Heatmap)").value
     assert plan.used == {"watching": handle}
+    assert [n["props"]["parameters"] for n in heat] == [handle]
     assert _crossing(plan.path, 1, 2.5) < WATCH.humans[0].x  # behind the human, not between
 
 

@@ -171,5 +171,9 @@ def test_producer_publishes_named_parameters_in_props() -> None:
         aff = Affordance.from_props(node["props"]["affordance"])
         assert aff.kind == node["props"]["concept"]
     assert {e["type"] for e in pub.feed["edges"]} == {"SpatiallyDistributedAs"}
+    heat = {n["props"]["parameters"]: n for n in pub.feed["nodes"] if n["type"] == "Heatmap"}
+    assert set(heat) == {n["handle"] for n in params}
+    for node in params:  # the heatmap node points at the npz that holds the heatmap array
+        assert heat[node["handle"]]["media"][0]["key"] == node["props"]["media_key"]
     with pytest.raises(ValueError, match="kappa_h"):
         Affordance.from_props({**params[0]["props"]["affordance"], "kappa_h": "x"})

@@ -11,11 +11,14 @@ original PlanIt feeds' ``nodeProps`` did) and whose npz holds ``theta`` and the 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
+from ingest.errors import FeedError
+from ingest.parser import validate
 from learners.planit.crowd import TRUE_MODEL, Crowd
 from learners.planit.em import recovery_error
 from learners.planit.experiments import (
@@ -28,7 +31,7 @@ from learners.planit.experiments import (
 )
 from learners.planit.model import THETA_FIELDS, Affordance, canonical_heatmap
 from learners.producer import Model, ParameterSet, ProducerError, Progress
-from learners.publish import Publication, build_publication, now
+from learners.publish import HASH_CHARS, NPZ_MIME, Publication, build_publication, now
 from planners.navigation.scene import KINDS, make_dataset
 
 __all__ = ["HEATMAP", "PlanItProducer", "affordance_parameters"]
@@ -126,4 +129,24 @@ class PlanItProducer:
                 "recovery_error": round(err["mean"], 6)}
 
     def publish(self, model: Model) -> Publication:
-        return build_publication(self, model)
+        """The platform's layout plus, per activity, a Heatmap node (Fig. 3.5) on the same
+        npz (its ``heatmap`` array): ``watching -SpatiallyDistributedAs-> planit.watching.
+        heatmap@<hash>``."""
+        pub = build_publication(self, model)
+        feed = copy.deepcopy(pub.feed)
+        for node in [n for n in feed["nodes"] if n.get("type") == "Parameters"]:
+            props = node["props"]
+            kind, key = props["concept"], props["media_key"]
+            handle = f"{self.name}.{kind}.heatmap@{key[:HASH_CHARS]}"
+            feed["nodes"].append({
+                "ref": handle, "handle": handle, "type": "Heatmap",
+                "name": f"{kind} affordance heatmap",
+                "props": {"array": "heatmap", "parameters": node["handle"], **HEATMAP},
+                "media": [{"key": key, "mime": NPZ_MIME, "show": False}]})
+            feed["edges"].append({"src": kind, "type": "SpatiallyDistributedAs",
+                                  "dst": handle})
+        try:
+            validate(feed)
+        except FeedError as exc:
+            raise ProducerError(f"planit: the published feed is invalid: {exc}") from None
+        return Publication(pub.source, pub.trust_prior, feed, pub.media, pub.handles)

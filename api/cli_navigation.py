@@ -1,0 +1,100 @@
+"""``robobrain plan navigation SCENE``: a path among humans with PlanIt affordances.
+
+    robobrain plan navigation bench/results/planit_scenes/living_room-003.json
+    robobrain plan navigation room.json --start 0.5 0.5 --goal 5 4 --png path.png --json
+
+The planner (planners/navigation, chapter 3 and section 6.7) asks the server for the
+affordance of every activity in the scene with RQL, plans on the planning affordance map,
+writes the path over the heatmap as a PNG and posts the outcome as feedback on the
+parameters used. A bad scene file or a start / goal not in free space exits 2; no
+affordances in the graph exits 4; an unreachable server or unusable parameters exit 1.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from api.cli_plan import plan_app
+from api.client import RoboBrainClient, RoboBrainError
+
+
+def register(app: typer.Typer) -> None:
+    """The command hangs under ``robobrain plan`` (api/cli_plan.py registers the group)."""
+    plan_app.command("navigation")(navigation)
+
+
+def navigation(
+    scene_file: Annotated[Path, typer.Argument(help="a scene file (docs/planit.md)")],
+    start: Annotated[tuple[float, float] | None, typer.Option(
+        help="start x y in metres [default: near the left wall, mid height]")] = None,
+    goal: Annotated[tuple[float, float] | None, typer.Option(
+        help="goal x y in metres [default: near the right wall, mid height]")] = None,
+    server: Annotated[str, typer.Option(help="RoboBrain server URL")] = "http://127.0.0.1:8000",
+    api_key: Annotated[str | None, typer.Option(help="API key (contribute role to post "
+                                                     "feedback)")] = None,
+    png: Annotated[Path | None, typer.Option(help="where to write the path over the heatmap "
+                                                  "[default: nav-SCENE.png]")] = None,
+    execute: Annotated[bool, typer.Option(help="check the path and post the outcome as "
+                                               "feedback")] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """A path through SCENE that avoids the humans' activities, by affordances from RoboBrain."""
+    from api.cli import EXIT_FAILURE, EXIT_NOT_FOUND, out
+    from api.cli_output import error
+    from planners.navigation.planner import (
+        MissingKnowledge,
+        NavigationPlanner,
+        PlannerError,
+        render,
+    )
+    from planners.navigation.scene import SceneError, load_scene
+
+    try:
+        scene = load_scene(scene_file)
+    except SceneError as exc:
+        error(exc)
+        raise typer.Exit(2) from None
+    a = start or (0.4, scene.height / 2)
+    b = goal or (scene.width - 0.4, scene.height / 2)
+    try:
+        with RoboBrainClient(server, api_key) as rb:
+            planner = NavigationPlanner(rb)
+            try:
+                result = planner.plan(scene, a, b)
+            except MissingKnowledge:
+                raise
+            except PlannerError as exc:
+                if "free space" in str(exc):
+                    error(exc)
+                    raise typer.Exit(2) from None
+                raise
+            if execute:
+                planner.act(result)
+    except MissingKnowledge as exc:
+        error(exc)
+        raise typer.Exit(EXIT_NOT_FOUND) from None
+    except (PlannerError, RoboBrainError) as exc:
+        error(exc)
+        raise typer.Exit(EXIT_FAILURE) from None
+    picture = png or Path(f"nav-{scene.name}.png")
+    render(result, picture)
+    summary = {**result.to_dict(), "png": str(picture)}
+    if as_json:
+        sys.stdout.write(json.dumps(summary) + "\n")
+        return
+    out.print(f"[bold]{scene.name}[/] ({scene.kind}): activities "
+              f"{', '.join(scene.activity_kinds()) or 'none'}")
+    for kind, handle in result.used.items():
+        out.print(f"  {kind}: {handle}")
+    if result.missing:
+        out.print(f"[yellow]no affordance in RoboBrain for:[/] {', '.join(result.missing)}")
+    out.print(f"path of {summary['length_m']} m, cost {summary['cost']}; picture: {picture}")
+    if result.outcome is not None:
+        out.print(f"outcome: {result.outcome}")
+        for handle, belief in result.feedback.items():
+            out.print(f"  feedback {result.outcome} on {handle}: belief now {belief:.3f}")

@@ -4,6 +4,7 @@ path, the outcome moves the belief."""
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -103,3 +104,25 @@ def test_bad_start_and_bad_parameters_are_refused_by_name(server: str) -> None:
             planner.plan(WATCH, (1.5, 2.5), (3.2, 4.6))
     with pytest.raises(PlannerError, match="resolution"):
         NavigationPlanner(None, resolution=5.0)  # type: ignore[arg-type]
+
+
+def test_cli_plans_a_scene_file_writes_the_png_and_reports(server: str, tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from api.cli import app
+    from planners.navigation.scene import save_scene
+
+    publish_affordances(server, TRUE_MODEL.affordances["watching"], trained_at=1_800_000_400.0)
+    scene = save_scene(WATCH, tmp_path / "watch.json")
+    png = tmp_path / "nav.png"
+    run = CliRunner().invoke(app, ["plan", "navigation", str(scene), "--start", "3.2", "0.4",
+                                   "--goal", "3.2", "4.6", "--server", server, "--png",
+                                   str(png), "--json"])
+    assert run.exit_code == 0, run.output
+    summary = json.loads(run.stdout)
+    assert summary["parameters"]["watching"].startswith("planit.watching@")
+    assert summary["outcome"] in ("success", "failure") and png.read_bytes()[:4] == b"\x89PNG"
+    bad = tmp_path / "bad.json"
+    bad.write_text("[]")
+    run = CliRunner().invoke(app, ["plan", "navigation", str(bad), "--server", server])
+    assert run.exit_code == 2 and "expected a JSON object" in run.output

@@ -21,7 +21,7 @@ import networkx as nx
 import numpy as np
 
 from api.client import RoboBrainClient
-from learners.planit.model import Affordance, AffordanceModel
+from planners.navigation.affordance import Affordance, AffordanceModel
 from planners.navigation.scene import Scene
 
 __all__ = ["PROGRAM", "MissingKnowledge", "NavigationPlanner", "NavPlan", "PlannerError"]

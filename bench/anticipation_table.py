@@ -1,0 +1,174 @@
+"""Table 4.1 / 4.3 analogue: maneuver anticipation on the real Brain4Cars features.
+
+Every method through one evaluation (learners.anticipation.experiment): stratified 5-fold CV
+over all events (fold seed = run seed), a stratified 20 % validation part of each training
+fold, augmentation + class balancing on the rest. **nested**: epoch and p_th chosen by F1 on
+the validation part; **authors**: both chosen on the test fold (the released scripts'
+protocol, optimistic), from the same trained models. Mean +- standard error over folds x
+seeds; the published numbers (dissertation Tables 4.1 / 4.3) beside them. Writes
+bench/results/anticipation_table.json, anticipation_f1_pth.png (Fig. 4.13) and
+anticipation_confusion.png (Fig. 4.12, F-RNN-EL, nested).
+
+    .venv/bin/python bench/anticipation_table.py                    # all maneuvers, 13-dim
+    .venv/bin/python bench/anticipation_table.py --setting all-16 --methods frnn_el
+    .venv/bin/python bench/anticipation_table.py --quick            # 2 folds, tiny nets
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from learners.anticipation.data import load  # noqa: E402
+from learners.anticipation.evaluate import THRESHOLDS, anticipate, scores  # noqa: E402
+from learners.anticipation.experiment import METHODS, run_cv, summarize  # noqa: E402
+
+# dissertation Table 4.1 (13-dim, KLT) and 4.3 (16-dim, 3D head pose): Pr, Re, time (s)
+PUBLISHED = {
+    "all-13": {"chance": (20.0, 20.0, None), "svm": (43.7, 37.7, 1.20),
+               "random_forest": (51.9, 27.7, 1.20), "hmm_e": (63.9, 60.2, 3.26),
+               "hmm_f": (64.2, 36.8, 2.61), "hmm_ef": (67.8, 67.7, 3.72),
+               "iohmm": (74.2, 71.2, 3.83), "aio_hmm": (77.4, 71.2, 3.53),
+               "simple_rnn": (78.0, 71.1, 3.15), "frnn_ul": (82.2, 75.9, 3.75),
+               "frnn_el": (84.5, 77.1, 3.58)},
+    "lane-13": {"chance": (33.3, 33.3, None), "svm": (73.7, 57.8, 2.40),
+                "random_forest": (71.2, 53.4, 3.00), "hmm_e": (75.0, 60.4, 3.46),
+                "hmm_f": (76.4, 75.2, 3.62), "hmm_ef": (80.9, 79.6, 3.61),
+                "aio_hmm": (83.8, 79.2, 3.80), "simple_rnn": (85.4, 86.0, 3.53),
+                "frnn_ul": (92.7, 84.4, 3.46), "frnn_el": (88.2, 86.0, 3.42)},
+    "turns-13": {"chance": (33.3, 33.3, None), "svm": (64.7, 47.2, 2.40),
+                 "random_forest": (68.6, 44.4, 1.20), "hmm_e": (74.4, 66.6, 4.04),
+                 "hmm_f": (75.6, 60.1, 3.58), "hmm_ef": (73.5, 75.3, 4.53),
+                 "aio_hmm": (80.8, 75.2, 4.16), "simple_rnn": (75.2, 75.3, 3.68),
+                 "frnn_ul": (81.2, 78.6, 3.94), "frnn_el": (83.8, 79.9, 3.78)},
+    "all-16": {"aio_hmm": (77.4, 71.2, 3.53), "frnn_el": (90.5, 87.4, 3.16)},
+}
+OUT = ROOT / "bench" / "results"
+
+
+def _cell(s: dict[str, tuple[float, float]], key: str, pct: bool = True) -> str:
+    m, se = s[key]
+    return f"{100 * m:.1f}±{100 * se:.1f}" if pct else f"{m:.2f}±{se:.2f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--setting", default="all-13", choices=sorted(PUBLISHED))
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--seeds", default="0")
+    ap.add_argument("--epochs", type=int, default=60)
+    ap.add_argument("--copies", type=int, default=4)
+    ap.add_argument("--quick", action="store_true", help="2 folds, small nets, 4 epochs")
+    ap.add_argument("--out", default=str(OUT / "anticipation_table.json"))
+    args = ap.parse_args(argv)
+    setting, dims = args.setting.split("-")
+    ds = load(setting, int(dims))
+    methods = [m for m in args.methods.split(",") if m]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        ap.error(f"unknown methods {unknown}; known: {', '.join(METHODS)}")
+    seeds = [int(s) for s in args.seeds.split(",")]
+    cfg = {"folds": 2 if args.quick else 5, "epochs": 4 if args.quick else args.epochs,
+           "hidden": 8 if args.quick else 64, "fusion": 8 if args.quick else 64,
+           "eval_every": 2 if args.quick else 5, "copies": 1 if args.quick else args.copies}
+    t0 = time.perf_counter()
+    results: dict[str, dict] = {}
+    curves: dict[str, list[float]] = {}
+    conf = None
+    print(f"{ds.name}: {ds.y.size} events {ds.counts()}; config {cfg}; seeds {seeds}",
+          flush=True)
+    for m in methods:
+        nested, authors, wall = [], [], 0.0
+        probs, ys = [], []
+        for seed in seeds:
+            r = run_cv(ds, m, cfg, seed=seed)
+            nested += r.nested
+            authors += r.authors
+            wall += r.wall_s
+            probs += r.test_probs
+            ys += r.test_y
+            if m == "frnn_el" and seed == seeds[0]:
+                conf = r.confusion
+        P, Y = np.concatenate(probs), np.concatenate(ys)
+        curves[m] = [scores(Y, *anticipate(P, p))["f1"] for p in THRESHOLDS]
+        results[m] = {"nested": summarize(nested), "authors": summarize(authors),
+                      "folds_nested": nested, "folds_authors": authors, "wall_s": wall}
+        sn, sa = results[m]["nested"], results[m]["authors"]
+        print(f"  {m:<14} nested Pr {_cell(sn, 'precision')} Re {_cell(sn, 'recall')} "
+              f"t {_cell(sn, 'time_to_maneuver_s', False)} | authors Pr "
+              f"{_cell(sa, 'precision')} Re {_cell(sa, 'recall')} ({wall:.0f} s)", flush=True)
+    total = time.perf_counter() - t0
+    pub = PUBLISHED[args.setting]
+    print(f"\nTable 4.1 analogue, {args.setting} ({ds.y.size} events), seeds {seeds}, "
+          f"{cfg['folds']}-fold; mean±s.e. over folds x seeds; wall {total:.0f} s")
+    print("| method | nested Pr (%) | nested Re (%) | nested time (s) | authors' Pr | "
+          "authors' Re | paper Pr | paper Re | paper time |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for m in [*methods, *[k for k in pub if k not in methods]]:
+        p = pub.get(m)
+        ptxt = (f"{p[0]} | {p[1]} | {p[2] if p[2] is not None else '-'}" if p
+                else "- | - | -")
+        if m in results:
+            sn, sa = results[m]["nested"], results[m]["authors"]
+            print(f"| {m} | {_cell(sn, 'precision')} | {_cell(sn, 'recall')} | "
+                  f"{_cell(sn, 'time_to_maneuver_s', False)} | {_cell(sa, 'precision')} | "
+                  f"{_cell(sa, 'recall')} | {ptxt} |")
+        else:
+            print(f"| {m} | not run | | | | | {ptxt} |")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"setting": args.setting, "seeds": seeds, "config": cfg,
+                               "wall_s": total, "results": results, "published": pub,
+                               "f1_vs_pth": {"thresholds": THRESHOLDS, **curves},
+                               "confusion_frnn_el": conf.tolist() if conf is not None
+                               else None, "classes": ds.classes}, indent=1))
+    _figures(out.with_suffix(""), ds.classes, curves, conf)
+    print(f"wrote {out}")
+    return 0
+
+
+def _figures(stem: Path, classes: tuple[str, ...], curves: dict[str, list[float]],
+             conf: np.ndarray | None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for m, f1 in curves.items():
+        ax.plot(THRESHOLDS, [100 * v for v in f1], marker="o", ms=3, label=m)
+    ax.set_xlabel("prediction threshold p_th")
+    ax.set_ylabel("F1 (%) on test folds")
+    ax.set_title("F1 vs p_th (Fig. 4.13 analogue)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(f"{stem}_f1_pth.png", dpi=120)
+    plt.close(fig)
+    if conf is None:
+        return
+    norm = conf / np.maximum(conf.sum(1, keepdims=True), 1)
+    fig, ax = plt.subplots(figsize=(4.5, 4))
+    ax.imshow(norm, cmap="Blues", vmin=0, vmax=1)
+    for i in range(len(classes)):
+        for j in range(len(classes)):
+            ax.text(j, i, f"{norm[i, j]:.2f}", ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(len(classes)), classes, rotation=45, fontsize=8)
+    ax.set_yticks(range(len(classes)), classes, fontsize=8)
+    ax.set_xlabel("predicted (end_action = no prediction)")
+    ax.set_ylabel("true")
+    ax.set_title("F-RNN-EL, nested (Fig. 4.12 analogue)")
+    fig.tight_layout()
+    fig.savefig(f"{stem}_confusion.png", dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -58,7 +58,7 @@ class Dataset:
         return int(self.X.shape[1])
 
     def counts(self) -> dict[str, int]:
-        return {c: int((self.y == i).sum()) for i, c in enumerate(self.classes)}
+        return {str(c): int((self.y == i).sum()) for i, c in enumerate(self.classes)}
 
 
 def data_dir(repo_root: Path | None = None) -> Path:
@@ -93,7 +93,7 @@ def load(setting: str = "all", dims: int = 13, directory: Path | None = None) ->
     others = sorted(set(names) - {STRAIGHT})
     if STRAIGHT not in set(names):
         raise DataError(f"{path}: no '{STRAIGHT}' (driving straight) events")
-    classes = (STRAIGHT, *others)
+    classes = (STRAIGHT, *(str(o) for o in others))
     y = np.array([classes.index(n) for n in names], dtype=np.int64)
     inside, outside = _STREAMS[dims]
     return Dataset(f"{setting}-{dims}", X, y, classes, inside, outside, str(path))

@@ -177,3 +177,22 @@ def test_producer_publishes_named_parameters_in_props() -> None:
         assert heat[node["handle"]]["media"][0]["key"] == node["props"]["media_key"]
     with pytest.raises(ValueError, match="kappa_h"):
         Affordance.from_props({**params[0]["props"]["affordance"], "kappa_h": "x"})
+
+
+def test_tpp_baseline_features_and_perceptron_update() -> None:
+    from learners.planit.experiments import TPPBaseline, tpp_features
+
+    scene = watching_scene()
+    between = np.column_stack([np.full(20, 2.0), np.linspace(0.5, 3.5, 20)])
+    behind = np.column_stack([np.full(20, 0.5), np.linspace(0.5, 3.5, 20)])
+    f_between, f_behind = tpp_features(scene, between), tpp_features(scene, behind)
+    assert f_between[10:13].sum() > 0 and f_behind[10:13].sum() == 0  # on the edge, or not
+    scenes = make_dataset(8, seed=2)
+    labels = label_dataset(scenes, 8, Crowd(seed=2), 2)
+    one = TPPBaseline(scenes[:1], labels, rounds=1, seed=0)
+    labs = labels[scenes[0].name]
+    phis = np.array([tpp_features(scenes[0], lab.trajectory.points[
+        np.linspace(0, len(lab.trajectory.points) - 1, 40).round().astype(int)]) for lab in labs])
+    diffs = [phis[i] - phis[j] for i in range(len(labs)) for j in range(len(labs))
+             if labs[i].score > labs[j].score]
+    assert not one.w.any() if not diffs else any(np.allclose(one.w, d) for d in diffs)

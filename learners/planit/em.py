@@ -22,7 +22,7 @@ __all__ = ["EMResult", "fit_em", "initial_model", "recovery_error", "sra_kappa"]
 
 KAPPA_MAX = 50.0
 #: Proximity activities are close by definition (eq. 3.2): their distance term stays near.
-DIST_MAX, STD_MAX = 1.2, 0.5
+DIST_MAX, STD_MAX = 0.8, 0.5
 
 
 def sra_kappa(r_bar: float) -> float:

@@ -19,7 +19,7 @@ from learners.planit.em import fit_em
 from learners.planit.model import AffordanceModel
 from planners.navigation.scene import DISTANCE_ACTIVITIES, Scene
 
-__all__ = ["BASELINES", "Labelled", "PUBLISHED", "Scored", "hic", "label_dataset", "resample", "select_eta0",
+__all__ = ["BASELINES", "Labelled", "PUBLISHED", "Scored", "TPPBaseline", "hic", "tpp_features", "label_dataset", "resample", "select_eta0",
            "learn", "misclassification", "ndcg", "run_table"]
 
 Cost = Callable[[Scene, np.ndarray], float]
@@ -30,7 +30,7 @@ PUBLISHED = {
     "HICMCC": ((.32, .04), (.29, .05)), "TPP": ((.33, .03), (.34, .05)),
     "Ours within-env": ((.32, .05), (.19, .03)), "Ours cross-env": ((.27, .04), (.17, .05)),
 }
-ETA_0_GRID = (0.05, 0.2, 0.5)
+ETA_0_GRID = (0.05, 0.2, 0.5, 1.0, 2.0)
 
 
 def _obstacles(scene: Scene) -> np.ndarray:
@@ -76,6 +76,60 @@ def hicmcc(scene: Scene, pts: np.ndarray) -> float:
 
 
 BASELINES: dict[str, Cost] = {"MCP": mcp, "MCC": mcc, "HIC": hic, "HICMCC": hicmcc}
+#: Distance bins (m) of the TPP features.
+_BINS = (0.5, 1.0, 1.5, 2.0)
+
+
+def tpp_features(scene: Scene, pts: np.ndarray) -> np.ndarray:
+    """Chapter-2-style trajectory features for the TPP baseline: histograms of the distance
+    to the nearest human and to the nearest object, the share of waypoints near a distance
+    activity's edge by position along it, and ahead of / behind a close-proximity human."""
+    hs = np.array([[h.x, h.y] for h in scene.humans]) if scene.humans else np.zeros((0, 2))
+    near_h = np.min(np.hypot(pts[:, None, 0] - hs[None, :, 0], pts[:, None, 1] - hs[None, :, 1]),
+                    axis=1) if len(hs) else np.full(len(pts), 9.0)
+    near_o = _nearest(scene, pts)
+    hist = lambda d: np.bincount(np.digitize(d, _BINS), minlength=len(_BINS) + 1) / len(d)  # noqa: E731
+    edge = np.zeros(3)
+    prox = np.zeros(2)
+    for act in scene.activities:
+        h, o = scene.human_xy(act), scene.object_xy(act)
+        if act.kind in DISTANCE_ACTIVITIES:
+            e = o - h
+            t = ((pts - h) @ e) / max(float(e @ e), 1e-9)
+            d = np.hypot(*(pts - (h + np.clip(t, 0, 1)[:, None] * e)).T)
+            on = (d < 0.5) & (t > 0) & (t < 1)
+            edge += np.bincount(np.minimum((t[on] * 3).astype(int), 2), minlength=3) / len(pts)
+        else:
+            yaw = scene.humans[act.human].yaw
+            v = pts - h
+            close = np.hypot(*v.T) < 1.0
+            ahead = (v @ np.array([math.cos(yaw), math.sin(yaw)])) > 0
+            prox += [float(np.mean(close & ahead)), float(np.mean(close & ~ahead))]
+    return np.concatenate([hist(near_h), hist(near_o), edge, prox, [1.0]])
+
+
+class TPPBaseline:
+    """The Trajectory Preference Perceptron (Alg. 1 of ch. 2, ``w += phi(ybar) - phi(y)``)
+    on :func:`tpp_features`, from coactive feedback in a few training rooms: the robot shows
+    its best candidate, the simulated user answers with one the crowd scored better."""
+
+    def __init__(self, rooms: Sequence[Scene], labels: dict[str, list[Labelled]], *,
+                 rounds: int = 3, seed: int = 0) -> None:
+        rng = np.random.default_rng([seed, 5])
+        self.w = np.zeros(len(_BINS) * 2 + 2 + 3 + 2 + 1)
+        for s in rooms:
+            labs = labels[s.name]
+            phis = np.array([tpp_features(s, resample(lab.trajectory.points)) for lab in labs])
+            scores = np.array([lab.score for lab in labs])
+            for _ in range(rounds):
+                shown = int(np.argmax(phis @ self.w + 1e-9 * rng.random(len(labs))))
+                better = np.flatnonzero(scores > scores[shown])
+                if len(better):
+                    self.w += phis[int(rng.choice(better))] - phis[shown]
+
+    def cost(self, scene: Scene, pts: np.ndarray) -> float:
+        """Lower is better: the negated learned score."""
+        return -float(self.w @ tpp_features(scene, pts))
 
 
 def label_dataset(scenes: Sequence[Scene], per_scene: int, crowd: Crowd, seed: int
@@ -181,7 +235,9 @@ def run_table(scenes: Sequence[Scene], labels: dict[str, list[Labelled]], *, fol
             if not test or not train:
                 continue
             model = learn(train, labels, select_eta0(train, labels))
-            _score({**base, "Ours": model.log_cost}, test, labels, within, rng)
+            tpp = TPPBaseline(train[:max(1, len(train) // 4)], labels, seed=seed + f)
+            _score({**base, "TPP": tpp.cost, "Ours": model.log_cost}, test, labels, within,
+                   rng)
         cross = Scored({}, {}, {})
         if other:
             model = learn(other, labels, select_eta0(other, labels))

@@ -31,9 +31,9 @@ def register(app: typer.Typer) -> None:
 def navigation(
     scene_file: Annotated[Path, typer.Argument(help="a scene file (docs/planit.md)")],
     start: Annotated[tuple[float, float] | None, typer.Option(
-        help="start x y in metres [default: near the left wall, mid height]")] = None,
+        help="start x y in metres [default: the free cell nearest the left wall's middle]")] = None,
     goal: Annotated[tuple[float, float] | None, typer.Option(
-        help="goal x y in metres [default: near the right wall, mid height]")] = None,
+        help="goal x y in metres [default: the free cell nearest the right wall's middle]")] = None,
     server: Annotated[str, typer.Option(help="RoboBrain server URL")] = "http://127.0.0.1:8000",
     api_key: Annotated[str | None, typer.Option(help="API key (contribute role to post "
                                                      "feedback)")] = None,
@@ -65,7 +65,8 @@ def navigation(
         with RoboBrainClient(server, api_key) as rb:
             planner = NavigationPlanner(rb)
             try:
-                result = planner.plan(scene, a, b)
+                # a default end may fall on furniture: it moves to the nearest free cell
+                result = planner.plan(scene, a, b, snap_m=None if start and goal else 2.0)
             except MissingKnowledge:
                 raise
             except PlannerError as exc:

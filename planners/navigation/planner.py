@@ -121,8 +121,9 @@ class NavigationPlanner:
         return AffordanceModel(affs, eta_0), used, missing
 
     def plan(self, scene: Scene, start: tuple[float, float], goal: tuple[float, float],
-             model: AffordanceModel | None = None) -> NavPlan:
-        """The cheapest path from ``start`` to ``goal`` under the retrieved affordances."""
+             model: AffordanceModel | None = None, *, snap_m: float | None = None) -> NavPlan:
+        """The cheapest path from ``start`` to ``goal`` under the retrieved affordances;
+        each end moves to the nearest free cell within ``snap_m`` (default 3 cells)."""
         t0 = time.perf_counter()
         used: dict[str, str] = {}
         missing: list[str] = []
@@ -155,7 +156,9 @@ class NavigationPlanner:
             w = step * 0.5 * (ratio[a] + ratio[b])
             graph.add_weighted_edges_from(zip(a[ok].tolist(), b[ok].tolist(), w[ok].tolist(),
                                               strict=True))
-        s, g = self._snap(pts, free, start, "start"), self._snap(pts, free, goal, "goal")
+        snap = 3 * res if snap_m is None else snap_m
+        s, g = self._snap(pts, free, start, "start", snap), self._snap(pts, free, goal, "goal",
+                                                                       snap)
         heuristic = lambda u, v: float(np.hypot(*(pts[u] - pts[v])))  # noqa: E731
         try:
             nodes = nx.astar_path(graph, s, g, heuristic=heuristic, weight="weight")
@@ -168,12 +171,12 @@ class NavigationPlanner:
         return NavPlan(scene, path, cost, used, missing, model,
                        {"retrieve": (t1 - t0) * 1e3, "plan": (t2 - t1) * 1e3})
 
-    def _snap(self, pts: np.ndarray, free: np.ndarray, xy: tuple[float, float], what: str
-              ) -> int:
+    def _snap(self, pts: np.ndarray, free: np.ndarray, xy: tuple[float, float], what: str,
+              snap: float) -> int:
         d = np.hypot(pts[:, 0] - xy[0], pts[:, 1] - xy[1])
         d[~free] = np.inf
         i = int(np.argmin(d))
-        if not math.isfinite(d[i]) or d[i] > 3 * self.resolution:
+        if not math.isfinite(d[i]) or d[i] > snap:
             raise PlannerError(f"{what} {xy} is not in free space (inside furniture, next to "
                                "a human or outside the room); pick another point")
         return i
@@ -203,8 +206,15 @@ def render(plan: NavPlan, path: Any) -> None:
     heat = plan.model.activity_map(s, 0.05)
     fig, ax = plt.subplots(figsize=(6, 6 * s.height / s.width))
     ax.imshow(heat, origin="lower", extent=(0, s.width, 0, s.height), cmap="jet")
+    from matplotlib.patches import Rectangle
+
     for f in s.furniture:
-        ax.text(f.x, f.y, f.name, color="white", ha="center", fontsize=7)
+        hw, hd = f.half
+        c, si = math.cos(f.yaw), math.sin(f.yaw)
+        corner = (f.x - c * hw + si * hd, f.y - si * hw - c * hd)
+        ax.add_patch(Rectangle(corner, 2 * hw, 2 * hd, angle=math.degrees(f.yaw),
+                               fill=False, edgecolor="white"))
+        ax.text(f.x, f.y, f.name, color="white", ha="center", va="center", fontsize=7)
     for h in s.humans:
         ax.plot(h.x, h.y, "wo")
         ax.arrow(h.x, h.y, 0.3 * math.cos(h.yaw), 0.3 * math.sin(h.yaw), color="white",

@@ -102,6 +102,11 @@ def test_bad_start_and_bad_parameters_are_refused_by_name(server: str) -> None:
         planner = NavigationPlanner(rb)
         with pytest.raises(PlannerError, match="start .* is not in free space"):
             planner.plan(WATCH, (1.5, 2.5), (3.2, 4.6))
+        inside_tv = (5.4, 2.5)
+        with pytest.raises(PlannerError, match="goal .* is not in free space"):
+            planner.plan(WATCH, (3.2, 0.4), inside_tv)
+        moved = planner.plan(WATCH, (3.2, 0.4), inside_tv, snap_m=2.0)
+        assert np.hypot(*(moved.path[-1] - inside_tv)) < 1.0
     with pytest.raises(PlannerError, match="resolution"):
         NavigationPlanner(None, resolution=5.0)  # type: ignore[arg-type]
 

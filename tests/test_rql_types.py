@@ -5,6 +5,8 @@ rql/analyzer.py uses it (docs/mutation.md)."""
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 import rql
@@ -70,8 +72,13 @@ def type_error(program: str) -> RQLTypeError:
     return info.value
 
 
+def case_id(program: str) -> str:
+    """A plain test id (tools that select tests by id choke on newlines and brackets)."""
+    return re.sub(r"\W+", "_", program.replace("λ", "lambda")).strip("_")[:60]
+
+
 @pytest.mark.parametrize(("program", "line", "column", "message", "hint"), CASES,
-                         ids=[c[0] for c in CASES])
+                         ids=[case_id(c[0]) for c in CASES])
 def test_type_errors(program: str, line: int, column: int, message: str, hint: str | None
                      ) -> None:
     got = type_error(program).to_dict()
@@ -89,11 +96,14 @@ def test_a_missing_record_or_path_field_lists_the_fields():
                                "'end'"]
 
 
-@pytest.mark.parametrize("program", [
+WELL_TYPED = [
     "'a' + 'b'", "[1] + [2]", "1 + 2", "null - 1", "1 - null", "'a' < 'b'", "1 in [1]",
     "'a' in 'abc'", f"map (λr → r.e.belief + 1) {FETCH_EDGE}",
     f"map (λr → r.p.length * 2) {FETCH_PATH}", f"map (λr → r.u.name + '!') {FETCH_EDGE}",
     "f x := x + 1\nf 2", "f x := x.name\nmap f (fetch (v))",
-])
+]
+
+
+@pytest.mark.parametrize("program", WELL_TYPED, ids=[case_id(p) for p in WELL_TYPED])
 def test_well_typed_programs_pass(program: str) -> None:
     rql.analyze(rql.parse(program))

@@ -66,8 +66,10 @@ def main() -> None:
             for setting, scored in settings.items():
                 for method in scored.miscls:
                     name = method if method != "Ours" else f"Ours {setting}-env"
-                    c = cells.setdefault((kind, name), {"miscls": [], "ndcg3": []})
+                    c = cells.setdefault((kind, name), {"miscls": [], "ndcg1": [],
+                                                        "ndcg3": []})
                     c["miscls"] += scored.miscls[method]
+                    c["ndcg1"] += scored.ndcg1.get(method, [])
                     c["ndcg3"] += scored.ndcg3.get(method, [])
         print(f"seed {seed} done at {time.perf_counter() - t0:.0f} s", flush=True)
     print(f"\nTable 3.1 analogue: misclassification rate (standard error); {args.rooms} rooms, "
@@ -83,7 +85,7 @@ def main() -> None:
         print(f"{m:<17}{_cell(b['miscls'] if b else []):>14}{pubs[0]:>12}"
               f"{_cell(lv['miscls'] if lv else []):>14}{pubs[1]:>12}{nd[0]:>12}{nd[1]:>12}")
         rows[m] = {k: {"miscls": float(np.mean(c["miscls"])), "n": len(c["miscls"]),
-                       "ndcg3": float(np.mean(c["ndcg3"]))}
+                       "ndcg1": float(np.mean(c["ndcg1"])), "ndcg3": float(np.mean(c["ndcg3"]))}
                    for k, c in (("bedroom", b), ("living_room", lv)) if c}
     print("(TPP: Alg. 1's update on chapter-2-style navigation features, coactive feedback "
           "in a quarter of the training rooms; learners.planit.experiments.TPPBaseline)")
@@ -105,6 +107,7 @@ def main() -> None:
     print(f"\nwall time {wall:.0f} s, load average {os.getloadavg()[0]:.1f}")
     if model is not None and not args.quick:
         _heatmaps(model, OUT / "planit_heatmaps.png")
+        _ndcg_plot(cells, OUT / "planit_fig3_11.png")
         (OUT / "planit_table.json").write_text(json.dumps(
             {"seeds": args.seeds, "rooms": args.rooms, "per_room": args.per_room,
              "table": rows, "recovery": recovery, "wall_s": round(wall, 1)}, indent=1))
@@ -127,6 +130,28 @@ def _heatmaps(model: object, path: Path) -> None:
             ax.set_xticks([])
             ax.set_yticks([])
     fig.suptitle("PlanIt affordances: human at the centre facing right, object 1 m ahead")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+
+
+def _ndcg_plot(cells: dict[tuple[str, str], dict[str, list[float]]], path: Path) -> None:
+    """Fig. 3.11 analogue: nDCG@1 and @3 per method, standard error bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
+    for ax, kind in zip(axes, ("bedroom", "living_room"), strict=True):
+        names = [m for m in METHODS if (kind, m) in cells]
+        for j, key in enumerate(("ndcg1", "ndcg3")):
+            vals = [cells[(kind, m)][key] for m in names]
+            ax.bar(np.arange(len(names)) + 0.4 * j, [np.mean(v) for v in vals], 0.4,
+                   yerr=[np.std(v, ddof=1) / np.sqrt(len(v)) for v in vals],
+                   label=f"nDCG@{key[-1]}")
+        ax.set_xticks(np.arange(len(names)) + 0.2, names, rotation=30, fontsize=7)
+        ax.set_title(kind.replace("_", " "))
+    axes[0].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=90)
 

@@ -196,3 +196,11 @@ def test_tpp_baseline_features_and_perceptron_update() -> None:
     diffs = [phis[i] - phis[j] for i in range(len(labs)) for j in range(len(labs))
              if labs[i].score > labs[j].score]
     assert not one.w.any() if not diffs else any(np.allclose(one.w, d) for d in diffs)
+
+
+def test_the_committed_scene_files_are_the_seed_0_data_set() -> None:
+    root = Path(__file__).resolve().parent.parent / "bench" / "results" / "planit_scenes"
+    scenes = {s.name: s for s in make_dataset(112, seed=0)}
+    files = sorted(root.glob("*.json"))
+    assert len(files) == 112
+    assert all(load_scene(f) == scenes[f.stem] for f in files)

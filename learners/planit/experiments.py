@@ -183,13 +183,13 @@ class Scored:
     ndcg3: dict[str, list[float]]
 
 
-def _score(methods: dict[str, Cost], test: Sequence[Scene], labels: dict[str, list[Labelled]],
+def _score(methods: dict[str, Cost | None], test: Sequence[Scene], labels: dict[str, list[Labelled]],
            out: Scored, rng: np.random.Generator) -> None:
     for s in test:
         labs = labels[s.name]
         scores = [lab.score for lab in labs]
         for name, cost in methods.items():
-            if name == "Chance":
+            if cost is None:
                 costs = list(rng.random(len(labs)))
             else:
                 costs = [cost(s, resample(lab.trajectory.points)) for lab in labs]
@@ -226,7 +226,7 @@ def run_table(scenes: Sequence[Scene], labels: dict[str, list[Labelled]], *, fol
     for kind in kinds:
         mine = [s for s in scenes if s.kind == kind]
         other = [s for s in scenes if s.kind != kind]
-        base = {"Chance": mcp, **BASELINES}
+        base: dict[str, Cost | None] = {"Chance": None, **BASELINES}  # None: random costs
         within = Scored({}, {}, {})
         order = [mine[i] for i in rng.permutation(len(mine))]
         for f in range(folds):

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ACTIVITIES", "DISTANCE_ACTIVITIES", "FURNITURE", "KINDS", "Activity", "Furniture",
+__all__ = ["ACTIVITIES", "ACTIVITY_OBJECT", "DISTANCE_ACTIVITIES", "FURNITURE", "KINDS",
+           "PROXIMITY_ACTIVITIES", "Activity", "Furniture",
            "Human", "Scene", "SceneError", "load_scene", "make_dataset", "make_scene",
            "save_dataset", "save_scene"]
 

@@ -113,9 +113,10 @@ export class NodePanel {
   _edgeEvidence(e, evidence) {
     const docs = (e.sources || []).filter((id) => evidence[id]);
     if (!docs.length) return "";
-    return h("ul.evidence", {}, docs.map((id) => {
+    // divs, not a nested list: "#edge-list li" stays one row per edge
+    return h("div.evidence", {}, docs.map((id) => {
       const ev = evidence[id];
-      return h("li", {}, h("a.mono.feed-link", { href: api.feedUrl(id), target: "_blank", rel: "noopener",
+      return h("div", {}, h("a.mono.evidence-link", { href: api.feedUrl(id), target: "_blank", rel: "noopener",
         text: `${ev.source || "?"} · ${id.slice(0, 12)}` }), ...this._evidenceBits(ev));
     }));
   }

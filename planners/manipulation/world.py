@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import pybullet as pb
-import pybullet_data
+import pybullet_data  # ships inside the pybullet wheel (no separate package)
 
 from planners.manipulation.catalog import CATALOG, HUMAN, ObjectSpec
 from planners.manipulation.context import ROBOT_BASE, TABLE_TOP, Context

@@ -1,8 +1,9 @@
 """Learners of chapters 2-5 as knowledge producers that publish their parameters as feeds.
 
 The platform: ``learners.producer`` (the protocol), ``learners.registry`` (the producers),
-``learners.publish`` (feed + npz media, through the KB or a server). The first producer is
-coactive TPP (``learners.coactive``). See docs/learners.md.
+``learners.publish`` (feed + npz media, through the KB or a server). The producers: coactive
+TPP (``learners.coactive``), PlanIt (``learners.planit``), F-RNN-EL (``learners.anticipation``).
+See docs/learners.md.
 """
 
 from __future__ import annotations

@@ -239,3 +239,18 @@ def count_color(data: bytes, rgb: tuple[int, int, int], tolerance: int = 40) -> 
                 and abs(px[k + 2] - b0) <= tolerance):
             n += 1
     return n
+
+
+@contextmanager
+def seeded_server(data_dir: Path, *, env: dict[str, str] | None = None
+                  ) -> Iterator[tuple[str, dict[str, Any]]]:
+    """The seed graph written into ``data_dir`` and served by a real server: (base URL, what
+    ``seed_data_dir`` returned). Fails, never skips, when the browser set-up is missing."""
+    why = browser_missing()
+    if why:
+        import pytest
+
+        pytest.fail(f"browser tests need the set-up: {why}")
+    seeded = seed_data_dir(data_dir)
+    with run_server(data_dir, env=env) as base:
+        yield base, seeded

@@ -19,10 +19,8 @@ from browser_support import (
     ARTIFACTS,
     CHROMIUM,
     CHROMIUM_ARGS,
-    browser_missing,
     count_color,
-    run_server,
-    seed_data_dir,
+    seeded_server,
 )
 
 HIGHLIGHT = (0xE8, 0x17, 0x5D)  # ui/src/graphview.js HIGHLIGHT
@@ -32,12 +30,7 @@ pytestmark = pytest.mark.timeout(180)
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
-    why = browser_missing()
-    if why:
-        pytest.fail(f"browser tests need the set-up: {why}")
-    data_dir = tmp_path_factory.mktemp("browser") / "data"
-    seeded = seed_data_dir(data_dir)
-    with run_server(data_dir) as base:
+    with seeded_server(tmp_path_factory.mktemp("browser") / "data") as (base, seeded):
         yield {"base": base, **seeded}
 
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import httpx
 import pytest
-from browser_support import CHROMIUM, CHROMIUM_ARGS, browser_missing, run_server, seed_data_dir
+from browser_support import CHROMIUM, CHROMIUM_ARGS, seeded_server
 
 LEGACY = {"feedtype": "Object Affordance", "text": "A #human can use a #mug.",
           "source_text": "Kitchen lab", "source_url": "http://example.org/kitchen/7",
@@ -35,12 +35,7 @@ def submit_and_wait(base: str, feed: dict[str, Any], timeout_s: float = 60.0) ->
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
-    why = browser_missing()
-    if why:
-        pytest.fail(f"browser tests need the set-up: {why}")
-    data_dir = tmp_path_factory.mktemp("evidence") / "data"
-    seed_data_dir(data_dir)
-    with run_server(data_dir) as base:
+    with seeded_server(tmp_path_factory.mktemp("evidence") / "data") as (base, _):
         yield {"base": base, "legacy": submit_and_wait(base, LEGACY),
                "hostile": submit_and_wait(base, HOSTILE)}
 

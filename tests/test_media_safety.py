@@ -15,7 +15,7 @@ from typing import Any
 
 import httpx
 import pytest
-from browser_support import CHROMIUM, CHROMIUM_ARGS, browser_missing, run_server, seed_data_dir
+from browser_support import CHROMIUM, CHROMIUM_ARGS, seeded_server
 from fastapi.testclient import TestClient
 from fixtures_api import KEYS, assert_envelope
 
@@ -97,15 +97,10 @@ def test_a_revoked_key_in_a_cookie_reads_as_anonymous(keyed_client: TestClient) 
 # -- in a real browser -------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
-    why = browser_missing()
-    if why:
-        pytest.fail(f"browser tests need the set-up: {why}")
-    data_dir = tmp_path_factory.mktemp("media-safety") / "data"
-    seed_data_dir(data_dir)
     # HTML inline on purpose: the sandboxing CSP alone must stop its script
     env = {"ROBOBRAIN_API_KEYS": json.dumps(KEYS), "ROBOBRAIN_ANONYMOUS_ROLE": "read",
            "ROBOBRAIN_MEDIA_INLINE_TYPES": json.dumps(["image/png", "text/html"])}
-    with run_server(data_dir, env=env) as base:
+    with seeded_server(tmp_path_factory.mktemp("media-safety") / "data", env=env) as (base, _):
         h = {"X-API-Key": "contrib-key"}
         keys = {}
         for name, body, mime in (("html", EVIL_HTML, "text/html"),

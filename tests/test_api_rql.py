@@ -220,8 +220,11 @@ def test_no_program_runs_on_the_event_loop(tmp_path: Path) -> None:
 
             def slow(salt: int) -> None:
                 with httpx.Client(base_url=url, timeout=30, headers={"X-API-Key": "k1"}) as c:
-                    slow_answers.append(c.post("/rql", json={
-                        "program": f"# salt {salt}\n{SLOW}"}))
+                    for _ in range(10):  # a probe below may hold a slot when this one arrives
+                        r = c.post("/rql", json={"program": f"# salt {salt}\n{SLOW}"})
+                        if r.status_code != 429:
+                            break
+                    slow_answers.append(r)
 
             threads = [threading.Thread(target=slow, args=(i,)) for i in range(2)]
             t0 = time.perf_counter()

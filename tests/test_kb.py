@@ -5,15 +5,24 @@ operations log and its rewrite, and persistence across a reopen."""
 
 from __future__ import annotations
 
+import gc
+import os
+import socket
+import sqlite3
 import threading
+import time
 from collections.abc import Iterator
+from contextlib import closing
+from datetime import date
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from engine.builder import GraphBuilder
+from engine.input_policy import InputRejected
 from engine.kb import KB, Document, canonical_json, document_id
+from engine.lease import BuilderBusy, LeaseLost
 from engine.memory import MemoryStore
 
 
@@ -233,3 +242,158 @@ def test_documents_are_numbered_and_listed_a_page_at_a_time(kb):
     assert [d.seq for d in listed] == sorted(d.seq for d in listed)
     assert len({d.seq for d in listed}) == 100
     assert kb.get(subs[-1].id).seq > listed[-1].seq
+
+
+# -- the builder lease, in process: two KB objects on one file are two holders -------------
+def lease_threads() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name == "robobrain-lease" and t.is_alive()]
+
+
+def lease_row(path: Path) -> tuple | None:
+    """The lease row as another connection sees it (holder, acquired_at, expires_at)."""
+    with closing(sqlite3.connect(path)) as db:
+        return db.execute("SELECT holder, acquired_at, expires_at FROM builder_lease").fetchone()
+
+
+@pytest.fixture
+def pair(tmp_path: Path) -> Iterator[tuple[KB, KB]]:
+    a, b = KB(tmp_path / "kb.sqlite"), KB(tmp_path / "kb.sqlite")
+    yield a, b
+    b.close()
+    a.close()
+
+
+def test_one_of_two_kb_objects_holds_the_builder_lease(pair):
+    a, b = pair
+    threads = len(lease_threads())
+    assert a.builder_lease() is None and b.builder_lease() is None
+    assert a.holds_builder is False and b.holds_builder is False
+    got = a.acquire_builder()
+    assert got.mine and got.holder == a.holder != b.holder and a.holds_builder is True
+    assert (got.host, got.pid) == (socket.gethostname(), os.getpid())
+    assert got.expires_at - got.heartbeat_at == pytest.approx(a.lease_s)
+    assert len(lease_threads()) == threads + 1  # the holder's heartbeat
+    other = b.acquire_builder()
+    assert not other.mine and other.holder == a.holder and b.holds_builder is False
+    seen = b.builder_lease()
+    assert seen is not None and seen.holder == a.holder and not seen.mine
+    mine = a.builder_lease()
+    assert mine is not None and mine.mine
+    assert len(lease_threads()) == threads + 1  # the follower runs none
+    renewed = a.acquire_builder()
+    assert renewed.acquired_at == got.acquired_at and renewed.expires_at >= got.expires_at
+
+
+def test_a_follower_cannot_mark_documents(pair):
+    a, b = pair
+    doc_id = a.submit("feed", feed(1), source="s").id
+    a.acquire_builder()
+    for write in (lambda: b.mark_applied(doc_id, []), lambda: b.mark_rejected(doc_id, "x"),
+                  lambda: b.rewrite_ops(iter([]))):
+        with pytest.raises(BuilderBusy, match="another process is the builder"):
+            write()
+    assert b.holds_builder is False
+    assert a.get(doc_id).status == "queued" and a.queue_length() == 1
+    a.mark_applied(doc_id, [])
+    assert b.get(doc_id).status == "applied"
+
+
+def test_the_first_write_takes_a_free_lease(tmp_path, kb):
+    threads = len(lease_threads())
+    doc_id = kb.submit("feed", feed(1), source="s").id
+    assert kb.holds_builder is False and lease_row(tmp_path / "kb.sqlite") is None
+    kb.mark_rejected(doc_id, "x")
+    assert kb.holds_builder is True and lease_row(tmp_path / "kb.sqlite")[0] == kb.holder
+    assert len(lease_threads()) == threads + 1
+
+
+def test_release_hands_the_lease_over(tmp_path, pair):
+    a, b = pair
+    threads = len(lease_threads())
+    doc_id = a.submit("feed", feed(1), source="s").id
+    a.acquire_builder()
+    a.release_builder()
+    assert a.holds_builder is False and a.builder_lease() is None
+    assert lease_row(tmp_path / "kb.sqlite") is None
+    assert len(lease_threads()) == threads  # the heartbeat stopped
+    assert b.acquire_builder().mine
+    with pytest.raises(BuilderBusy):
+        a.mark_applied(doc_id, [])
+    assert a.get(doc_id).status == "queued"
+
+
+def test_a_lost_lease_is_seen_by_the_fence(tmp_path, pair):
+    a, b = pair
+    doc_id = a.submit("feed", feed(1), source="s").id
+    a.acquire_builder()
+    with closing(sqlite3.connect(tmp_path / "kb.sqlite", isolation_level=None)) as db:
+        db.execute("UPDATE builder_lease SET expires_at = 0")  # a froze past its lease
+    assert b.acquire_builder().mine
+    with pytest.raises(LeaseLost, match="lost the builder lease") as err:
+        a.mark_applied(doc_id, [])
+    assert err.value.now_held_by is not None and err.value.now_held_by.holder == b.holder
+    assert a.holds_builder is False and a.get(doc_id).status == "queued"
+    assert lease_row(tmp_path / "kb.sqlite")[0] == b.holder
+
+
+def test_the_heartbeat_notices_a_lost_lease(tmp_path):
+    a = KB(tmp_path / "kb.sqlite", lease_s=0.3)  # renewed every 0.1 s
+    try:
+        a.acquire_builder()
+        with closing(sqlite3.connect(tmp_path / "kb.sqlite", isolation_level=None)) as db:
+            db.execute("UPDATE builder_lease SET holder = 'someone else'")
+        deadline = time.monotonic() + 5
+        while a.holds_builder and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert a.holds_builder is False
+    finally:
+        a.close()
+
+
+def test_close_gives_the_lease_back(tmp_path):
+    a, b = KB(tmp_path / "kb.sqlite"), KB(tmp_path / "kb.sqlite")
+    try:
+        threads = len(lease_threads())
+        a.acquire_builder()
+        a.close()
+        assert lease_row(tmp_path / "kb.sqlite") is None
+        assert len(lease_threads()) == threads
+        assert b.builder_lease() is None and b.acquire_builder().mine
+    finally:
+        b.close()
+
+
+def test_a_kb_object_never_closed_frees_the_lease_when_collected(tmp_path):
+    b = KB(tmp_path / "kb.sqlite")
+    try:
+        before = set(lease_threads())
+        a = KB(tmp_path / "kb.sqlite")
+        holder = a.acquire_builder().holder
+        [beat] = set(lease_threads()) - before
+        del a
+        gc.collect()
+        beat.join(timeout=5)
+        assert not beat.is_alive()  # its heartbeat stopped with it
+        assert lease_row(tmp_path / "kb.sqlite")[0] == holder  # the row is still there ...
+        assert b.builder_lease() is None  # ... but free: its holder is gone from this process
+        assert b.acquire_builder().mine
+    finally:
+        b.close()
+
+
+# -- what canonical_json refuses -----------------------------------------------------------
+def test_canonical_json_names_the_field_it_cannot_write(kb):
+    with pytest.raises(InputRejected) as err:
+        canonical_json({"nodes": [{"handle": "ok"}, {"handle": "\ud800"}]})
+    assert [i.path for i in err.value.issues] == ["nodes.1.handle"]
+    with pytest.raises(InputRejected, match="props.n: integer out of range"):
+        canonical_json({"props": {"n": 2**64}})
+    with pytest.raises(InputRejected, match="not JSON serializable: Day"):
+        canonical_json({"at": Day(2026, 1, 1)})  # orjson refuses what the policy lets by
+    with pytest.raises(InputRejected, match="props.n"):
+        kb.submit("feed", {"source": "s", "props": {"n": -(2**63) - 1}}, source="s")
+    assert kb.list_documents() == [] and kb.queue_length() == 0
+
+
+class Day(date):
+    """A date subclass: the policy passes dates, orjson writes only the base class."""

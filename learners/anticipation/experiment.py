@@ -23,7 +23,7 @@ from learners.anticipation.evaluate import anticipate, best_threshold, confusion
 
 __all__ = ["BASELINES", "METHODS", "CVResult", "make_model", "run_cv", "summarize"]
 
-BASELINES = ("chance", "svm", "random_forest", "hmm_e", "hmm_f", "hmm_ef")
+BASELINES = ("chance", "svm", "random_forest", "hmm_e", "hmm_f", "hmm_ef", "iohmm", "aio_hmm")
 METHODS = (*BASELINES, "simple_rnn", "frnn_ul", "frnn_el")
 METRICS = ("precision", "recall", "f1", "time_to_maneuver_s", "fpp")
 
@@ -39,6 +39,12 @@ def make_model(method: str, ds: Dataset, config: Mapping[str, Any], seed: int) -
         cols = {"hmm_e": ds.outside, "hmm_f": ds.inside,
                 "hmm_ef": (*ds.inside, *ds.outside)}[method]
         return HMMAnticipator(cols, c, states=int(config.get("hmm_states", 3)), seed=seed)
+    if method in ("iohmm", "aio_hmm"):
+        from learners.anticipation.iohmm import IOHMMAnticipator
+
+        return IOHMMAnticipator(ds.inside, ds.outside, c, autoregressive=method == "aio_hmm",
+                                states=tuple(config.get("iohmm_states", (2, 3, 4))),
+                                iters=int(config.get("iohmm_iters", 40)), seed=seed)
     if method in ("simple_rnn", "frnn_ul", "frnn_el"):
         from learners.anticipation.models import RNNAnticipator
 
@@ -68,7 +74,12 @@ class CVResult:
 
 def _snapshots(model: Any, Xa: np.ndarray, ya: np.ndarray, Xv: np.ndarray,
                Xt: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """{epoch: (validation probs, test probs)}; one entry (epoch 0) for non-RNN models."""
+    """{epoch: (validation probs, test probs)}; one entry (epoch 0) for fixed models.
+
+    A model with ``checkpoints`` reports several candidates while it fits: an RNN its
+    epochs, the (A)IO-HMM its variants (key ``10 * states + road prior``); the nested
+    selection treats both alike.
+    """
     snaps: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def keep(epoch: int, m: Any) -> None:

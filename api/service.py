@@ -306,7 +306,7 @@ class Service:
             t0 = time.monotonic()
             report = self.engine.builder.run(batch=chunk, max_docs=chunk,
                                              on_applied=self._applied_here)
-            n = report.applied + report.rejected
+            n = report.applied + report.rejected + report.held
             if n == 0:
                 break
             done += n
@@ -409,7 +409,7 @@ class Service:
                 assert doc is not None
             if doc.status == "applied" and (doc.applied_order or 0) > self.position:
                 self.sync_once()
-            done = doc.status == "rejected" or (
+            done = doc.status in ("rejected", "held") or (
                 doc.status == "applied" and (doc.applied_order or 0) <= self.position)
             if done or time.monotonic() >= deadline:
                 self.refresh_status()

@@ -16,6 +16,7 @@ from typing import Any
 from engine import edge_types, feedback, trust
 from engine.belief import noisy_or, posterior
 from engine.documents import BuildError, Handler, Op
+from engine.golden_guard import Guard, Held
 from engine.kb import KB, Document
 from engine.model import (
     NODE_TYPES,
@@ -43,6 +44,7 @@ Validator = Callable[[Document], None]
 class BuildReport:
     applied: int = 0
     rejected: int = 0
+    held: int = 0  # feeds held for review by the golden guard (engine.golden_guard)
     ops: int = 0
     nodes: int = 0
     edges: int = 0
@@ -80,6 +82,8 @@ class GraphBuilder:
         self._prior_cache: dict[tuple[str, ...], float] = {}
         # The edge-type registry as of the position being applied (edge_type documents).
         self.edge_types = EdgeTypes()
+        # Checks each queued document against the golden queries (set by the runtime).
+        self.guard: Guard | None = None
 
     # -- driving --------------------------------------------------------------------------
     def run(
@@ -91,14 +95,17 @@ class GraphBuilder:
     ) -> BuildReport:
         """Apply queued documents until the queue is empty (or ``max_docs`` are done)."""
         report = BuildReport()
-        while max_docs is None or report.applied + report.rejected < max_docs:
+        while max_docs is None or report.applied + report.rejected + report.held < max_docs:
             docs = self.kb.queued(batch if max_docs is None else min(batch, max_docs))
             if not docs:
                 break
             for doc in docs:
                 try:
                     self.check(doc)
-                    ops = self.apply(doc)
+                    ops = self.apply(doc) if self.guard is None else self.guard.apply(self, doc)
+                except Held:
+                    report.held += 1
+                    continue
                 except BuildError as exc:
                     self.kb.mark_rejected(doc.id, str(exc))
                     report.rejected += 1
@@ -116,12 +123,13 @@ class GraphBuilder:
     def check(self, doc: Document) -> None:
         """Raise BuildError (and change nothing) if a queued document does not match its
         kind's schema: the API checks what it receives, but not every document came that way.
-        Replays skip this: an applied document passed it when it was first applied."""
+        A document the KB sealed (``KB.sealed``: the parser validated exactly this body)
+        skips the schema; replays skip this: an applied document passed it when first applied."""
         if not isinstance(doc.body, dict):
             raise BuildError(f"a '{doc.kind}' document's body must be a JSON object, "
                              f"got {type(doc.body).__name__}")
         validate = self.validators.get(doc.kind)
-        if validate is None:
+        if validate is None or self.kb.sealed(doc):  # sealed: validated at submission
             return
         try:
             validate(doc)

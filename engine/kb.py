@@ -39,7 +39,7 @@ CREATE TABLE IF NOT EXISTS documents (
 );
 CREATE TABLE IF NOT EXISTS status (
     id            TEXT PRIMARY KEY REFERENCES documents(id),
-    status        TEXT NOT NULL,          -- queued | applied | rejected
+    status        TEXT NOT NULL,          -- queued | applied | rejected | held
     reason        TEXT,
     updated_at    REAL NOT NULL,
     applied_order INTEGER
@@ -266,6 +266,28 @@ class KB:
                 (reason, time.time(), doc_id),
             )
             db.execute("DELETE FROM outbox WHERE id=?", (doc_id,))
+
+    def mark_held(self, doc_id: str, reason: str) -> None:
+        """A queued document held for review (engine.golden_guard): out of the queue, kept in
+        the KB with the reason, until ``requeue_held``."""
+        with self._builder_tx() as db:
+            if db.execute("DELETE FROM outbox WHERE id=?", (doc_id,)).rowcount != 1:
+                raise ValueError(f"document {doc_id} is not queued: it cannot be held")
+            db.execute(
+                "UPDATE status SET status='held', reason=?, updated_at=? WHERE id=?",
+                (reason, time.time(), doc_id),
+            )
+
+    def requeue_held(self, doc_id: str) -> bool:
+        """Queue a held document again, at the end of the queue; False if it is not held."""
+        with self._lock, self._tx() as db:
+            row = db.execute("SELECT status FROM status WHERE id=?", (doc_id,)).fetchone()
+            if row is None or row[0] != "held":
+                return False
+            db.execute("UPDATE status SET status='queued', reason=NULL, updated_at=? WHERE id=?",
+                       (time.time(), doc_id))
+            db.execute("INSERT INTO outbox (id) VALUES (?)", (doc_id,))
+            return True
 
     def rewrite_ops(self, ops_by_doc: Iterator[tuple[str, list[OpRecord]]]) -> int:
         """Replace the whole operations log (after a rebuild), in one transaction."""

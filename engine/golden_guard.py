@@ -1,0 +1,325 @@
+"""The golden guard: a feed whose application would change a golden answer is held for review.
+
+How (docs/golden.md): the builder applies each queued feed through a :class:`Journal`, a
+store that writes through and keeps the before-image of every record it changes. Then the
+golden queries in force run on the graph; if one that held before the feed fails after it,
+the journal puts every record back (the graph is as if the feed never came), the builder's
+derived state is reset, and the feed is marked ``held`` with the reason. Feeds after it go
+on. An admin's approval (or a new version of the golden query it broke) queues it again, at
+the end of the queue: it is applied at its approval position, and that order is what the KB
+records and what rebuilds and as-of answers replay.
+
+Only feeds are guarded: feedback and edits are the review itself; golden documents, trust and
+edge types pass through.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+from collections.abc import Callable, Collection, Iterable, Iterator
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import orjson
+
+from engine.documents import Op
+from engine.golden import KIND, Golden, goldens_in_force, judge
+from engine.kb import KB, Document
+from engine.model import Edge, EdgeKey, Node
+from engine.store import Direction, GraphStore
+
+if TYPE_CHECKING:  # annotations only: the builder calls the guard
+    from engine.builder import GraphBuilder
+
+# Runs one golden program on a store: the answer JSON of rql/answer.py (wired by the runtime).
+Runner = Callable[[GraphStore, str, dict[str, Any]], dict[str, Any]]
+
+HOLDS_SCHEMA = """
+CREATE TABLE IF NOT EXISTS golden_holds (
+    doc_id      TEXT PRIMARY KEY,
+    goldens     TEXT NOT NULL,            -- JSON list of the golden queries it broke
+    reason      TEXT NOT NULL,
+    held_at     REAL NOT NULL,
+    released    TEXT,                     -- NULL while held; approved | golden changed
+    released_by TEXT,
+    released_at REAL
+);
+"""
+
+
+class Held(Exception):
+    """Raised to the builder's loop: the document was held (and its application undone)."""
+
+    def __init__(self, doc_id: str, reason: str) -> None:
+        super().__init__(reason)
+        self.doc_id = doc_id
+        self.reason = reason
+
+
+class NotHeld(ValueError):
+    """Approving a document that is not held (the message says its status)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Hold:
+    doc_id: str
+    goldens: list[str]
+    reason: str
+    held_at: float
+    released: str | None
+    released_by: str | None
+    released_at: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"doc_id": self.doc_id, "goldens": self.goldens, "reason": self.reason,
+                "held_at": self.held_at, "released": self.released,
+                "released_by": self.released_by, "released_at": self.released_at}
+
+
+class HoldBook:
+    """Why each feed was held, and who released it: a table in the KB's SQLite file (review
+    records, not graph state: a rebuild neither needs nor touches them)."""
+
+    def __init__(self, kb: KB) -> None:
+        self.kb = kb
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(kb.path, check_same_thread=False, isolation_level=None,
+                                   timeout=30.0)
+        self._db.executescript(HOLDS_SCHEMA)
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+    def hold(self, doc_id: str, goldens: list[str], reason: str) -> None:
+        """Record why, then mark the document held (a crash between leaves it queued: it is
+        checked again)."""
+        with self._lock:
+            self._db.execute(
+                "INSERT OR REPLACE INTO golden_holds (doc_id, goldens, reason, held_at) "
+                "VALUES (?, ?, ?, ?)", (doc_id, orjson.dumps(goldens).decode(), reason,
+                                        time.time()))
+        self.kb.mark_held(doc_id, reason)
+
+    def get(self, doc_id: str) -> Hold | None:
+        with self._lock:
+            row = self._db.execute("SELECT * FROM golden_holds WHERE doc_id=?",
+                                   (doc_id,)).fetchone()
+        return _hold(row) if row else None
+
+    def list(self, *, open_only: bool = True, limit: int = 100) -> list[Hold]:
+        where = "WHERE released IS NULL " if open_only else ""
+        with self._lock:
+            rows = self._db.execute(f"SELECT * FROM golden_holds {where}ORDER BY held_at, "
+                                    "doc_id LIMIT ?", (limit,)).fetchall()
+        return [_hold(r) for r in rows]
+
+    def approved(self, doc_id: str) -> bool:
+        with self._lock:
+            row = self._db.execute("SELECT released FROM golden_holds WHERE doc_id=?",
+                                   (doc_id,)).fetchone()
+        return bool(row) and row[0] == "approved"
+
+    def approve(self, doc_id: str, *, user: str) -> Hold:
+        """Release a held feed: it is queued again and applied without the golden check."""
+        doc = self.kb.get(doc_id)
+        if doc is None:
+            raise KeyError(doc_id)
+        if doc.status != "held":
+            raise NotHeld(f"document {doc_id} is {doc.status}, not held: only a held feed "
+                          "can be approved (robobrain feeds --status held lists them)")
+        self._release(doc_id, "approved", user)
+        hold = self.get(doc_id)
+        assert hold is not None
+        return hold
+
+    def release_for(self, name: str, *, user: str) -> list[str]:
+        """Queue again every feed held by the golden query ``name`` (it changed): each is
+        checked against the golden queries in force now."""
+        out = []
+        for hold in self.list(limit=10**9):
+            if name in hold.goldens:
+                self._release(hold.doc_id, "golden changed", user)
+                out.append(hold.doc_id)
+        return out
+
+    def _release(self, doc_id: str, how: str, user: str) -> None:
+        with self._lock:
+            self._db.execute(
+                "UPDATE golden_holds SET released=?, released_by=?, released_at=? "
+                "WHERE doc_id=?", (how, user, time.time(), doc_id))
+        self.kb.requeue_held(doc_id)
+
+
+def _hold(row: tuple) -> Hold:
+    doc_id, goldens, reason, held_at, released, by, at = row
+    return Hold(doc_id, orjson.loads(goldens), reason, held_at, released, by, at)
+
+
+# -- undoing one application ------------------------------------------------------------------
+class Journal:
+    """A GraphStore that writes through to ``base`` and keeps the before-image of each record
+    it changes, so that ``undo`` restores the graph exactly (reads go to ``base``)."""
+
+    def __init__(self, base: GraphStore) -> None:
+        self.base = base
+        self.kind = base.kind
+        self._undo: list[Callable[[], None]] = []
+
+    def __getattr__(self, name: str) -> Any:  # reads (and backend extras) go to the base
+        return getattr(self.base, name)
+
+    def put_nodes(self, nodes: Iterable[Node]) -> None:
+        nodes = list(nodes)
+        old = {h: n.copy() for h, n in self.base.get_nodes([n.handle for n in nodes]).items()}
+        new = sorted({n.handle for n in nodes} - old.keys())
+        self._undo.append(lambda: (self.base.delete_nodes(new),
+                                   self.base.put_nodes(old.values())))
+        self.base.put_nodes(nodes)
+
+    def put_edges(self, edges: Iterable[Edge]) -> None:
+        edges = list(edges)
+        old = {k: e.copy() for k, e in self.base.get_edges([e.key for e in edges]).items()}
+        new = [e.key for e in edges if e.key not in old]
+        self._undo.append(lambda: (self.base.delete_edges(new),
+                                   self.base.put_edges(old.values())))
+        self.base.put_edges(edges)
+
+    def delete_nodes(self, handles: Iterable[str]) -> None:
+        handles = list(handles)
+        nodes = [n.copy() for n in self.base.get_nodes(handles).values()]
+        edges: dict[EdgeKey, Edge] = {}
+        for h in handles:
+            for e in self.base.neighbors(h, direction="both"):
+                edges.setdefault(e.key, e.copy())
+        self._undo.append(lambda: (self.base.put_nodes(nodes),
+                                   self.base.put_edges(edges.values())))
+        self.base.delete_nodes(handles)
+
+    def delete_edges(self, keys: Iterable[EdgeKey]) -> None:
+        keys = list(keys)
+        old = [e.copy() for e in self.base.get_edges(keys).values()]
+        self._undo.append(lambda: self.base.put_edges(old))
+        self.base.delete_edges(keys)
+
+    def clear(self) -> None:
+        raise RuntimeError("a journaled application cannot clear the graph")
+
+    def undo(self) -> None:
+        """Put back every record this journal changed, newest change first."""
+        while self._undo:
+            self._undo.pop()()
+
+    # the protocol's reads, spelled out so that the Journal is a GraphStore for type checks
+    def get_nodes(self, handles: Iterable[str]) -> dict[str, Node]:
+        return self.base.get_nodes(handles)
+
+    def get_edges(self, keys: Iterable[EdgeKey]) -> dict[EdgeKey, Edge]:
+        return self.base.get_edges(keys)
+
+    def neighbors(self, handle: str, *, types: Collection[str] | None = None,
+                  direction: Direction = "out", limit: int | None = None,
+                  offset: int = 0) -> list[Edge]:
+        return self.base.neighbors(handle, types=types, direction=direction, limit=limit,
+                                   offset=offset)
+
+    def iter_nodes(self) -> Iterator[Node]:
+        return self.base.iter_nodes()
+
+
+# -- the guard ----------------------------------------------------------------------------------
+@dataclass
+class _Verdict:
+    fails: list[str]
+
+
+class Guard:
+    """Called by the builder's loop for each queued document (``apply``); replays (start-up,
+    followers, rebuild) apply without it: what they replay was checked when first applied."""
+
+    def __init__(self, kb: KB, run: Runner, *, holds: HoldBook | None = None) -> None:
+        self.kb = kb
+        self.run = run
+        self.holds = holds or HoldBook(kb)
+        self._order = -1  # the KB position the caches below reflect
+        self._goldens: dict[str, Golden] = {}
+        self._before: dict[str, _Verdict] | None = None
+        self.checked = 0  # golden evaluations run (for tests and benchmarks)
+
+    def close(self) -> None:
+        self.holds.close()
+
+    def goldens(self) -> dict[str, Golden]:
+        """The golden queries in force (cached while only this guard moves the KB position)."""
+        now = self.kb.last_applied_order()
+        if now != self._order:
+            self._goldens = goldens_in_force(self.kb)
+            self._before = None
+            self._order = now
+        return self._goldens
+
+    def evaluate(self, store: GraphStore, goldens: dict[str, Golden] | None = None
+                 ) -> dict[str, _Verdict]:
+        """Each golden query's failures on ``store`` now ([]: it holds)."""
+        out: dict[str, _Verdict] = {}
+        for name, g in (self.goldens() if goldens is None else goldens).items():
+            self.checked += 1
+            try:
+                answer = self.run(store, g.program, g.params)
+            except Exception as exc:  # a program that fails is a golden answer that fails
+                out[name] = _Verdict([f"the query failed: {type(exc).__name__}: {exc}"])
+                continue
+            out[name] = _Verdict(judge(g.expect, answer))
+        return out
+
+    def apply(self, builder: GraphBuilder, doc: Document) -> list[Op]:
+        """Apply ``doc`` with ``builder``; raise :class:`Held` (graph unchanged) if it is a
+        feed that breaks a golden query that held before it."""
+        goldens = self.goldens()
+        if doc.kind != "feed" or not goldens or self.holds.approved(doc.id):
+            ops = builder.apply(doc)
+            self._passed(doc)
+            return ops
+        store = builder.store
+        before = self._before if self._before is not None else self.evaluate(store, goldens)
+        journal = Journal(store)
+        builder.store = journal
+        try:
+            ops = builder.apply(doc)
+        except BaseException:
+            journal.undo()
+            raise
+        finally:
+            builder.store = store
+        if not ops:
+            self._after(before)
+            return ops
+        after = self.evaluate(store, goldens)
+        broken = [n for n, v in after.items() if v.fails and n in before and not before[n].fails]
+        if not broken:
+            self._after(after)
+            return ops
+        journal.undo()
+        reset = getattr(builder, "reset", None)
+        if reset is not None:  # the inference's caches may have seen the undone records
+            reset()
+        self._before = before
+        reason = "; ".join(f"golden '{n}' broke: {', '.join(after[n].fails)}" for n in broken)
+        self.holds.hold(doc.id, broken, reason)
+        raise Held(doc.id, reason)
+
+    def _after(self, verdicts: dict[str, _Verdict]) -> None:
+        self._order += 1  # the builder marks the document applied next
+        self._before = verdicts
+
+    def _passed(self, doc: Document) -> None:
+        self._order += 1
+        self._before = None  # an unguarded document may have moved any answer
+        if doc.kind == KIND:
+            self._order = -1  # the golden queries changed: read them again
+            name = doc.body.get("name")
+            if isinstance(name, str):
+                self.holds.release_for(name, user=str(doc.body.get("user", "?")))
+

@@ -1,0 +1,234 @@
+"""Golden queries guard every ingest (issue 18, item 2): a feed that changes a golden answer is
+held, the graph is as if it never came, later feeds go on, and an approval (or the golden
+query's update) applies it at its approval position. Real engine, KB and RQL."""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+import pytest
+
+import rql
+from engine.golden import KIND, GoldenError, check_expect, golden_body, judge, retire_body
+from engine.golden_guard import Journal, NotHeld
+from engine.memory import MemoryStore
+from engine.model import Edge, Node
+from engine.runtime import Engine
+from engine.settings import Settings
+from engine.store import graph_signature
+from ingest.parser import submit_feeds
+
+COLOR = "map(\\v -> v.color) (fetch ({handle: 'mug'}))"
+USES = "fetch ({handle: $h}) -['CanUse']-> (v)"
+SEED = {"source": "lab", "nodes": [{"handle": "mug", "props": {"color": "white"}},
+                                   {"handle": "human"}, {"handle": "cup"}],
+        "edges": [{"src": "human", "type": "CanUse", "dst": "mug"},
+                  {"src": "human", "type": "CanUse", "dst": "cup"}]}
+REPAINT = {"source": "painter", "nodes": [{"handle": "mug", "props": {"color": "black"}},
+                                          {"handle": "knife"}],
+           "edges": [{"src": "mug", "type": "SimilarTo", "dst": "knife"}]}
+SPOON = {"source": "lab2", "nodes": [{"handle": "human"}, {"handle": "spoon"}],
+         "edges": [{"src": "human", "type": "CanUse", "dst": "spoon"}]}
+
+
+def mark(engine: Engine, name: str, program: str, expect: dict, params: dict | None = None,
+         nonce: str = "1") -> str:
+    body = golden_body(name, program, expect, params=params, user="op", nonce=nonce)
+    doc_id = engine.kb.submit(KIND, body, source="op").id
+    engine.drain()
+    assert engine.kb.get(doc_id).status == "applied"
+    return doc_id
+
+
+@pytest.fixture
+def engine(tmp_path: Path) -> Engine:
+    eng = Engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    submit_feeds(eng.kb, [SEED])
+    eng.drain()
+    mark(eng, "color", COLOR, {"equals": ["white"]})
+    mark(eng, "uses", USES, {"contains": "cup", "at_least": 2}, params={"h": "human"})
+    yield eng
+    eng.close()
+
+
+def test_a_feed_that_changes_a_golden_answer_is_held_and_changes_nothing(engine: Engine) -> None:
+    before = graph_signature(engine.store)
+    bad, ok = submit_feeds(engine.kb, [REPAINT, SPOON])
+    report = engine.drain(max_docs=1)
+    assert (report.applied, report.held) == (0, 1)
+    held = engine.kb.get(bad.id)
+    assert held.status == "held" and held.applied_order is None
+    assert held.reason == "golden 'color' broke: equals: lost ['white'], gained ['black']"
+    assert graph_signature(engine.store) == before  # no trace of it in the graph
+    # the later, independent feed goes on
+    assert engine.drain().applied == 1
+    assert engine.kb.get(ok.id).status == "applied"
+    assert engine.store.get_nodes(["knife"]) == {}
+    assert rql.execute(engine.store, COLOR)["result"] == ["white"]
+    hold = engine.guard.holds.get(bad.id)
+    assert hold is not None and hold.goldens == ["color"] and hold.released is None
+
+
+def test_approval_applies_it_at_its_approval_position_and_rebuild_agrees(engine: Engine,
+                                                                          tmp_path: Path) -> None:
+    bad, ok = submit_feeds(engine.kb, [REPAINT, SPOON])
+    engine.drain()
+    engine.guard.holds.approve(bad.id, user="admin")
+    assert engine.kb.get(bad.id).status == "queued"
+    engine.drain()
+    doc = engine.kb.get(bad.id)
+    assert doc.status == "applied" and doc.applied_order > engine.kb.get(ok.id).applied_order
+    assert rql.execute(engine.store, COLOR)["result"] == ["black"]
+    assert engine.guard.holds.get(bad.id).released == "approved"
+    live = graph_signature(engine.store)
+    engine.rebuild()
+    assert graph_signature(engine.store) == live
+    engine.close()
+    again = Engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    try:
+        assert graph_signature(again.store) == live
+    finally:
+        again.close()
+
+
+def test_approving_what_is_not_held_is_refused(engine: Engine) -> None:
+    (ok,) = submit_feeds(engine.kb, [SPOON])
+    engine.drain()
+    with pytest.raises(NotHeld, match="is applied, not held"):
+        engine.guard.holds.approve(ok.id, user="admin")
+    with pytest.raises(KeyError):
+        engine.guard.holds.approve("nope", user="admin")
+
+
+def test_updating_the_golden_answer_releases_the_feeds_it_held(engine: Engine) -> None:
+    (bad,) = submit_feeds(engine.kb, [REPAINT])
+    engine.drain()
+    assert engine.kb.get(bad.id).status == "held"
+    mark(engine, "color", COLOR, {"equals": ["black"]}, nonce="2")
+    engine.drain()
+    assert engine.kb.get(bad.id).status == "applied"
+    assert engine.guard.holds.get(bad.id).released == "golden changed"
+
+
+def test_a_retired_golden_guards_nothing(engine: Engine) -> None:
+    engine.kb.submit(KIND, retire_body("color", user="op", nonce="3"), source="op")
+    engine.drain()
+    (bad,) = submit_feeds(engine.kb, [REPAINT])
+    engine.drain()
+    assert engine.kb.get(bad.id).status == "applied"
+    assert set(engine.guard.goldens()) == {"uses"}
+
+
+def test_a_golden_that_already_fails_holds_nothing(engine: Engine) -> None:
+    mark(engine, "never", USES, {"contains": "teapot"}, params={"h": "human"})
+    (ok,) = submit_feeds(engine.kb, [SPOON])
+    engine.drain()
+    assert engine.kb.get(ok.id).status == "applied"
+
+
+def test_held_status_survives_a_restart(engine: Engine, tmp_path: Path) -> None:
+    (bad,) = submit_feeds(engine.kb, [REPAINT])
+    engine.drain()
+    engine.close()
+    again = Engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    try:
+        assert again.kb.get(bad.id).status == "held"
+        assert again.store.get_nodes(["knife"]) == {}
+        assert again.kb.counts().get("held") == 1
+    finally:
+        again.close()
+
+
+def test_a_name_only_feed_through_the_inference_is_undone_exactly(engine: Engine) -> None:
+    live = graph_signature(engine.store)
+    feed = {"source": "crawler", "nodes": [{"ref": "m", "name": "mug", "props": {"color": "red"}},
+                                           {"ref": "t", "name": "table"}],
+            "edges": [{"src": "m", "type": "HasLocation", "dst": "t"}]}
+    (doc,) = submit_feeds(engine.kb, [feed])
+    engine.drain()
+    assert engine.kb.get(doc.id).status == "held"  # resolved to 'mug': it repaints it
+    assert graph_signature(engine.store) == live
+    (ok,) = submit_feeds(engine.kb, [SPOON])
+    engine.drain()
+    assert engine.kb.get(ok.id).status == "applied"
+    after = graph_signature(engine.store)
+    engine.rebuild()
+    assert graph_signature(engine.store) == after
+
+
+def test_a_bad_golden_document_is_rejected_with_the_reason(engine: Engine) -> None:
+    doc_id = engine.kb.submit(KIND, {"name": "x", "program": "1", "expect": {"most": 3}},
+                              source="op").id
+    engine.drain()
+    doc = engine.kb.get(doc_id)
+    assert doc.status == "rejected" and "unknown predicate 'most'" in doc.reason
+
+
+@pytest.mark.parametrize("expect, message", [
+    ({}, "one or more of"), ({"equals": "cup"}, "list of the answer's values"),
+    ({"contains": 3}, "node handle or name"), ({"at_least": -1}, "count >= 0"),
+    ({"belief_above": 1.5}, r"belief in \[0, 1\)"), ({"at_least": True}, "count >= 0"),
+])
+def test_bad_predicates_say_what_to_fix(expect: dict, message: str) -> None:
+    with pytest.raises(GoldenError, match=message):
+        check_expect(expect)
+
+
+def node(handle: str, belief: float = 0.6, name: str | None = None) -> dict:
+    return {"kind": "node", "handle": handle, "name": name or handle, "belief": belief}
+
+
+def test_predicates_judge_answers() -> None:
+    ans = {"result": [node("cup", 0.7), node("mug", 0.4, name="coffee mug")]}
+    assert judge({"equals": ["mug", "cup"]}, ans) == []
+    assert judge({"equals": ["cup"]}, ans) == ["equals: lost nothing, gained ['mug']"]
+    assert judge({"contains": "coffee mug"}, ans) == []
+    assert judge({"contains": "bowl"}, ans) == ["contains 'bowl': not in the answer (2 values)"]
+    assert judge({"at_least": 3}, ans) == ["at_least 3: the answer has 2"]
+    assert judge({"belief_above": 0.5}, ans) == ["belief_above 0.5: mug 0.400"]
+    assert judge({"contains": "cup", "belief_above": 0.5}, ans) == []
+    assert judge({"belief_above": 0.1}, {"result": []}) == [
+        "belief_above 0.1: the answer has no believed values"]
+    edge = {"kind": "edge", "src": "a", "type": "CanUse", "dst": "b", "belief": 0.9}
+    assert judge({"contains": ["a", "CanUse", "b"], "equals": [["a", "CanUse", "b"]]},
+                 {"result": [edge]}) == []
+    assert judge({"equals": [3]}, {"result": 3}) == []
+
+
+def test_the_journal_undoes_any_sequence_of_writes() -> None:
+    rng = random.Random(7)
+    for _ in range(20):
+        store = MemoryStore()
+        handles = [f"n{i}" for i in range(8)]
+        store.put_nodes(Node(h, h) for h in handles[:5])
+        store.put_edges(Edge(a, "SimilarTo", b) for a, b in zip(handles[:4], handles[1:5], strict=True))
+        before = graph_signature(store)
+        journal = Journal(store)
+        for _ in range(12):
+            op = rng.choice(["pn", "pe", "dn", "de"])
+            have = [n.handle for n in store.iter_nodes()]
+            if op == "pn":
+                journal.put_nodes([Node(rng.choice(handles), "x", belief=rng.random())])
+            elif op == "pe" and len(have) >= 2:
+                a, b = rng.sample(have, 2)
+                journal.put_edges([Edge(a, rng.choice(["CanUse", "HasPart"]), b)])
+            elif op == "dn" and have:
+                journal.delete_nodes([rng.choice(have)])
+            elif op == "de":
+                journal.delete_edges([e.key for e in list(store.iter_edges())[:1]])
+        journal.undo()
+        assert graph_signature(store) == before
+
+
+def test_the_kb_holds_only_queued_documents_and_requeues_only_held_ones(engine: Engine) -> None:
+    (doc,) = submit_feeds(engine.kb, [SPOON])
+    assert engine.kb.requeue_held(doc.id) is False  # queued, not held
+    engine.kb.mark_held(doc.id, "why")
+    assert (engine.kb.get(doc.id).status, engine.kb.queue_length()) == ("held", 0)
+    with pytest.raises(ValueError, match="is not queued: it cannot be held"):
+        engine.kb.mark_held(doc.id, "again")
+    assert engine.kb.requeue_held(doc.id) is True
+    assert engine.kb.get(doc.id).status == "queued" and engine.kb.get(doc.id).reason is None
+    assert [d.id for d in engine.kb.queued(10)] == [doc.id]
+    assert engine.kb.requeue_held(doc.id) is False

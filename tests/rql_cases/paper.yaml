@@ -10,7 +10,7 @@ cases:
   - name: 6.6.1 unicode (as printed)
     program: "fetch(({name : ‘Human′})→ [‘CanUse′]→ (v))"
     expect: ['@cup', '@mug', '@shoe']
-  - name: 6.6.1 unicode quotes closed with ’
+  - name: 6.6.1 unicode quotes closed with a right single quotation mark (U+2019)
     program: "fetch(({name: ‘Human’}) → [‘CanUse’] → (v))"
     expect: ['@cup', '@mug', '@shoe']
   - name: 6.6.1 cypher style

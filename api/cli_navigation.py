@@ -1,6 +1,8 @@
-"""``robobrain plan navigation SCENE``: a path among humans with PlanIt affordances.
+"""``robobrain plan navigation SCENE``: a path among humans with PlanIt affordances;
+``robobrain plan scenes DIR``: the chapter's 112 rooms written as scene files.
 
-    robobrain plan navigation bench/results/planit_scenes/living_room-003.json
+    robobrain plan scenes rooms/                  # seed 0's 112 rooms, checked by checksum
+    robobrain plan navigation rooms/living_room-003.json
     robobrain plan navigation room.json --start 0.5 0.5 --goal 5 4 --png path.png --json
 
 The planner (planners/navigation, chapter 3 and section 6.7) asks the server for the
@@ -26,6 +28,28 @@ from api.client import RoboBrainClient, RoboBrainError
 def register(app: typer.Typer) -> None:
     """The command hangs under ``robobrain plan`` (api/cli_plan.py registers the group)."""
     plan_app.command("navigation")(navigation)
+    plan_app.command("scenes")(scenes)
+
+
+def scenes(
+    directory: Annotated[Path, typer.Argument(help="where to write the scene files")],
+    rooms: Annotated[int, typer.Option(help="how many rooms (half bedrooms)")] = 112,
+    seed: Annotated[int, typer.Option(help="the data set's seed")] = 0,
+) -> None:
+    """Write ROOMS generated rooms as scene files (deterministic under SEED; seed 0's 112 are
+    checked against the committed checksums)."""
+    from api.cli import out
+    from api.cli_output import error
+    from planners.navigation.scene import SceneError, check_manifest, make_dataset, save_dataset
+
+    try:
+        paths = save_dataset(make_dataset(rooms, seed), directory)
+        checked = check_manifest(directory) if (rooms, seed) == (112, 0) else 0
+    except (SceneError, OSError) as exc:
+        error(exc)
+        raise typer.Exit(2) from None
+    note = f", {checked} checksums match" if checked else ""
+    out.print(f"wrote {len(paths)} scene files (seed {seed}) to {directory}{note}")
 
 
 def navigation(

@@ -13,7 +13,16 @@ from scipy import integrate
 
 from learners.planit.crowd import TRUE_MODEL, Crowd, sample_trajectories
 from learners.planit.em import fit_em, recovery_error, sra_kappa
-from learners.planit.experiments import label_dataset, misclassification, ndcg, run_table
+from learners.planit.experiments import (
+    BASELINES,
+    DIST_MAX_GRID,
+    ETA_0_GRID,
+    label_dataset,
+    misclassification,
+    ndcg,
+    run_table,
+    select_settings,
+)
 from learners.planit.model import (
     Affordance,
     AffordanceModel,
@@ -152,11 +161,57 @@ def test_metrics_by_hand() -> None:
 def test_learned_model_beats_chance_on_held_out_rooms() -> None:
     scenes = make_dataset(16, seed=5)
     labels = label_dataset(scenes, 10, Crowd(seed=5), 5)
-    table = run_table(scenes, labels, folds=2, seed=5)
+    table = run_table(scenes, labels, folds=2, seed=5, inner_folds=2)
     for kind in ("bedroom", "living_room"):
         within = table[kind]["within"].miscls
         assert np.mean(within["Ours"]) < np.mean(within["Chance"])
-        assert table[kind]["cross"].miscls["Ours"]
+        cross = table[kind]["cross"]
+        assert set(cross.miscls) == set(within) == {"Chance", *BASELINES, "TPP", "Ours"}
+        assert len(table[kind]["within"].chosen) == 2 and len(cross.chosen) == 1
+        assert all(c.eta_0 in ETA_0_GRID and c.dist_max in DIST_MAX_GRID
+                   for c in table[kind]["within"].chosen + cross.chosen)
+
+
+class _Recording(dict):  # type: ignore[type-arg]
+    """A labels mapping that remembers which scenes' labels were read."""
+
+    def __init__(self, *args: object) -> None:
+        super().__init__(*args)
+        self.read: set[str] = set()
+
+    def __getitem__(self, key: str) -> list:  # type: ignore[type-arg]
+        self.read.add(key)
+        return super().__getitem__(key)
+
+
+def test_nested_selection_reads_only_the_training_rooms_labels() -> None:
+    scenes = make_dataset(12, seed=4)
+    labels = _Recording(label_dataset(scenes, 8, Crowd(seed=4), 4))
+    train = [s for s in scenes if s.kind == "bedroom"]
+    sel = select_settings(train, labels, folds=2, iterations=5)
+    assert labels.read == {s.name for s in train}
+    assert sel.eta_0 in ETA_0_GRID and sel.dist_max in DIST_MAX_GRID
+    assert 0.0 <= sel.inner_miscls <= 1.0
+    # a different training set can choose differently, and both come from the grids only
+    again = select_settings(train, labels, folds=2, iterations=5, eta_0_grid=(0.3,),
+                            dist_max_grid=(0.6,))
+    assert (again.eta_0, again.dist_max) == (0.3, 0.6)
+    with pytest.raises(ValueError, match="at least 2 training scenes"):
+        select_settings(train[:1], labels)
+
+
+def test_the_distance_cap_is_a_parameter_of_em() -> None:
+    scenes = make_dataset(8, seed=2)
+    labels = label_dataset(scenes, 8, Crowd(seed=2), 2)
+    data = [(s, np.vstack([lab.bad_points() for lab in labels[s.name]])) for s in scenes]
+    for cap in (0.3, 2.0):
+        model = fit_em(data, eta_0=0.05, iterations=5, dist_max=cap).model
+        assert all(model.affordances[k].dist_mean <= cap + 1e-12
+                   for k in ("reaching", "sitting", "working", "relaxing"))
+    tight = fit_em(data, eta_0=0.05, iterations=5, dist_max=0.3).model
+    assert any(tight.affordances[k].dist_mean == 0.3 for k in ("sitting", "working"))
+    with pytest.raises(ValueError, match="dist_max must be > 0"):
+        fit_em(data, dist_max=0.0)
 
 
 def test_producer_publishes_named_parameters_in_props() -> None:
@@ -198,9 +253,30 @@ def test_tpp_baseline_features_and_perceptron_update() -> None:
     assert not one.w.any() if not diffs else any(np.allclose(one.w, d) for d in diffs)
 
 
-def test_the_committed_scene_files_are_the_seed_0_data_set() -> None:
-    root = Path(__file__).resolve().parent.parent / "bench" / "results" / "planit_scenes"
+def test_plan_scenes_writes_seed_0_rooms_matching_the_committed_checksums(tmp_path: Path
+                                                                          ) -> None:
+    from typer.testing import CliRunner
+
+    from api.cli import app
+    from planners.navigation.scene import MANIFEST, check_manifest
+
+    assert not (Path(__file__).resolve().parent.parent / "bench" / "results" /
+                "planit_scenes").exists()  # generated on demand, not committed
+    run = CliRunner().invoke(app, ["plan", "scenes", str(tmp_path / "rooms")])
+    assert run.exit_code == 0, run.output
+    assert "112 checksums match" in run.output
     scenes = {s.name: s for s in make_dataset(112, seed=0)}
-    files = sorted(root.glob("*.json"))
-    assert len(files) == 112
-    assert all(load_scene(f) == scenes[f.stem] for f in files)
+    files = sorted((tmp_path / "rooms").glob("*.json"))
+    assert len(files) == 112 and all(load_scene(f) == scenes[f.stem] for f in files)
+    assert len(MANIFEST.read_text().splitlines()) == 112
+    files[3].write_text(files[3].read_text().replace('"seed"', '"seed" ', 1))
+    with pytest.raises(SceneError, match=f"{files[3].name}: checksum differs"):
+        check_manifest(tmp_path / "rooms")
+    files[3].unlink()
+    with pytest.raises(SceneError, match="missing"):
+        check_manifest(tmp_path / "rooms")
+    run = CliRunner().invoke(app, ["plan", "scenes", str(tmp_path / "few"), "--rooms", "6",
+                                   "--seed", "3"])
+    assert run.exit_code == 0 and len(list((tmp_path / "few").glob("*.json"))) == 6
+    run = CliRunner().invoke(app, ["plan", "scenes", str(tmp_path / "one"), "--rooms", "1"])
+    assert run.exit_code == 2 and "at least 2 environments" in run.output

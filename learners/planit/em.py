@@ -21,7 +21,9 @@ from planners.navigation.scene import ACTIVITIES, Scene
 __all__ = ["EMResult", "fit_em", "initial_model", "recovery_error", "sra_kappa"]
 
 KAPPA_MAX = 50.0
-#: Proximity activities are close by definition (eq. 3.2): their distance term stays near.
+#: Proximity activities are close by definition (eq. 3.2): their distance term's mean is
+#: capped at ``dist_max`` (a setting chosen on inner folds, experiments.select_settings;
+#: DIST_MAX is only the default) and its spread at STD_MAX.
 DIST_MAX, STD_MAX = 0.8, 0.5
 
 
@@ -57,12 +59,16 @@ def _vm_fit(angle: np.ndarray, w: np.ndarray) -> tuple[float, float]:
 
 
 def fit_em(data: Iterable[tuple[Scene, np.ndarray]], *, eta_0: float = 0.1,
-           iterations: int = 30, start: AffordanceModel | None = None) -> EMResult:
-    """Maximise eq. 3.6 over ``data`` (scene, bad waypoints (n, 2)) by EM."""
+           iterations: int = 30, start: AffordanceModel | None = None,
+           dist_max: float = DIST_MAX) -> EMResult:
+    """Maximise eq. 3.6 over ``data`` (scene, bad waypoints (n, 2)) by EM; the proximity
+    activities' distance mean stays within ``dist_max`` m."""
     batches = [(s, np.asarray(p, float)) for s, p in data if len(p)]
     if not batches:
         raise ValueError("fit_em: no bad-labelled waypoints to learn from (label some "
                          "trajectories as bad first)")
+    if not dist_max > 0:
+        raise ValueError(f"fit_em: dist_max must be > 0 m, got {dist_max!r}")
     model = start or initial_model(eta_0)
     feats = [[activity_features(s, a, p) for a in s.activities] for s, p in batches]
     history: list[float] = []
@@ -71,7 +77,7 @@ def fit_em(data: Iterable[tuple[Scene, np.ndarray]], *, eta_0: float = 0.1,
                                                                             ACTIVITIES}
         ll = 0.0
         for (scene, pts), fs in zip(batches, feats, strict=True):
-            p, dens = model.components(scene, pts)
+            p, dens = _components(model, scene, fs, len(pts))
             joint = p[:, None] * dens
             tot = joint.sum(axis=0)
             ll += float(np.log(tot).sum())
@@ -79,13 +85,24 @@ def fit_em(data: Iterable[tuple[Scene, np.ndarray]], *, eta_0: float = 0.1,
             for j, act in enumerate(scene.activities):
                 resp[act.kind].append((post[j + 1], fs[j]))
         history.append(ll)
-        model = _m_step(model, resp)
+        model = _m_step(model, resp, dist_max)
     return EMResult(model, tuple(history), sum(len(p) for _, p in batches))
 
 
+def _components(model: AffordanceModel, scene: Scene, feats: Sequence[Mapping[str, np.ndarray]],
+                n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``model.components`` on features computed once per fit (EM's inner loop)."""
+    priors = [model.eta_0] + [model.affordances[a.kind].eta for a in scene.activities]
+    dens = [np.full(n, 1.0 / (scene.width * scene.height))] + [
+        model.affordances[a.kind].density(f) for a, f in zip(scene.activities, feats,
+                                                              strict=True)]
+    p = np.asarray(priors, dtype=float)
+    return p / p.sum(), np.vstack(dens)
+
+
 def _m_step(model: AffordanceModel,
-            resp: Mapping[str, Sequence[tuple[np.ndarray, Mapping[str, np.ndarray]]]]
-            ) -> AffordanceModel:
+            resp: Mapping[str, Sequence[tuple[np.ndarray, Mapping[str, np.ndarray]]]],
+            dist_max: float = DIST_MAX) -> AffordanceModel:
     affs = dict(model.affordances)
     mass: dict[str, float] = {}
     for kind, items in resp.items():
@@ -112,7 +129,7 @@ def _m_step(model: AffordanceModel,
         else:
             m = float(w @ f["r"] / w.sum())
             sd = math.sqrt(float(w @ (f["r"] - m) ** 2 / w.sum()))
-            a = replace(a, dist_mean=min(m, DIST_MAX), dist_std=float(np.clip(sd, 0.05, STD_MAX)))
+            a = replace(a, dist_mean=min(m, dist_max), dist_std=float(np.clip(sd, 0.05, STD_MAX)))
         affs[kind] = a
         mass[kind] = float(w.sum()) / len(items)  # responsibility per instance
     if mass:

@@ -3,24 +3,28 @@
 Data: scenes, crowd-labelled trajectories per scene (one labeller each, as on PlanIt). Every
 method gives each trajectory a cost (lower is better); metrics compare costs within a test
 scene against the crowd's scores. "Ours" is EM on the bad-labelled waypoints of the training
-scenes only, its background weight chosen by an inner split of those training scenes.
+scenes only; its two settings (the background weight ``eta_0`` and the proximity distance cap
+``dist_max``) are chosen by k-fold cross-validation over those training scenes only
+(:func:`select_settings`), from grids fixed in advance, so no test scene takes part.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from learners.planit.crowd import Crowd, Labelled, sample_trajectories
-from learners.planit.em import fit_em
+from learners.planit.em import DIST_MAX, fit_em
 from learners.planit.model import AffordanceModel
 from planners.navigation.scene import DISTANCE_ACTIVITIES, Scene
 
-__all__ = ["BASELINES", "Labelled", "PUBLISHED", "Scored", "TPPBaseline", "hic", "tpp_features", "label_dataset", "resample", "select_eta0",
-           "learn", "misclassification", "ndcg", "run_table"]
+__all__ = ["BASELINES", "DIST_MAX_GRID", "ETA_0_GRID", "INNER_FOLDS", "Labelled", "PUBLISHED",
+           "Scored", "Selection", "TPPBaseline", "hic", "label_dataset", "learn",
+           "misclassification", "ndcg", "resample", "run_table", "select_settings",
+           "tpp_features"]
 
 Cost = Callable[[Scene, np.ndarray], float]
 #: Table 3.1 (misclassification rate, standard error) of the dissertation.
@@ -30,7 +34,11 @@ PUBLISHED = {
     "HICMCC": ((.32, .04), (.29, .05)), "TPP": ((.33, .03), (.34, .05)),
     "Ours within-env": ((.32, .05), (.19, .03)), "Ours cross-env": ((.27, .04), (.17, .05)),
 }
-ETA_0_GRID = (0.05, 0.2, 0.5, 1.0, 2.0)
+#: The settings' grids, log-spaced and fixed before any run; the nested selection picks from
+#: them on inner folds of the training scenes (a test fold never takes part).
+ETA_0_GRID = (0.01, 0.05, 0.2, 1.0, 5.0)
+DIST_MAX_GRID = (0.5, 0.8, 1.2, 2.0)
+INNER_FOLDS = 3
 
 
 def _obstacles(scene: Scene) -> np.ndarray:
@@ -113,7 +121,7 @@ class TPPBaseline:
     on :func:`tpp_features`, from coactive feedback in a few training rooms: the robot shows
     its best candidate, the simulated user answers with one the crowd scored better."""
 
-    def __init__(self, rooms: Sequence[Scene], labels: dict[str, list[Labelled]], *,
+    def __init__(self, rooms: Sequence[Scene], labels: Mapping[str, Sequence[Labelled]], *,
                  rounds: int = 3, seed: int = 0) -> None:
         rng = np.random.default_rng([seed, 5])
         self.w = np.zeros(len(_BINS) * 2 + 2 + 3 + 2 + 1)
@@ -139,11 +147,11 @@ def label_dataset(scenes: Sequence[Scene], per_scene: int, crowd: Crowd, seed: i
             for s in scenes}
 
 
-def learn(scenes: Sequence[Scene], labels: dict[str, list[Labelled]], eta_0: float,
-          iterations: int = 25) -> AffordanceModel:
+def learn(scenes: Sequence[Scene], labels: Mapping[str, Sequence[Labelled]], eta_0: float,
+          iterations: int = 25, dist_max: float = DIST_MAX) -> AffordanceModel:
     """EM on the bad waypoints of ``scenes`` (eq. 3.6)."""
     data = [(s, np.vstack([lab.bad_points() for lab in labels[s.name]])) for s in scenes]
-    return fit_em(data, eta_0=eta_0, iterations=iterations).model
+    return fit_em(data, eta_0=eta_0, iterations=iterations, dist_max=dist_max).model
 
 
 def resample(pts: np.ndarray, k: int = 40) -> np.ndarray:
@@ -181,9 +189,10 @@ class Scored:
     miscls: dict[str, list[float]]
     ndcg1: dict[str, list[float]]
     ndcg3: dict[str, list[float]]
+    chosen: list[Selection] = field(default_factory=list)
 
 
-def _score(methods: dict[str, Cost | None], test: Sequence[Scene], labels: dict[str, list[Labelled]],
+def _score(methods: dict[str, Cost | None], test: Sequence[Scene], labels: Mapping[str, Sequence[Labelled]],
            out: Scored, rng: np.random.Generator) -> None:
     for s in test:
         labs = labels[s.name]
@@ -200,47 +209,77 @@ def _score(methods: dict[str, Cost | None], test: Sequence[Scene], labels: dict[
                     metric.setdefault(name, []).append(value)
 
 
-def select_eta0(train: Sequence[Scene], labels: dict[str, list[Labelled]]) -> float:
-    """The background weight with the lowest misclassification on an inner split of the
-    training scenes (the test scenes never take part)."""
-    half = max(1, len(train) // 2)
-    fit, val = train[:half], train[half:] or train[:half]
-    best, best_rate = ETA_0_GRID[0], math.inf
-    for eta_0 in ETA_0_GRID:
-        model = learn(fit, labels, eta_0)
-        rates = [misclassification([model.log_cost(s, resample(lab.trajectory.points))
-                                    for lab in labels[s.name]],
-                                   [lab.score for lab in labels[s.name]]) for s in val]
-        rate = float(np.mean([r for r in rates if r is not None] or [1.0]))
-        if rate < best_rate:
-            best, best_rate = eta_0, rate
+@dataclass(frozen=True)
+class Selection:
+    """The settings chosen on inner folds and their mean inner-validation misclassification."""
+
+    eta_0: float
+    dist_max: float
+    inner_miscls: float
+
+
+def select_settings(train: Sequence[Scene], labels: Mapping[str, Sequence[Labelled]], *,
+                    folds: int = INNER_FOLDS, iterations: int = 25,
+                    eta_0_grid: Sequence[float] = ETA_0_GRID,
+                    dist_max_grid: Sequence[float] = DIST_MAX_GRID) -> Selection:
+    """Nested model selection: the (eta_0, dist_max) with the lowest mean misclassification
+    over ``folds`` interleaved folds of the training scenes; reads no other scene's labels.
+
+    Cost: ``folds x |grids|`` EM fits on about (folds-1)/folds of ``train``.
+    """
+    if len(train) < 2:
+        raise ValueError(f"select_settings: need at least 2 training scenes, got {len(train)}")
+    k = max(2, min(folds, len(train)))
+    splits = [([s for j, s in enumerate(train) if j % k != f], train[f::k]) for f in range(k)]
+    best = Selection(eta_0_grid[0], dist_max_grid[0], math.inf)
+    for dist_max in dist_max_grid:
+        for eta_0 in eta_0_grid:
+            rates: list[float] = []
+            for fit, val in splits:
+                model = learn(fit, labels, eta_0, iterations, dist_max)
+                for s in val:
+                    r = misclassification(
+                        [model.log_cost(s, resample(lab.trajectory.points))
+                         for lab in labels[s.name]], [lab.score for lab in labels[s.name]])
+                    if r is not None:
+                        rates.append(r)
+            rate = float(np.mean(rates)) if rates else 1.0
+            if rate < best.inner_miscls:
+                best = Selection(eta_0, dist_max, rate)
     return best
 
 
-def run_table(scenes: Sequence[Scene], labels: dict[str, list[Labelled]], *, folds: int = 5,
-              seed: int = 0) -> dict[str, dict[str, Scored]]:
-    """Per room kind, per setting ('within', 'cross'), every method's scores on test scenes."""
+def run_table(scenes: Sequence[Scene], labels: Mapping[str, Sequence[Labelled]], *,
+              folds: int = 5, seed: int = 0, inner_folds: int = INNER_FOLDS
+              ) -> dict[str, dict[str, Scored]]:
+    """Per room kind, per setting ('within': ``folds``-fold over the rooms of that kind;
+    'cross': train on the other kind, test on every room of this kind), every method's
+    scores on the test scenes; the learned model's settings come from
+    :func:`select_settings` on each training set (``Scored.chosen``)."""
     rng = np.random.default_rng([seed, 7])
     out: dict[str, dict[str, Scored]] = {}
     kinds = sorted({s.kind for s in scenes})
+
+    def fold(train: Sequence[Scene], test: Sequence[Scene], into: Scored, tpp_seed: int) -> None:
+        sel = select_settings(train, labels, folds=inner_folds)
+        model = learn(train, labels, sel.eta_0, dist_max=sel.dist_max)
+        tpp = TPPBaseline(train[:max(1, len(train) // 4)], labels, seed=tpp_seed)
+        base: dict[str, Cost | None] = {"Chance": None, **BASELINES}  # None: random costs
+        _score({**base, "TPP": tpp.cost, "Ours": model.log_cost}, test, labels, into, rng)
+        into.chosen.append(sel)
+
     for kind in kinds:
         mine = [s for s in scenes if s.kind == kind]
         other = [s for s in scenes if s.kind != kind]
-        base: dict[str, Cost | None] = {"Chance": None, **BASELINES}  # None: random costs
         within = Scored({}, {}, {})
         order = [mine[i] for i in rng.permutation(len(mine))]
         for f in range(folds):
             test = order[f::folds]
             train = [s for s in order if s not in test]
-            if not test or not train:
-                continue
-            model = learn(train, labels, select_eta0(train, labels))
-            tpp = TPPBaseline(train[:max(1, len(train) // 4)], labels, seed=seed + f)
-            _score({**base, "TPP": tpp.cost, "Ours": model.log_cost}, test, labels, within,
-                   rng)
+            if test and len(train) >= 2:
+                fold(train, test, within, seed + f)
         cross = Scored({}, {}, {})
-        if other:
-            model = learn(other, labels, select_eta0(other, labels))
-            _score({"Ours": model.log_cost}, mine, labels, cross, rng)
+        if len(other) >= 2:
+            fold(other, mine, cross, seed + folds)
         out[kind] = {"within": within, "cross": cross}
     return out

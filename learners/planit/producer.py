@@ -27,7 +27,7 @@ from learners.planit.experiments import (
     misclassification,
     ndcg,
     resample,
-    select_eta0,
+    select_settings,
 )
 from learners.planit.model import THETA_FIELDS, Affordance, canonical_heatmap
 from learners.producer import Model, ParameterSet, ProducerError, Progress
@@ -41,13 +41,16 @@ HEATMAP = {"cells": 64, "extent_m": 2.0,
            "frame": "human at the centre facing +x, the object 1 m ahead; rows along y"}
 
 
-def affordance_parameters(aff: Affordance, eta_0: float) -> ParameterSet:
-    """The published form of one activity's affordance (docs/planit.md)."""
+def affordance_parameters(aff: Affordance, eta_0: float, dist_max: float | None = None
+                          ) -> ParameterSet:
+    """The published form of one activity's affordance (docs/planit.md); ``dist_max``, the
+    distance cap the nested selection chose, is recorded for provenance."""
     return ParameterSet(concept=aff.kind, edge="SpatiallyDistributedAs", concept_type="Activity",
                         arrays={"theta": aff.theta(),
                                 "heatmap": canonical_heatmap(aff, HEATMAP["cells"],
                                                              HEATMAP["extent_m"])},
                         props={"affordance": aff.props(), "eta_0": eta_0,
+                               **({} if dist_max is None else {"dist_max": dist_max}),
                                "theta_fields": list(THETA_FIELDS), "heatmap": HEATMAP})
 
 
@@ -95,15 +98,21 @@ class PlanItProducer:
             n_held = max(1, round(len(mine) * float(config["held_out_share"])))
             train += mine[:-n_held]
             held += mine[-n_held:]
-        eta_0 = select_eta0(train, labels)
-        model = learn(train, labels, eta_0, int(config["em_iterations"]))
+        iterations = int(config["em_iterations"])
+        sel = select_settings(train, labels, iterations=iterations)
+        if progress is not None:
+            progress("settings chosen on inner folds of the training rooms", 1, 1)
+        model = learn(train, labels, sel.eta_0, iterations, sel.dist_max)
         seen = sorted({a.kind for s in train for a in s.activities})
-        params = tuple(affordance_parameters(model.affordances[k], eta_0) for k in seen)
+        params = tuple(affordance_parameters(model.affordances[k], sel.eta_0, sel.dist_max)
+                       for k in seen)
         bad = sum(len(lab.bad_points()) for s in train for lab in labels[s.name])
         data = {"environments": len(scenes), "train_environments": len(train),
                 "held_out_environments": len(held), "labelled_trajectories":
                 sum(len(v) for v in labels.values()), "bad_waypoints": bad, "seed": seed,
-                "crowd": "learners.planit.crowd (simulated)"}
+                "crowd": "learners.planit.crowd (simulated)",
+                "selection": {"eta_0": sel.eta_0, "dist_max": sel.dist_max,
+                              "inner_misclassification": round(sel.inner_miscls, 6)}}
         return Model(self.name, params, dict(config), data, now(),
                      state={"model": model, "labels": labels, "held_out": held,
                             "seen": seen})

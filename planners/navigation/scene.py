@@ -4,11 +4,14 @@ A scene is plain, frozen data: the room, its furniture (axis-free rectangles wit
 the humans (position, facing) and the activities, each a human-object pair (the object is a
 piece of furniture or another human). ``make_scene(kind, seed)`` draws one deterministically;
 ``make_dataset`` draws the chapter's 112 environments; ``save_scene`` / ``load_scene`` keep
-each as a JSON scene file so experiments replay exactly.
+each as a JSON scene file so experiments replay exactly. Scene files are generated, never
+committed: ``robobrain plan scenes DIR`` writes them and checks them against
+``dataset_seed0.sha256`` (the checksums of seed 0's 112 files, ``sha256sum -c`` format).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -18,9 +21,12 @@ from typing import Any
 import numpy as np
 
 __all__ = ["ACTIVITIES", "ACTIVITY_OBJECT", "DISTANCE_ACTIVITIES", "FURNITURE", "KINDS",
-           "PROXIMITY_ACTIVITIES", "Activity", "Furniture",
-           "Human", "Scene", "SceneError", "load_scene", "make_dataset", "make_scene",
-           "save_dataset", "save_scene"]
+           "MANIFEST", "PROXIMITY_ACTIVITIES", "Activity", "Furniture",
+           "Human", "Scene", "SceneError", "check_manifest", "load_scene", "make_dataset",
+           "make_scene", "save_dataset", "save_scene", "scene_bytes"]
+
+#: Checksums of ``make_dataset(112, seed=0)``'s scene files (``sha256sum -c`` format).
+MANIFEST = Path(__file__).with_name("dataset_seed0.sha256")
 
 #: Furniture and its half extents (m) along its own x (width) and y (depth).
 FURNITURE: dict[str, tuple[float, float]] = {
@@ -282,10 +288,31 @@ def make_dataset(n: int = 112, seed: int = 0) -> list[Scene]:
         [make_scene("living_room", 1000 * seed + i) for i in range(n - half)]
 
 
+def scene_bytes(scene: Scene) -> bytes:
+    """A scene file's bytes (sorted keys: the same scene writes the same bytes)."""
+    return (json.dumps(scene.to_dict(), sort_keys=True, indent=1) + "\n").encode()
+
+
 def save_scene(scene: Scene, path: Path) -> Path:
-    """Write one scene file (sorted keys: the same scene writes the same bytes)."""
-    path.write_text(json.dumps(scene.to_dict(), sort_keys=True, indent=1) + "\n")
+    """Write one scene file (:func:`scene_bytes`)."""
+    Path(path).write_bytes(scene_bytes(scene))
     return path
+
+
+def check_manifest(directory: Path, manifest: Path = MANIFEST) -> int:
+    """Check the scene files under ``directory`` against ``manifest``'s checksums, so a
+    regenerated data set is known to be the one the experiments used; returns the number
+    checked. A missing or different file is a SceneError naming it."""
+    rows = [line.split() for line in Path(manifest).read_text().splitlines() if line.strip()]
+    for digest, name in rows:
+        path = Path(directory) / name
+        if not path.is_file():
+            raise SceneError(f"{path}: listed in {manifest.name} but missing (write the data "
+                             f"set with `robobrain plan scenes {directory}`)")
+        if hashlib.sha256(path.read_bytes()).hexdigest() != digest:
+            raise SceneError(f"{path}: checksum differs from {manifest.name} (the generator "
+                             f"or the file changed; regenerate it)")
+    return len(rows)
 
 
 def save_dataset(scenes: list[Scene], directory: Path) -> list[Path]:

@@ -11,6 +11,7 @@ anticipation_confusion.png (Fig. 4.12, F-RNN-EL, nested).
 
     .venv/bin/python bench/anticipation_table.py                    # all maneuvers, 13-dim
     .venv/bin/python bench/anticipation_table.py --setting all-16 --methods frnn_el
+    .venv/bin/python bench/anticipation_table.py --rnn-seeds 0,1,2  # RNNs over 3 seeds
     .venv/bin/python bench/anticipation_table.py --quick            # 2 folds, tiny nets
 """
 
@@ -31,6 +32,8 @@ from learners.anticipation.data import load  # noqa: E402
 from learners.anticipation.evaluate import THRESHOLDS, anticipate, scores  # noqa: E402
 from learners.anticipation.experiment import METHODS, run_cv, summarize  # noqa: E402
 
+RNN_KINDS = ("simple_rnn", "frnn_ul", "frnn_el")
+
 # dissertation Table 4.1 (13-dim, KLT) and 4.3 (16-dim, 3D head pose): Pr, Re, time (s)
 PUBLISHED = {
     "all-13": {"chance": (20.0, 20.0, None), "svm": (43.7, 37.7, 1.20),
@@ -42,12 +45,14 @@ PUBLISHED = {
     "lane-13": {"chance": (33.3, 33.3, None), "svm": (73.7, 57.8, 2.40),
                 "random_forest": (71.2, 53.4, 3.00), "hmm_e": (75.0, 60.4, 3.46),
                 "hmm_f": (76.4, 75.2, 3.62), "hmm_ef": (80.9, 79.6, 3.61),
-                "aio_hmm": (83.8, 79.2, 3.80), "simple_rnn": (85.4, 86.0, 3.53),
+                "iohmm": (81.6, 79.6, 3.98), "aio_hmm": (83.8, 79.2, 3.80),
+                "simple_rnn": (85.4, 86.0, 3.53),
                 "frnn_ul": (92.7, 84.4, 3.46), "frnn_el": (88.2, 86.0, 3.42)},
     "turns-13": {"chance": (33.3, 33.3, None), "svm": (64.7, 47.2, 2.40),
                  "random_forest": (68.6, 44.4, 1.20), "hmm_e": (74.4, 66.6, 4.04),
                  "hmm_f": (75.6, 60.1, 3.58), "hmm_ef": (73.5, 75.3, 4.53),
-                 "aio_hmm": (80.8, 75.2, 4.16), "simple_rnn": (75.2, 75.3, 3.68),
+                 "iohmm": (77.6, 75.9, 4.42), "aio_hmm": (80.8, 75.2, 4.16),
+                 "simple_rnn": (75.2, 75.3, 3.68),
                  "frnn_ul": (81.2, 78.6, 3.94), "frnn_el": (83.8, 79.9, 3.78)},
     "all-16": {"aio_hmm": (77.4, 71.2, 3.53), "frnn_el": (90.5, 87.4, 3.16)},
 }
@@ -64,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--setting", default="all-13", choices=sorted(PUBLISHED))
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--seeds", default="0")
+    ap.add_argument("--rnn-seeds", default=None,
+                    help="seeds of the RNN methods (default: --seeds), e.g. 0,1,2")
+    ap.add_argument("--road-hidden", type=int, default=0,
+                    help="F-RNN road-stream LSTM size; 0 = road features into the fusion layer")
     ap.add_argument("--epochs", type=int, default=60)
     ap.add_argument("--copies", type=int, default=4)
     ap.add_argument("--quick", action="store_true", help="2 folds, small nets, 4 epochs")
@@ -76,38 +85,60 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         ap.error(f"unknown methods {unknown}; known: {', '.join(METHODS)}")
     seeds = [int(s) for s in args.seeds.split(",")]
+    rnn_seeds = [int(s) for s in (args.rnn_seeds or args.seeds).split(",")]
     cfg = {"folds": 2 if args.quick else 5, "epochs": 4 if args.quick else args.epochs,
            "hidden": 8 if args.quick else 64, "fusion": 8 if args.quick else 64,
-           "eval_every": 2 if args.quick else 5, "copies": 1 if args.quick else args.copies}
+           "road_hidden": args.road_hidden,
+           "eval_every": 2 if args.quick else 5, "copies": 1 if args.quick else args.copies,
+           "iohmm_states": (2,) if args.quick else (2, 3, 4),
+           "iohmm_iters": 5 if args.quick else 40}
+    sizes: dict[str, int] = {}
+    if any(m in RNN_KINDS for m in methods):
+        import torch
+
+        from learners.anticipation.models import build_rnn, n_parameters
+
+        torch.set_num_threads(1)  # a shared machine; the small nets gain nothing from more
+        sizes = {m: n_parameters(build_rnn(m, ds.X.shape[2], len(ds.classes), ds.inside,
+                                           ds.outside, cfg["hidden"], cfg["fusion"],
+                                           cfg["road_hidden"]))
+                 for m in methods if m in RNN_KINDS}
     t0 = time.perf_counter()
     results: dict[str, dict] = {}
     curves: dict[str, list[float]] = {}
     conf = None
-    print(f"{ds.name}: {ds.y.size} events {ds.counts()}; config {cfg}; seeds {seeds}",
-          flush=True)
+    print(f"{ds.name}: {ds.y.size} events {ds.counts()}; config {cfg}; seeds {seeds}, RNN "
+          f"seeds {rnn_seeds}; parameters {sizes}", flush=True)
     for m in methods:
         nested, authors, wall = [], [], 0.0
         probs, ys = [], []
-        for seed in seeds:
+        m_seeds = rnn_seeds if m in RNN_KINDS else seeds
+        for seed in m_seeds:
             r = run_cv(ds, m, cfg, seed=seed)
             nested += r.nested
             authors += r.authors
             wall += r.wall_s
             probs += r.test_probs
             ys += r.test_y
-            if m == "frnn_el" and seed == seeds[0]:
+            if m == "frnn_el" and seed == m_seeds[0]:
                 conf = r.confusion
         P, Y = np.concatenate(probs), np.concatenate(ys)
         curves[m] = [scores(Y, *anticipate(P, p))["f1"] for p in THRESHOLDS]
         results[m] = {"nested": summarize(nested), "authors": summarize(authors),
-                      "folds_nested": nested, "folds_authors": authors, "wall_s": wall}
+                      "folds_nested": nested, "folds_authors": authors, "wall_s": wall,
+                      "seeds": m_seeds, "parameters": sizes.get(m)}
         sn, sa = results[m]["nested"], results[m]["authors"]
         print(f"  {m:<14} nested Pr {_cell(sn, 'precision')} Re {_cell(sn, 'recall')} "
               f"t {_cell(sn, 'time_to_maneuver_s', False)} | authors Pr "
-              f"{_cell(sa, 'precision')} Re {_cell(sa, 'recall')} ({wall:.0f} s)", flush=True)
+              f"{_cell(sa, 'precision')} Re {_cell(sa, 'recall')} | F1 nested "
+              f"{_cell(sn, 'f1')} authors {_cell(sa, 'f1')} | chosen p_th "
+              f"{sorted({r['p_th'] for r in nested})} epoch/variant "
+              f"{sorted({r['epoch'] for r in nested})} ({len(m_seeds)} seeds, {wall:.0f} s)",
+              flush=True)
     total = time.perf_counter() - t0
     pub = PUBLISHED[args.setting]
-    print(f"\nTable 4.1 analogue, {args.setting} ({ds.y.size} events), seeds {seeds}, "
+    print(f"\nTable 4.1 analogue, {args.setting} ({ds.y.size} events), seeds {seeds} (RNNs "
+          f"{rnn_seeds}), "
           f"{cfg['folds']}-fold; mean±s.e. over folds x seeds; wall {total:.0f} s")
     print("| method | nested Pr (%) | nested Re (%) | nested time (s) | authors' Pr | "
           "authors' Re | paper Pr | paper Re | paper time |")
@@ -125,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {m} | not run | | | | | {ptxt} |")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"setting": args.setting, "seeds": seeds, "config": cfg,
+    out.write_text(json.dumps({"setting": args.setting, "seeds": seeds,
+                               "rnn_seeds": rnn_seeds, "config": cfg,
                                "wall_s": total, "results": results, "published": pub,
                                "f1_vs_pth": {"thresholds": THRESHOLDS, **curves},
                                "confusion_frnn_el": conf.tolist() if conf is not None

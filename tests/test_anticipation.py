@@ -124,11 +124,17 @@ def test_rnn_sizes_and_the_exponential_loss() -> None:
     from learners.anticipation.models import build_rnn, n_parameters
 
     frnn = build_rnn("frnn_el", 13, 5, range(9), range(9, 13), 64, 64)
+    two = build_rnn("frnn_el", 13, 5, range(9), range(9, 13), 64, 64, road_hidden=64)
     simple = build_rnn("simple_rnn", 13, 5, range(9), range(9, 13), 64, 64)
-    # section 4.9.2's sizes; torch's LSTM keeps two bias vectors per gate
-    assert n_parameters(frnn) == 4 * 64 * (9 + 64 + 2) + 4 * 64 * (4 + 64 + 2) + 128 * 64 \
+    # section 4.9.2's sizes, the road features straight into the fusion layer as in the
+    # authors' released network ("nearly 25,000"); torch's LSTM has two bias vectors per gate
+    assert n_parameters(frnn) == 4 * 64 * (9 + 64 + 2) + (4 + 64) * 64 + 64 + 64 * 5 + 5 \
+        == 23941
+    assert n_parameters(two) == 4 * 64 * (9 + 64 + 2) + 4 * 64 * (4 + 64 + 2) + 128 * 64 \
         + 64 + 64 * 5 + 5
     assert n_parameters(simple) == 4 * 64 * (13 + 64 + 2) + 64 * 5 + 5
+    with pytest.raises(ValueError, match="road_hidden must be >= 0"):
+        build_rnn("frnn_el", 13, 5, range(9), range(9, 13), road_hidden=-1)
     with pytest.raises(ValueError, match="unknown RNN kind"):
         build_rnn("lstm", 13, 5, (), ())
 
@@ -178,3 +184,16 @@ def test_frnn_el_fetched_back_through_rql_predicts_bit_for_bit(engine: Engine) -
     theirs = fetched.predict_steps(X)
     assert mine.tobytes() == theirs.tobytes()
     assert (anticipate(mine, props["p_th"])[0] == anticipate(theirs, props["p_th"])[0]).all()
+
+
+def test_a_model_published_before_road_hidden_rebuilds_with_its_road_lstm() -> None:
+    from learners.anticipation.models import RNNAnticipator
+
+    old = RNNAnticipator("frnn_el", 13, 5, tuple(range(9)), (9, 10, 11, 12), hidden=8,
+                         fusion=8, road_hidden=64)
+    props = {"classes": ["end_action", "lchange", "lturn", "rchange", "rturn"], "dims": 13,
+             "hidden": 8, "fusion": 8, "inside_columns": list(range(9)),
+             "outside_columns": [9, 10, 11, 12]}  # no road_hidden: the first published form
+    X = load("all", 13).X[:20]
+    back = predictor_from(props, old.arrays())
+    assert back.predict_steps(X).tobytes() == old.predict_steps(X).tobytes()

@@ -51,6 +51,7 @@ def make_model(method: str, ds: Dataset, config: Mapping[str, Any], seed: int) -
         return RNNAnticipator(method, ds.X.shape[2], c, ds.inside, ds.outside,
                               hidden=int(config.get("hidden", 64)),
                               fusion=int(config.get("fusion", 64)),
+                              road_hidden=int(config.get("road_hidden", 0)),
                               epochs=int(config.get("epochs", 60)),
                               lr=float(config.get("lr", 1e-3)),
                               eval_every=int(config.get("eval_every", 5)), seed=seed)

@@ -34,31 +34,45 @@ class _SimpleRNN(nn.Module):
 
 
 class _FusionRNN(nn.Module):
+    """One LSTM on the inside stream; the outside stream through its own LSTM, or (with
+    ``road_hidden=0``, the authors' released network) straight into the fusion layer."""
+
     def __init__(self, inside: Sequence[int], outside: Sequence[int], classes: int,
-                 hidden: int, fusion: int) -> None:
+                 hidden: int, fusion: int, road_hidden: int = 0) -> None:
         super().__init__()
         self.register_buffer("inside", torch.tensor(list(inside), dtype=torch.long))
         self.register_buffer("outside", torch.tensor(list(outside), dtype=torch.long))
         self.lstm_z = nn.LSTM(len(inside), hidden, batch_first=True)
-        self.lstm_x = nn.LSTM(len(outside), hidden, batch_first=True)
-        self.fuse = nn.Linear(2 * hidden, fusion)
+        self.lstm_x = nn.LSTM(len(outside), road_hidden, batch_first=True) if road_hidden \
+            else None
+        self.fuse = nn.Linear(hidden + (road_hidden or len(outside)), fusion)
         self.out = nn.Linear(fusion, classes)
 
     def forward(self, x: torch.Tensor, state: Any = None) -> tuple[torch.Tensor, Any]:
         sz, sx = state if state is not None else (None, None)
         hz, sz = self.lstm_z(x.index_select(-1, self.inside), sz)
-        hx, sx = self.lstm_x(x.index_select(-1, self.outside), sx)
+        hx = x.index_select(-1, self.outside)
+        if self.lstm_x is not None:
+            hx, sx = self.lstm_x(hx, sx)
         e = torch.tanh(self.fuse(torch.cat([hx, hz], dim=-1)))
         return self.out(e), (sz, sx)
 
 
 def build_rnn(kind: str, dims: int, classes: int, inside: Sequence[int],
-              outside: Sequence[int], hidden: int = 64, fusion: int = 64) -> nn.Module:
-    """The network of ``kind`` (one of RNN_KINDS) with the sizes of section 4.9.2."""
+              outside: Sequence[int], hidden: int = 64, fusion: int = 64,
+              road_hidden: int = 0) -> nn.Module:
+    """The network of ``kind`` (one of RNN_KINDS) with the sizes of section 4.9.2.
+
+    ``road_hidden`` is the outside stream's LSTM size; 0 (the default) feeds the road
+    features straight to the fusion layer as the authors' released F-RNN does, which gives
+    the chapter's "nearly 25,000" parameters (23,941 here; 45,701 with a 64-unit road LSTM).
+    """
+    if road_hidden < 0:
+        raise ValueError(f"road_hidden must be >= 0 (0: no road LSTM), got {road_hidden}")
     if kind == "simple_rnn":
         return _SimpleRNN(dims, classes, hidden)
     if kind in ("frnn_ul", "frnn_el"):
-        return _FusionRNN(inside, outside, classes, hidden, fusion)
+        return _FusionRNN(inside, outside, classes, hidden, fusion, road_hidden)
     raise ValueError(f"unknown RNN kind {kind!r}; one of {', '.join(RNN_KINDS)}")
 
 
@@ -90,6 +104,7 @@ class RNNAnticipator:
     outside: tuple[int, ...]
     hidden: int = 64
     fusion: int = 64
+    road_hidden: int = 0
     epochs: int = 60
     lr: float = 1e-3
     batch: int = 64
@@ -102,7 +117,7 @@ class RNNAnticipator:
     def _new_net(self) -> nn.Module:
         torch.manual_seed(self.seed)
         return build_rnn(self.kind, self.dims, self.classes, self.inside, self.outside,
-                         self.hidden, self.fusion)
+                         self.hidden, self.fusion, self.road_hidden)
 
     def fit(self, X: np.ndarray, y: np.ndarray,
             on_checkpoint: Callable[[int, RNNAnticipator], None] | None = None

@@ -41,7 +41,7 @@ class FRNNELProducer:
         """Quick: a small net for a few epochs (about a second); else section 4.9.2's sizes."""
         return {"model": "frnn_el", "seed": seed, "setting": "all", "dims": 13,
                 "hidden": 8 if quick else 64, "fusion": 8 if quick else 64,
-                "epochs": 4 if quick else 60, "eval_every": 2 if quick else 5,
+                "road_hidden": 0, "epochs": 4 if quick else 60, "eval_every": 2 if quick else 5,
                 "copies": 1 if quick else 4, "batch": 128 if quick else 64, "lr": 1e-3}
 
     def _check(self, config: Mapping[str, Any]) -> None:
@@ -49,6 +49,10 @@ class FRNNELProducer:
             if not isinstance(config.get(key), int) or config[key] < 1:
                 raise ProducerError(f"frnn_el: config.{key} must be a positive integer, got "
                                     f"{config.get(key)!r}")
+        road = config.get("road_hidden", 0)
+        if not isinstance(road, int) or road < 0:
+            raise ProducerError(f"frnn_el: config.road_hidden must be an integer >= 0 (0: road "
+                                f"features straight into the fusion layer), got {road!r}")
         if config.get("model") != "frnn_el":
             raise ProducerError(f"frnn_el: config.model must be 'frnn_el', got "
                                 f"{config.get('model')!r}")
@@ -68,6 +72,7 @@ class FRNNELProducer:
         Xa, ya = augment(ds.X[fit], ds.y[fit], copies=int(config["copies"]), seed=seed)
         net = RNNAnticipator("frnn_el", ds.X.shape[2], len(ds.classes), ds.inside, ds.outside,
                              hidden=int(config["hidden"]), fusion=int(config["fusion"]),
+                             road_hidden=int(config.get("road_hidden", 0)),
                              epochs=int(config["epochs"]), lr=float(config["lr"]),
                              batch=int(config["batch"]),
                              eval_every=int(config["eval_every"]), seed=seed)
@@ -89,7 +94,9 @@ class FRNNELProducer:
         props = {"p_th": p_th, "epoch": epoch, "classes": list(ds.classes),
                  "inside_columns": list(ds.inside), "outside_columns": list(ds.outside),
                  "dims": int(ds.X.shape[2]), "hidden": int(config["hidden"]),
-                 "fusion": int(config["fusion"]), "step_s": STEP_S, "protocol": PROTOCOL}
+                 "fusion": int(config["fusion"]),
+                 "road_hidden": int(config.get("road_hidden", 0)), "step_s": STEP_S,
+                 "protocol": PROTOCOL}
         params = (ParameterSet(concept="driver", edge="HasParameters", arrays=net.arrays(),
                                concept_type="Concept", concept_name="driver", props=props),)
         return Model(self.name, params, dict(config), data, now(),
@@ -120,5 +127,7 @@ def predictor_from(props: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -
                             "not published by the frnn_el producer")
     net = RNNAnticipator("frnn_el", int(props["dims"]), len(props["classes"]),
                          tuple(props["inside_columns"]), tuple(props["outside_columns"]),
-                         hidden=int(props["hidden"]), fusion=int(props["fusion"]))
+                         hidden=int(props["hidden"]), fusion=int(props["fusion"]),
+                         # models published before road_hidden existed had a 64-unit road LSTM
+                         road_hidden=int(props.get("road_hidden", 64)))
     return net.load_arrays(arrays)

@@ -146,7 +146,7 @@ class DocumentOut(BaseModel):
     id: str
     kind: str
     source: str
-    status: Literal["queued", "applied", "rejected"]
+    status: Literal["queued", "applied", "rejected", "held"]
     reason: str | None
     received_at: float
     applied_order: int | None
@@ -170,7 +170,7 @@ class WriteResult(BaseModel):
 
     id: str
     kind: Literal["feedback", "edit"]
-    status: Literal["queued", "applied", "rejected"]
+    status: Literal["queued", "applied", "rejected", "held"]
     reason: str | None
     node: NodeOut | None = Field(None, description="the target node after it was applied")
     edge: EdgeOut | None = Field(None, description="the target edge after it was applied")

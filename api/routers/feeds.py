@@ -104,7 +104,7 @@ async def submit_feed(request: Request, service: ServiceDep, principal: Contribu
             responses=error_responses(401, 422))
 def list_feeds(
     service: ServiceDep, _: Reader,
-    status: Annotated[Literal["queued", "applied", "rejected"] | None, Query()] = None,
+    status: Annotated[Literal["queued", "applied", "rejected", "held"] | None, Query()] = None,
     kind: Annotated[Literal["feed", "feedback", "edit"] | None, Query()] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,

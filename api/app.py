@@ -23,6 +23,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from api.errors import CatchAll, error_response, error_responses, install_error_handlers
 from api.limits import KeyLimits, RateLimit, serve_fairly
 from api.routers import ROUTERS
+from api.runtime import open_engine
 from api.service import Service
 from engine.runtime import Engine
 from engine.settings import Settings
@@ -109,7 +110,7 @@ def create_app(settings: Settings, engine: Engine | None = None, *,
         # per client) shares it. Two Services on one engine would both build and replay into
         # one graph, each with its own position.
         if app.state.service is None:
-            eng = engine if engine is not None else Engine(settings)
+            eng = engine if engine is not None else open_engine(settings)
             service = Service(settings, eng, owns_engine=engine is None)
             service.start(background=background)
             serve_fairly(settings, app.state.key_limits)

@@ -123,12 +123,13 @@ class GraphBuilder:
     def check(self, doc: Document) -> None:
         """Raise BuildError (and change nothing) if a queued document does not match its
         kind's schema: the API checks what it receives, but not every document came that way.
-        Replays skip this: an applied document passed it when it was first applied."""
+        A document the KB sealed (``KB.sealed``: the parser validated exactly this body)
+        skips the schema; replays skip this: an applied document passed it when first applied."""
         if not isinstance(doc.body, dict):
             raise BuildError(f"a '{doc.kind}' document's body must be a JSON object, "
                              f"got {type(doc.body).__name__}")
         validate = self.validators.get(doc.kind)
-        if validate is None:
+        if validate is None or self.kb.sealed(doc):  # sealed: validated at submission
             return
         try:
             validate(doc)

@@ -8,6 +8,8 @@ returns the existing id. Inserting a document and queueing it happen in one tran
 from __future__ import annotations
 
 import hashlib
+import hmac
+import secrets
 import sqlite3
 import threading
 import time
@@ -61,7 +63,12 @@ CREATE TABLE IF NOT EXISTS source_trust (
     trust  REAL NOT NULL CHECK (trust >= 0 AND trust <= 1)
 );
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS seal_key (
+    id  INTEGER PRIMARY KEY CHECK (id = 1),
+    key BLOB NOT NULL                     -- the secret of KB.sealed (made at first open)
+);
 """
+SEAL = "seal"  # the meta field of a sealed document
 
 
 def canonical_json(body: dict[str, Any]) -> str:
@@ -125,6 +132,14 @@ class KB:
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
         self._db.executescript(SCHEMA + _lease.LEASE_SCHEMA)
+        self._seal_key = self._load_seal_key()
+
+    def _load_seal_key(self) -> bytes:
+        """This KB's secret, made once (of two processes opening a new KB, one writes it)."""
+        with self._lock, self._tx() as db:
+            db.execute("INSERT OR IGNORE INTO seal_key (id, key) VALUES (1, ?)",
+                       (secrets.token_bytes(32),))
+            return bytes(db.execute("SELECT key FROM seal_key").fetchone()[0])
 
     def close(self) -> None:
         with self._lock:
@@ -206,23 +221,33 @@ class KB:
         meta: dict[str, Any] | None = None,
         original: str | None = None,
         received_at: float | None = None,
+        seal: bool = False,
     ) -> Submitted:
         """Store a document and queue it, atomically; a resubmission returns the existing id."""
-        return self.submit_many([(kind, body, source, meta, original)], received_at=received_at)[0]
+        return self.submit_many([(kind, body, source, meta, original)], received_at=received_at,
+                                seal=seal)[0]
 
     def submit_many(
         self,
         docs: list[tuple[str, dict[str, Any], str, dict[str, Any] | None, str | None]],
         *,
         received_at: float | None = None,
+        seal: bool = False,
     ) -> list[Submitted]:
-        """Several ``(kind, body, source, meta, original)`` documents in one transaction."""
+        """Several ``(kind, body, source, meta, original)`` documents in one transaction.
+
+        ``seal``: the caller has validated exactly these bodies against their kind's schema
+        (``ingest.parser`` does), so the builder need not again: each gets ``meta.seal``, an
+        HMAC of its kind and canonical body under this KB's secret (``sealed``). A mark in
+        ``meta`` is only data anyone can copy; the seal cannot be made without the secret."""
         now = time.time() if received_at is None else received_at
         out: list[Submitted] = []
         with self._lock, self._tx() as db:
             for kind, body, source, meta, original in docs:
                 text = canonical_json(body)
                 doc_id = _digest(kind, text)
+                if seal:
+                    meta = {**(meta or {}), SEAL: self._seal(kind, text)}
                 cur = db.execute(
                     "INSERT OR IGNORE INTO documents (id, kind, source, received_at, meta, body, "
                     "original) VALUES (?, ?, ?, ?, ?, ?, ?)",
@@ -237,6 +262,16 @@ class KB:
                     db.execute("INSERT INTO outbox (id) VALUES (?)", (doc_id,))
                 out.append(Submitted(doc_id, created))
         return out
+
+    def _seal(self, kind: str, text: str) -> str:
+        return hmac.new(self._seal_key, f"{kind}\n{text}".encode(), hashlib.sha256).hexdigest()
+
+    def sealed(self, doc: Document) -> bool:
+        """Whether ``doc`` carries this KB's seal of exactly its kind and body (a seal copied
+        onto another body, from another KB, or a body changed in place does not verify)."""
+        seal = doc.meta.get(SEAL)
+        return isinstance(seal, str) and hmac.compare_digest(
+            seal, self._seal(doc.kind, canonical_json(doc.body)))
 
     def mark_applied(self, doc_id: str, ops: list[OpRecord]) -> None:
         """Record the builder's operations and dequeue, in one transaction."""
@@ -395,22 +430,6 @@ class KB:
         with self._lock:
             row = self._db.execute("SELECT COALESCE(MAX(applied_order), 0) FROM status")
             return row.fetchone()[0]
-
-    def position_at(self, t: float) -> int:
-        """The KB position (applied order) the graph stood at at time ``t`` (epoch seconds):
-        the last document applied by then, 0 before the first. Why: as-of answers by time."""
-        with self._lock:
-            row = self._db.execute(
-                "SELECT COALESCE(MAX(applied_order), 0) FROM status "
-                "WHERE applied_order IS NOT NULL AND updated_at <= ?", (t,))
-            return row.fetchone()[0]
-
-    def applied_at(self, order: int) -> float | None:
-        """When the document at KB position ``order`` was applied (None: no such position)."""
-        with self._lock:
-            row = self._db.execute(
-                "SELECT updated_at FROM status WHERE applied_order = ?", (order,)).fetchone()
-        return row[0] if row else None
 
     def sources_of(self, doc_ids: list[str]) -> dict[str, str]:
         with self._lock:

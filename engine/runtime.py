@@ -11,12 +11,12 @@ import logging
 import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import rql
-from engine.builder import BuildReport
+from engine.builder import BuildReport, Validator
 from engine.golden import KIND as GOLDEN_KIND
 from engine.golden import apply_golden
 from engine.golden_guard import Guard
@@ -28,7 +28,6 @@ from engine.memory import MemoryStore
 from engine.perf import gc_paused
 from engine.settings import Settings
 from engine.store import GraphStore
-from ingest.documents import document_validators
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +56,12 @@ def open_store(settings: Settings) -> GraphStore:
 class Engine:
     """What every entry point (CLI, service, worker) opens."""
 
-    def __init__(self, settings: Settings, *, store: GraphStore | None = None) -> None:
+    def __init__(self, settings: Settings, *, store: GraphStore | None = None,
+                 validators: Mapping[str, Validator] | None = None) -> None:
+        """``validators``: each document kind's schema check for the builder. The engine layer
+        owns no schema (DESIGN.md: engine imports no layer above it), so the entry points
+        pass ingest's (``api.runtime.open_engine``); without them the builder applies what
+        the KB holds with its own checks only (edge-type registry, handlers)."""
         self.settings = settings
         self.data_dir = Path(settings.data_dir)
         self.data_dir.mkdir(parents=True, exist_ok=True)
@@ -66,7 +70,7 @@ class Engine:
         self.store = store if store is not None else open_store(settings)
         self.builder = InferenceBuilder(
             self.kb, self.store, default_trust=settings.default_source_trust,
-            wordnet_dir=settings.wordnet_dir, validators=document_validators(),
+            wordnet_dir=settings.wordnet_dir, validators=validators,
         )
         # Golden queries guard every feed the builder applies here (docs/golden.md).
         self.builder.handlers[GOLDEN_KIND] = apply_golden

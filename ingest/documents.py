@@ -7,9 +7,12 @@ bad one is rejected with the field and the problem instead of half-applied or cr
 builder. ``trust`` and ``undo`` documents have no schema model: their handlers
 (``engine.inference.handlers``) are their validators and already run at the builder.
 
-One exception, for speed: a feed that ``ingest.parser.submit_feeds`` stored carries
-``meta.validated`` (the parser validated exactly this body; validating WordNet's 357k node
-specs again would cost the builder several times its own time). Every other feed is checked.
+One exception, for speed, decided by the builder: a document the KB sealed (``KB.sealed``,
+an HMAC of its kind and body under the KB's secret, made when ``ingest.parser.submit_feeds``
+stored what it had validated; validating WordNet's 357k node specs again would cost the
+builder several times its own time) is not checked again. A ``meta.validated`` label alone
+proves nothing: anyone can copy it. The engine opened by the entry points
+(``api.runtime.open_engine``) gets these checks; the engine layer imports none of this.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from pydantic import BaseModel
 from engine.builder import Validator
 from engine.kb import Document
 from ingest.errors import FeedError, FeedIssue
-from ingest.parser import VALIDATED, validate_model
+from ingest.parser import validate_model
 from ingest.schema import Edit, Feed, Feedback
 
 # Shown in a rejection: where each kind's fields are described.
@@ -73,9 +76,7 @@ def _checked(kind: str, model: type[BaseModel], body: dict[str, Any]) -> None:
 
 
 def check_feed(doc: Document) -> None:
-    """Raise DocumentError unless the feed is valid and normalized (or the parser stored it)."""
-    if doc.meta.get("validated") == VALIDATED:
-        return
+    """Raise DocumentError unless the feed is valid and normalized."""
     _checked("feed", Feed, doc.body)
 
 

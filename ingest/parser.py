@@ -19,7 +19,8 @@ from ingest.legacy import is_legacy, legacy_to_native
 from ingest.schema import POLICY_CHECKED, Feed
 
 M = TypeVar("M", bound=BaseModel)
-# In a feed document's meta: this parser validated the body (the builder need not again).
+# In a feed document's meta: who validated the body (a label; what lets the builder skip
+# validating it again is the KB's seal, ``KB.submit_many(seal=True)``, which a label is not).
 VALIDATED = "ingest.parser"
 
 
@@ -139,7 +140,7 @@ def feed_body(feed: Feed) -> dict[str, Any]:
 def submit_feeds(kb: KB, feeds: Iterable[ParsedFeed | Feed | dict[str, Any]]) -> list[Submitted]:
     """Store feeds in the KB and queue them, in one transaction (all or nothing)."""
     with gc_paused():
-        return kb.submit_many([_document(item) for item in feeds])
+        return kb.submit_many([_document(item) for item in feeds], seal=True)
 
 
 def _document(item: ParsedFeed | Feed | dict[str, Any]) -> tuple:

@@ -16,6 +16,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from api.app import create_app
+from api.runtime import open_engine
 from engine.runtime import Engine
 from engine.settings import Settings
 from ingest.parser import submit_feeds
@@ -75,7 +76,7 @@ def api_settings(tmp_path: Path) -> Settings:
 
 @pytest.fixture
 def seeded_engine(api_settings: Settings) -> Iterator[Engine]:
-    eng = Engine(api_settings)
+    eng = open_engine(api_settings)  # with the schema checks, as create_app opens it
     seed(eng)
     yield eng
     eng.close()
@@ -93,7 +94,7 @@ def keyed_client(tmp_path: Path) -> Iterator[TestClient]:
     """The app with API keys and anonymous read only."""
     settings = Settings(data_dir=tmp_path / "keyed", starter_knowledge="none", api_keys=KEYS,
                         anonymous_role="read", sync_interval_s=0.05)
-    eng = Engine(settings)
+    eng = open_engine(settings)
     seed(eng)
     try:
         with TestClient(create_app(settings, eng), raise_server_exceptions=False) as c:

@@ -10,6 +10,7 @@ from typing import Any
 
 import pytest
 
+from api.runtime import open_engine
 from engine.runtime import Engine
 from engine.settings import Settings
 
@@ -47,7 +48,7 @@ def settings(tmp_path: Path) -> Settings:
 
 @pytest.fixture
 def engine(settings: Settings) -> Iterator[Engine]:
-    eng = Engine(settings)
+    eng = open_engine(settings)  # as the entry points open it: with the schema checks
     yield eng
     eng.close()
 

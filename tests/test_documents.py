@@ -4,12 +4,14 @@ field and the problem, the graph is unchanged, and the builder goes on with the 
 
 from __future__ import annotations
 
+import ast
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from api.runtime import open_engine
 from engine.builder import GraphBuilder
 from engine.kb import KB
 from engine.memory import MemoryStore
@@ -26,7 +28,7 @@ EDGE = {"src": "egg", "type": "HasAttribute", "dst": "fragile"}
 
 @pytest.fixture
 def engine(tmp_path: Path) -> Iterator[Engine]:
-    eng = Engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    eng = open_engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
     submit_feeds(eng.kb, [GOOD_FEED])
     eng.drain()
     yield eng
@@ -67,6 +69,50 @@ def test_feed_stamped_by_the_parser_still_meets_the_edge_type_registry(engine):
     bad = {**GOOD_FEED, "edges": [{**EDGE, "type": "NoSuchType"}]}
     reason = rejected(engine, "feed", bad, meta={"validated": VALIDATED})
     assert "unknown edge type 'NoSuchType'" in reason
+
+
+def test_a_forged_parser_mark_does_not_skip_the_schema(engine):
+    """``meta.validated`` is a label anyone can copy; only the KB's seal (an HMAC of exactly
+    this kind and body, keyed by a secret the KB holds) lets a feed skip the schema."""
+    bad = {"source": "alpha", "nodes": [{"handle": "egg", "colour": 1}]}
+    reason = rejected(engine, "feed", bad, meta={"validated": VALIDATED})
+    assert "nodes.0.colour: unknown field" in reason
+    [sub] = submit_feeds(engine.kb, [{"source": "alpha", "nodes": [{"handle": "cup"}]}])
+    engine.drain()
+    genuine = engine.kb.get(sub.id).meta  # a real seal, copied onto another body
+    assert engine.kb.sealed(engine.kb.get(sub.id)) and genuine["validated"] == VALIDATED
+    assert "nodes.0.colour: unknown field" in rejected(engine, "feed", bad, meta=genuine)
+    unnormal = {"source": "alpha", "nodes": [{"name": "Coffee  Mug"}]}
+    assert "normalizes to 'Coffee Mug'" in rejected(engine, "feed", unnormal, meta=genuine)
+
+
+def test_sealed_feeds_skip_the_schema_and_unsealed_ones_do_not(tmp_path):
+    """Why the seal: the parser validated exactly this body (WordNet's 357k node specs would
+    cost the builder several times its own time to validate again)."""
+    kb = KB(tmp_path / "kb.sqlite")
+    seen: list[str] = []
+    builder = GraphBuilder(kb, MemoryStore(), validators={"feed": lambda d: seen.append(d.id)})
+    [sealed] = submit_feeds(kb, [GOOD_FEED])
+    plain = kb.submit("feed", {**GOOD_FEED, "source": "beta"}, source="beta",
+                      meta=kb.get(sealed.id).meta)
+    assert builder.run().applied == 2 and seen == [plain.id]
+    kb.close()
+
+
+def test_the_engine_layer_imports_no_layer_above_it():
+    """DESIGN.md's layers: ``engine`` imports none of ingest, api, learners, planners (the
+    schema checks reach the builder from the caller: ``api.runtime.open_engine``)."""
+    above = {"ingest", "api", "learners", "planners"}
+    # engine -> rql: engine/runtime.py's golden-query runner (issue 18 work in progress)
+    # is the one known break left; it is reported, not allowed here for anything else.
+    found = []
+    for path in sorted((Path(__file__).parent.parent / "engine").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level
+                     else [])
+            found += [f"{path.name}: {n}" for n in names if n.split(".")[0] in above]
+    assert found == []
 
 
 def test_feed_with_a_dangling_reference(engine):
@@ -186,9 +232,14 @@ def test_validators_run_for_queued_documents_only(tmp_path):
     kb.close()
 
 
-def test_the_engine_wires_every_schema(engine):
+def test_the_engine_wires_every_schema(engine, tmp_path):
     assert set(document_validators()) == {"feed", "feedback", "edit"}
     assert engine.builder.validators.keys() == document_validators().keys()
+    bare = Engine(Settings(data_dir=tmp_path / "bare", starter_knowledge="none"))
+    try:  # the engine alone knows no schema: the entry points' open_engine gives them
+        assert bare.builder.validators == {}
+    finally:
+        bare.close()
 
 
 def reason_has(reason: str, *parts: str) -> bool:

@@ -397,3 +397,45 @@ def test_canonical_json_names_the_field_it_cannot_write(kb):
 
 class Day(date):
     """A date subclass: the policy passes dates, orjson writes only the base class."""
+
+
+# -- the seal: "validated at submission", unforgeable without the KB's secret ---------------
+def test_a_seal_verifies_only_its_own_kind_body_and_kb(tmp_path, kb):
+    sealed = kb.get(kb.submit("feed", feed(1), source="s", meta={"via": "p"}, seal=True).id)
+    plain = kb.get(kb.submit("feed", feed(2), source="s").id)
+    assert kb.sealed(sealed) and not kb.sealed(plain)
+    assert sealed.meta["via"] == "p" and len(sealed.meta["seal"]) == 64
+    copied = kb.get(kb.submit("feed", feed(3), source="s", meta=sealed.meta).id)
+    assert not kb.sealed(copied)  # the seal of another body
+    other_kind = kb.get(kb.submit("edit", feed(1), source="s", meta=sealed.meta).id)
+    assert not kb.sealed(other_kind)  # same body, another kind
+    with closing(sqlite3.connect(tmp_path / "kb.sqlite", isolation_level=None)) as db:
+        db.execute("UPDATE documents SET body = ? WHERE id = ?",
+                   (canonical_json(feed(9)), sealed.id))
+    assert not kb.sealed(kb.get(sealed.id))  # a body changed in place
+    assert not kb.sealed(Document(**{**{f: getattr(plain, f) for f in Document.__slots__},
+                                     "meta": {"seal": 7}}))
+    other = KB(tmp_path / "other.sqlite")
+    try:
+        genuine = kb.get(kb.submit("feed", feed(5), source="t", seal=True).id)
+        assert kb.sealed(genuine)
+        moved = other.get(other.submit("feed", feed(5), source="t", meta=genuine.meta).id)
+        assert not other.sealed(moved)  # another KB's secret
+    finally:
+        other.close()
+
+
+def test_the_seal_key_is_made_once_and_kept(tmp_path):
+    a = KB(tmp_path / "kb.sqlite")
+    doc_id = a.submit_many([("feed", feed(1), "s", None, None)], seal=True)[0].id
+    b = KB(tmp_path / "kb.sqlite")  # a second opener shares the first one's secret
+    try:
+        assert b.sealed(b.get(doc_id))
+    finally:
+        b.close()
+        a.close()
+    again = KB(tmp_path / "kb.sqlite")
+    try:
+        assert again.sealed(again.get(doc_id))
+    finally:
+        again.close()

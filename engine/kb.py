@@ -431,6 +431,22 @@ class KB:
             row = self._db.execute("SELECT COALESCE(MAX(applied_order), 0) FROM status")
             return row.fetchone()[0]
 
+    def position_at(self, t: float) -> int:
+        """The KB position (applied order) the graph stood at at time ``t`` (epoch seconds):
+        the last document applied by then, 0 before the first. Why: as-of answers by time."""
+        with self._lock:
+            row = self._db.execute(
+                "SELECT COALESCE(MAX(applied_order), 0) FROM status "
+                "WHERE applied_order IS NOT NULL AND updated_at <= ?", (t,))
+            return row.fetchone()[0]
+
+    def applied_at(self, order: int) -> float | None:
+        """When the document at KB position ``order`` was applied (None: no such position)."""
+        with self._lock:
+            row = self._db.execute(
+                "SELECT updated_at FROM status WHERE applied_order = ?", (order,)).fetchone()
+        return row[0] if row else None
+
     def sources_of(self, doc_ids: list[str]) -> dict[str, str]:
         with self._lock:
             out: dict[str, str] = {}

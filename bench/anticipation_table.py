@@ -110,14 +110,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{ds.name}: {ds.y.size} events {ds.counts()}; config {cfg}; seeds {seeds}, RNN "
           f"seeds {rnn_seeds}; parameters {sizes}", flush=True)
     for m in methods:
-        nested, authors, wall = [], [], 0.0
-        probs, ys = [], []
+        nested, authors, released, wall = [], [], [], 0.0
+        probs, ys, first_conf = [], [], None
         m_seeds = rnn_seeds if m in RNN_KINDS else seeds
         for seed in m_seeds:
             r = run_cv(ds, m, cfg, seed=seed)
             nested += r.nested
             authors += r.authors
+            released += r.released
             wall += r.wall_s
+            if first_conf is None and r.confusion is not None:
+                first_conf = r.confusion.tolist()
             probs += r.test_probs
             ys += r.test_y
             if m == "frnn_el" and seed == m_seeds[0]:
@@ -125,8 +128,10 @@ def main(argv: list[str] | None = None) -> int:
         P, Y = np.concatenate(probs), np.concatenate(ys)
         curves[m] = [scores(Y, *anticipate(P, p))["f1"] for p in THRESHOLDS]
         results[m] = {"nested": summarize(nested), "authors": summarize(authors),
-                      "folds_nested": nested, "folds_authors": authors, "wall_s": wall,
-                      "seeds": m_seeds, "parameters": sizes.get(m)}
+                      "released": summarize(released), "folds_nested": nested,
+                      "folds_authors": authors, "folds_released": released, "wall_s": wall,
+                      "seeds": m_seeds, "parameters": sizes.get(m),
+                      "confusion_first_seed": first_conf}
         sn, sa = results[m]["nested"], results[m]["authors"]
         print(f"  {m:<14} nested Pr {_cell(sn, 'precision')} Re {_cell(sn, 'recall')} "
               f"t {_cell(sn, 'time_to_maneuver_s', False)} | authors Pr "
@@ -154,6 +159,18 @@ def main(argv: list[str] | None = None) -> int:
                   f"{_cell(sa, 'recall')} | {ptxt} |")
         else:
             print(f"| {m} | not run | | | | | {ptxt} |")
+    print("\nThe released scripts' metric (per-maneuver precision / recall averaged over the "
+          "maneuvers); released = epoch and p_th chosen by that macro F1 on the test fold")
+    print("| method | nested macro Pr | nested macro Re | released Pr | released Re | "
+          "released time | paper Pr | paper Re |")
+    print("|---|---|---|---|---|---|---|---|")
+    for m in methods:
+        sn, sr = results[m]["nested"], results[m]["released"]
+        p = pub.get(m)
+        ptxt = f"{p[0]} | {p[1]}" if p else "- | -"
+        print(f"| {m} | {_cell(sn, 'macro_precision')} | {_cell(sn, 'macro_recall')} | "
+              f"{_cell(sr, 'macro_precision')} | {_cell(sr, 'macro_recall')} | "
+              f"{_cell(sr, 'macro_time_s', False)} | {ptxt} |")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"setting": args.setting, "seeds": seeds,

@@ -25,7 +25,7 @@ from learners.anticipation.data import (
     stratified_folds,
     validation_split,
 )
-from learners.anticipation.evaluate import anticipate, best_threshold, scores
+from learners.anticipation.evaluate import anticipate, best_threshold, macro_scores, scores
 from learners.anticipation.experiment import run_cv, summarize
 from learners.anticipation.producer import FRNNELProducer, predictor_from
 
@@ -103,6 +103,15 @@ def test_algorithm_3_and_the_section_4_9_3_metrics_by_hand() -> None:
     assert (s["tp"], s["fp"], s["fpp"], s["mp"]) == (1, 0, 1, 1)
     assert s["precision"] == pytest.approx(0.5) and s["recall"] == pytest.approx(0.5)
     assert s["time_to_maneuver_s"] == pytest.approx(6.0 - 0.8)
+    # the released scripts' macro metric: left is 1/1 called right and 1/1 found, right is
+    # never called (precision 0) and 0/1 found: (1 + 0) / 2 for both
+    assert s["macro_precision"] == pytest.approx(0.5) and s["macro_recall"] == pytest.approx(0.5)
+    m = macro_scores(np.array([1, 1, 1, 2, 0, 0]), np.array([1, 1, 0, 2, 2, 1]),
+                     np.array([0, 1, -1, 2, 0, 0]))
+    # left: called 3 times, 2 right (2/3), found 2 of 3; right: called twice, 1 right, 1 of 1
+    assert m["macro_precision"] == pytest.approx((2 / 3 + 1 / 2) / 2)
+    assert m["macro_recall"] == pytest.approx((2 / 3 + 1) / 2)
+    assert m["macro_time_s"] == pytest.approx(((5.2 + 4.4) / 2 + 3.6) / 2)
     # at 0.3 event 2 fires right at step 2 (a tp): Pr 2/3, Re 1, F1 0.8; 0.75 gives 0.5
     p_th, f1 = best_threshold(probs, y, grid=(0.3, 0.6, 0.75, 0.95))
     assert p_th == 0.3 and f1 == pytest.approx(0.8)

@@ -15,7 +15,8 @@ import numpy as np
 
 from learners.anticipation.data import STEP_S
 
-__all__ = ["THRESHOLDS", "WINDOW_S", "anticipate", "best_threshold", "confusion", "scores"]
+__all__ = ["THRESHOLDS", "WINDOW_S", "anticipate", "best_threshold", "confusion",
+           "macro_scores", "scores"]
 
 WINDOW_S = 6.0
 THRESHOLDS = tuple(round(float(v), 2) for v in np.arange(0.30, 0.96, 0.05))
@@ -47,16 +48,39 @@ def scores(y: np.ndarray, pred: np.ndarray, first: np.ndarray) -> dict[str, floa
     hit = maneuver & predicted & (pred == y)
     ttm = float(np.mean(WINDOW_S - STEP_S * (first[hit] + 1))) if hit.any() else 0.0
     return {"precision": pr, "recall": re, "f1": f1, "time_to_maneuver_s": ttm,
-            "tp": tp, "fp": fp, "fpp": fpp, "mp": mp}
+            "tp": tp, "fp": fp, "fpp": fpp, "mp": mp, **macro_scores(y, pred, first)}
 
 
-def best_threshold(probs: np.ndarray, y: np.ndarray,
-                   grid: Sequence[float] = THRESHOLDS) -> tuple[float, float]:
-    """(p_th, F1) with the highest F1 on these events (ties: the lower threshold)."""
+def macro_scores(y: np.ndarray, pred: np.ndarray, first: np.ndarray) -> dict[str, float]:
+    """The released scripts' metric: per-maneuver precision / recall / time, averaged.
+
+    The authors' ``generateBestResults.py`` averages the diagonal of the per-class
+    precision and recall matrices over the maneuvers (``np.mean(np.diag(p_mat)[1:])``)
+    instead of section 4.9.3's pooled counts, so rare maneuvers (turns) weigh as much as
+    lane changes. A maneuver never predicted has precision 0 here (NaN in their script).
+    """
+    prs, res, times = [], [], []
+    for c in np.unique(y[y != 0]):
+        hit = (pred == c) & (y == c)
+        called = int((pred == c).sum())
+        prs.append(hit.sum() / called if called else 0.0)
+        res.append(hit.sum() / int((y == c).sum()))
+        times.append(float(np.mean(WINDOW_S - STEP_S * (first[hit] + 1))) if hit.any() else 0.0)
+    pr = float(np.mean(prs)) if prs else 0.0
+    re = float(np.mean(res)) if res else 0.0
+    return {"macro_precision": pr, "macro_recall": re,
+            "macro_f1": 2 * pr * re / (pr + re) if pr + re else 0.0,
+            "macro_time_s": float(np.mean(times)) if times else 0.0}
+
+
+def best_threshold(probs: np.ndarray, y: np.ndarray, grid: Sequence[float] = THRESHOLDS,
+                   metric: str = "f1") -> tuple[float, float]:
+    """(p_th, score) with the highest ``metric`` (``f1``, or ``macro_f1`` as the released
+    scripts chose) on these events; ties go to the lower threshold."""
     best = (float(grid[0]), -1.0)
     for p_th in grid:
         pred, first = anticipate(probs, p_th)
-        f1 = scores(y, pred, first)["f1"]
+        f1 = scores(y, pred, first)[metric]
         if f1 > best[1] + 1e-12:
             best = (float(p_th), f1)
     return best

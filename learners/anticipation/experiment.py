@@ -5,7 +5,9 @@ For each of the stratified outer folds, the training events are split again (str
 **nested** numbers take the epoch and p_th with the best F1 on the validation part and
 report the test fold; the **authors' protocol** (their released scripts) takes the epoch and
 p_th with the best F1 on the test fold itself, which is optimistic. Both come from the same
-trained model, so their difference is the selection alone.
+trained model, so their difference is the selection alone. **released** goes one step
+further to the authors' released scripts (``generateBestResults.py``): chosen on the test
+fold by the per-maneuver (macro) F1 and reported with the macro precision / recall.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ __all__ = ["BASELINES", "METHODS", "CVResult", "make_model", "run_cv", "summariz
 
 BASELINES = ("chance", "svm", "random_forest", "hmm_e", "hmm_f", "hmm_ef", "iohmm", "aio_hmm")
 METHODS = (*BASELINES, "simple_rnn", "frnn_ul", "frnn_el")
-METRICS = ("precision", "recall", "f1", "time_to_maneuver_s", "fpp")
+METRICS = ("precision", "recall", "f1", "time_to_maneuver_s", "fpp", "macro_precision",
+           "macro_recall", "macro_f1", "macro_time_s")
 
 
 def make_model(method: str, ds: Dataset, config: Mapping[str, Any], seed: int) -> Any:
@@ -67,6 +70,7 @@ class CVResult:
     seed: int
     nested: list[dict[str, float]] = field(default_factory=list)
     authors: list[dict[str, float]] = field(default_factory=list)
+    released: list[dict[str, float]] = field(default_factory=list)
     test_probs: list[np.ndarray] = field(default_factory=list)
     test_y: list[np.ndarray] = field(default_factory=list)
     confusion: np.ndarray | None = None
@@ -123,6 +127,12 @@ def run_cv(ds: Dataset, method: str, config: Mapping[str, Any], seed: int = 0,
                             key=lambda item: (item[1][1], -item[0]))
         pred, first = anticipate(snaps[ea][1], pa)
         out.authors.append({**scores(yt, pred, first), "p_th": pa, "epoch": ea})
+        # the released scripts: chosen on the test fold by the macro F1 they report
+        (er, (pr, _)) = max(((e, best_threshold(pt, yt, metric="macro_f1"))
+                             for e, (_, pt) in snaps.items()),
+                            key=lambda item: (item[1][1], -item[0]))
+        pred, first = anticipate(snaps[er][1], pr)
+        out.released.append({**scores(yt, pred, first), "p_th": pr, "epoch": er})
         if progress is not None:
             progress(f"{method} folds", f + 1, k)
     out.confusion = conf

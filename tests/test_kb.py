@@ -439,3 +439,35 @@ def test_the_seal_key_is_made_once_and_kept(tmp_path):
         assert again.sealed(again.get(doc_id))
     finally:
         again.close()
+
+
+# -- held documents (the golden guard) and positions in time (as-of) -------------------------
+def test_a_held_document_leaves_the_queue_and_comes_back_at_its_end(kb):
+    a, b = (kb.submit("feed", feed(i), source="s").id for i in range(2))
+    kb.mark_held(a, "breaks golden 'eggs'")
+    got = kb.get(a)
+    assert (got.status, got.reason, got.applied_order) == ("held", "breaks golden 'eggs'", None)
+    assert [d.id for d in kb.queued(10)] == [b] and kb.counts() == {"held": 1, "queued": 1}
+    with pytest.raises(ValueError, match="is not queued: it cannot be held"):
+        kb.mark_held(a, "again")
+    assert kb.requeue_held(a) is True
+    assert (kb.get(a).status, kb.get(a).reason) == ("queued", None)
+    assert [d.id for d in kb.queued(10)] == [b, a]  # behind what was queued meanwhile
+    assert kb.requeue_held(a) is False and kb.requeue_held("0" * 32) is False
+    assert kb.queue_length() == 2
+
+
+def test_positions_by_time(kb):
+    assert kb.position_at(1e12) == 0 and kb.applied_at(1) is None
+    ids = [kb.submit("feed", feed(i), source="s").id for i in range(3)]
+    times = []
+    for doc in kb.queued(10):
+        apply(kb, doc)
+        times.append(kb.applied_at(kb.get(doc.id).applied_order))
+        time.sleep(0.002)
+    assert [kb.applied_at(i) for i in (1, 2, 3)] == times and times == sorted(times)
+    kb.mark_held(kb.submit("feed", feed(9), source="s").id, "x")  # not applied: no position
+    assert kb.position_at(times[0] - 1) == 0
+    assert [kb.position_at(t) for t in times] == [1, 2, 3]
+    assert kb.position_at((times[1] + times[2]) / 2) == 2
+    assert kb.applied_at(4) is None and len(ids) == 3

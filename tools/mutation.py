@@ -46,9 +46,13 @@ MODULES: dict[str, tuple[str, ...]] = {
     "rql/analyzer.py": ("tests/test_rql_types.py", "tests/test_rql_conformance.py",
                         "tests/test_rql_runtime.py", *MEMORY_ONLY),
     "rql/matcher.py": ("tests/test_rql_conformance.py", *MEMORY_ONLY),
-    "rql/cypher.py": ("tests/test_cypher.py",),
+    "rql/cypher.py": ("tests/test_cypher.py", "tests/test_cypher_results.py"),
     "ingest/legacy.py": ("tests/test_legacy.py",),
 }
+# modules whose tests need a real Bolt server: one ArcadeDB for the module's whole run
+# (started here, given to pytest as --bolt-url; a JVM start per mutant would take longer
+# than the tests), and one test process at a time, since the tests clear its database.
+BOLT_MODULES = frozenset({"rql/cypher.py"})
 PACKAGES = ["engine", "rql", "ingest", "api", "learners", "planners"]
 STATUSES = ("killed", "survived", "timeout", "no_tests", "suspicious", "skipped", "segfault")
 
@@ -82,7 +86,8 @@ def tracked_files(root: Path) -> list[Path]:
     return [Path(p) for p in out.split("\0") if p and (root / p).is_file()]
 
 
-def prepare(module: str, tests: tuple[str, ...], work: Path) -> Path:
+def prepare(module: str, tests: tuple[str, ...], work: Path,
+            pytest_args: tuple[str, ...] = ()) -> Path:
     """A fresh scratch copy of the tree whose pyproject.toml mutates only ``module``."""
     if work.exists():
         shutil.rmtree(work)
@@ -101,7 +106,8 @@ def prepare(module: str, tests: tuple[str, ...], work: Path) -> Path:
         f"only_mutate = {json.dumps([only])}\n"
         f"also_copy = {json.dumps(also)}\n"
         f"pytest_add_cli_args_test_selection = {json.dumps(present)}\n"
-        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "--timeout=300"]\n'
+        "pytest_add_cli_args = "
+        f"{json.dumps(['-p', 'no:cacheprovider', '-q', '--timeout=300', *pytest_args])}\n"
     )
     with (work / "pyproject.toml").open("a", encoding="utf-8") as fh:
         fh.write(section)
@@ -114,7 +120,22 @@ def run_module(module: str, work_root: Path, max_children: int,
     tests = tuple(t for t in MODULES[module] if t not in without)
     result = ModuleResult(module, [t for t in tests if not t.endswith(".py")
                                    or (ROOT / t).exists()])
-    work = prepare(module, tests, work_root / module.strip("/").replace("/", "_"))
+    name = module.strip("/").replace("/", "_")
+    if module not in BOLT_MODULES:
+        return _run_in(result, prepare(module, tests, work_root / name), max_children, only)
+    from engine.arcadedb import start_arcadedb
+
+    server = start_arcadedb(work_root / f"{name}-arcadedb")
+    try:
+        work = prepare(module, tests, work_root / name, ("--bolt-url", server.url))
+        return _run_in(result, work, 1, only)
+    finally:
+        server.stop()
+
+
+def _run_in(result: ModuleResult, work: Path, max_children: int, only: tuple[str, ...]
+            ) -> ModuleResult:
+    """mutmut run, then its counts and survivors, in the prepared work folder."""
     mutmut = [sys.executable, "-m", "mutmut"]
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
     t0 = time.perf_counter()

@@ -88,6 +88,10 @@ class Settings(BaseSettings):
         "that may go on at once in one server process; the others wait their turn within "
         "their own time budget; 0: no limit"
     )
+    gaps_belief_below: float = Field(
+        0.0, ge=0, le=1, description="an RQL answer whose every value has a belief below this "
+        "counts as a gap (GET /gaps) like an empty one; 0: only empty answers count"
+    )
     rate_limit_per_s: float = Field(
         200.0, ge=0, description="requests per second one API key (or keyless client address) "
         "may make, with bursts of twice that; more answer 429 with Retry-After; 0: no limit"

@@ -3,4 +3,4 @@
 from __future__ import annotations
 
 ROUTERS = ["health", "rql", "definitions", "feeds", "feedback", "nodes", "search", "media",
-           "stats", "admin", "session", "types", "golden"]
+           "stats", "admin", "session", "types", "golden", "gaps"]

@@ -29,6 +29,7 @@ from fastapi import APIRouter, Body
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, Response
 
+from api.asof import as_of_graph
 from api.deps import Reader, ServiceDep
 from api.errors import (
     APIError,
@@ -36,6 +37,7 @@ from api.errors import (
     error_responses,
     rql_error_response,
 )
+from api.gaps import observe as observe_gap
 from api.schemas import RQLRequest
 from api.service import Service
 from engine import input_policy, model
@@ -181,6 +183,11 @@ def _shifted(exc: Any, offset: int, program: str) -> Any:
     return exc
 
 
+# Public for api.offline, which answers programs on an exported library the same way.
+DEFINES = _DEFINES
+shift_error = _shifted
+
+
 def check_library(prelude: str, name: str) -> None:
     """Refuse a library that does not parse and analyze as a whole."""
     if not prelude.strip():
@@ -193,22 +200,30 @@ def check_library(prelude: str, name: str) -> None:
                        type=f"rql_{exc.kind}", details=exc.to_dict()) from None
 
 
-def _run(service: Service, program: str, params: dict[str, Any], limit: int | None) -> bytes:
-    """Prepare (or find) and run a program under the graph's read lock; the answer's JSON.
+def _run(service: Service, program: str, params: dict[str, Any], limit: int | None,
+         as_of: int | str | None = None) -> bytes:
+    """Prepare (or find) and run a program under the graph's read lock (``as_of``: on the
+    graph as it stood then, api/asof.py, which no one writes); the answer's JSON.
     Runs in a worker thread."""
     rql = rql_module()
     prepared = prepare(service, program)
     limits = rql.limits_from({"limit": limit} if limit is not None else None, service.settings)
-    with service.lock.read():
+    store, lock, at = service.engine.store, service.lock.read(), None
+    if as_of is not None:
+        store, at = as_of_graph(service, as_of)
+        lock = nullcontext()
+    with lock:
         try:
-            answer = rql.execute(service.engine.store, prepared.prepared, params=params,
-                                 limits=limits)
+            answer = rql.execute(store, prepared.prepared, params=params, limits=limits)
         except rql.RQLError as exc:
             raise _shifted(exc, prepared.offset, program) from None
         except RecursionError:
             raise rql.RQLLimitError(input_policy.NESTED_PROGRAM) from None
         finally:
             end_run()  # a long-run turn goes to the next program now
+    if at is not None:
+        answer["as_of"] = at.to_dict()  # which KB position the answer reflects
+    observe_gap(service, program, params, answer)  # empty answers: the contributors' work list
     try:
         return orjson.dumps(answer, option=orjson.OPT_NON_STR_KEYS)
     except TypeError as exc:  # too deep, or a number JSON cannot hold: a limit, not a 500
@@ -221,7 +236,9 @@ def _run(service: Service, program: str, params: dict[str, Any], limit: int | No
     "rql/answer.py: `{result, truncated, reason, stats}`; every object value has a `kind` "
     "(node, edge, path, record, map). `params` binds `$names`. Saved definitions "
     "(GET /definitions) are in scope. Errors are positioned: `details` has line, column, "
-    "excerpt (with a caret), expected and hint.",
+    "excerpt (with a caret), expected and hint. `as_of` (a KB position or an ISO 8601 time) "
+    "answers on the graph as it stood then, and the answer's `as_of` says which position "
+    "that is (docs/asof.md).",
     responses=error_responses(400, 401, 404, 413, 422, 429, 503)
     | {200: {"content": {"application/json": {"example": ANSWER_EXAMPLE}},
              "description": "the answer"}})
@@ -229,7 +246,8 @@ async def run_query(service: ServiceDep, _: Reader,
                     body: RQLRequest = Body(openapi_examples=EXAMPLES)) -> Response:
     rql = rql_module()  # (the client's RQL slot is held by api.limits.RateLimit)
     try:
-        out = await run_in_threadpool(_run, service, body.program, body.params, body.limit)
+        out = await run_in_threadpool(_run, service, body.program, body.params, body.limit,
+                                      body.as_of)
     except Rejected as rej:
         return rej.response()
     except rql.RQLError as exc:

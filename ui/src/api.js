@@ -177,3 +177,24 @@ export function mediaUrl(ref) {
   if (typeof ref === "object" && ref.url) return ref.url;
   return `/media/${enc(key)}`;
 }
+
+// -- the work list (docs/golden.md): held feeds and unanswered questions ------------------
+export async function gaps(limit = 20) {
+  return call("GET", `/gaps?limit=${limit}`);
+}
+
+export async function holds() {
+  return call("GET", "/golden/holds");
+}
+
+export async function approveFeed(id) {
+  return call("POST", `/feeds/${enc(id)}/approve`);
+}
+
+export async function submitFeed(feed) {
+  return call("POST", "/feeds", feed);
+}
+
+export async function feedStatus(id) {
+  return call("GET", `/feeds/${enc(id)}`);
+}

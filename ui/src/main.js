@@ -3,6 +3,7 @@
 
 import * as api from "./api.js";
 import { debounce, fmtBelief, h } from "./dom.js";
+import { WorkList } from "./gaps.js";
 import { edgeKey, GraphView, typeColor } from "./graphview.js";
 import { NodePanel } from "./panel.js";
 import { RqlConsole } from "./rqlconsole.js";
@@ -18,6 +19,7 @@ class App {
     });
     this.panel = new NodePanel(document.getElementById("panel"), this);
     this.console = new RqlConsole(this);
+    this.worklist = new WorkList(this); // held feeds and unanswered questions
     this.pages = new Map(); // handle -> neighborhood loaded so far
     this.expanded = new Set();
     this.edgeTypes = [];
@@ -349,6 +351,7 @@ class App {
       this.view.refresh();
       if (nb) this.panel.show(nb, { message: { text: `added ${edge.src} -${edge.type}-> ${edge.dst}`, kind: "ok" } });
       this.refreshStats();
+      this.worklist.edited();
     });
   }
 

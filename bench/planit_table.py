@@ -25,6 +25,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -65,39 +66,15 @@ def _count(picks: list[dict[str, float]]) -> dict[str, int]:
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--rooms", type=int, default=112)
-    ap.add_argument("--per-room", type=int, default=22)
-    ap.add_argument("--quick", action="store_true")
-    args = ap.parse_args()
-    if args.quick:
-        args.seeds, args.rooms, args.per_room = [0], 24, 10
-    t0 = time.perf_counter()
-    # (setting, kind, method) -> metric -> per-test-room values, all seeds pooled
-    cells: dict[tuple[str, str, str], dict[str, list[float]]] = {}
-    chosen: dict[str, list[dict[str, float]]] = {"within": [], "cross": []}
-    for seed in args.seeds:
-        scenes = make_dataset(args.rooms, seed)
-        labels = label_dataset(scenes, args.per_room, Crowd(seed=seed), seed)
-        table = run_table(scenes, labels, folds=5, seed=seed)
-        for kind, settings in table.items():
-            for setting, scored in settings.items():
-                chosen[setting] += [{"eta_0": c.eta_0, "dist_max": c.dist_max} for c in
-                                    scored.chosen]
-                for method in scored.miscls:
-                    c = cells.setdefault((setting, kind, method),
-                                         {"miscls": [], "ndcg1": [], "ndcg3": []})
-                    c["miscls"] += scored.miscls[method]
-                    c["ndcg1"] += scored.ndcg1.get(method, [])
-                    c["ndcg3"] += scored.ndcg3.get(method, [])
-        print(f"seed {seed} done at {time.perf_counter() - t0:.0f} s", flush=True)
-    rows: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
+def _tables(cells: dict[tuple[str, str, str], dict[str, list[float]]],
+            chosen: dict[str, list[dict[str, float]]], rooms: int, per_room: int,
+            seeds: list[int]) -> tuple[dict[str, Any], dict[str, bool]]:
+    """Print the within-env and cross-env tables; the rows and who wins, for the JSON."""
+    rows: dict[str, Any] = {}
     for setting in ("within", "cross"):
         print(f"\nTable 3.1 analogue, {setting}-env: misclassification rate and nDCG@1 / @3 "
-              f"(standard error over test rooms); {args.rooms} rooms, {args.per_room} "
-              f"labelled trajectories each, seeds {args.seeds}")
+              f"(standard error over test rooms); {rooms} rooms, {per_room} "
+              f"labelled trajectories each, seeds {seeds}")
         print(f"{'Algorithm':<10}" + "".join(
             f"{kind[:3] + ' ' + col:>14}" for kind in KINDS
             for col in ("miscls", "paper", "nDCG@1", "nDCG@3")))
@@ -127,7 +104,42 @@ def main() -> None:
                    rows[s]["Ours"][k]["ndcg3"] > rows[s][m][k]["ndcg3"] and
                    rows[s]["Ours"][k]["ndcg1"] > rows[s][m][k]["ndcg1"]
                    for m in METHODS if m != "Ours" for k in KINDS) for s in rows}
-    print(f"learned model best on misclassification and nDCG@1 / @3 in every room kind: {wins}")
+    print(f"learned model best on misclassification and nDCG@1 / @3 in every room kind: {wins}",
+          flush=True)
+    return rows, wins
+
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--rooms", type=int, default=112)
+    ap.add_argument("--per-room", type=int, default=22)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    if args.quick:
+        args.seeds, args.rooms, args.per_room = [0], 24, 10
+    t0 = time.perf_counter()
+    # (setting, kind, method) -> metric -> per-test-room values, all seeds pooled
+    cells: dict[tuple[str, str, str], dict[str, list[float]]] = {}
+    chosen: dict[str, list[dict[str, float]]] = {"within": [], "cross": []}
+    for i, seed in enumerate(args.seeds):
+        scenes = make_dataset(args.rooms, seed)
+        labels = label_dataset(scenes, args.per_room, Crowd(seed=seed), seed)
+        table = run_table(scenes, labels, folds=5, seed=seed)
+        for kind, settings in table.items():
+            for setting, scored in settings.items():
+                chosen[setting] += [{"eta_0": c.eta_0, "dist_max": c.dist_max} for c in
+                                    scored.chosen]
+                for method in scored.miscls:
+                    c = cells.setdefault((setting, kind, method),
+                                         {"miscls": [], "ndcg1": [], "ndcg3": []})
+                    c["miscls"] += scored.miscls[method]
+                    c["ndcg1"] += scored.ndcg1.get(method, [])
+                    c["ndcg3"] += scored.ndcg3.get(method, [])
+        print(f"\nseed {seed} done at {time.perf_counter() - t0:.0f} s (tables: seeds so far)",
+              flush=True)
+        rows, wins = _tables(cells, chosen, args.rooms, args.per_room, args.seeds[:i + 1])
 
     print("\nFig. 3.12 analogue: recovery error vs labelled rooms (seed 0; mu in rad, others "
           "mean |log ratio|)")

@@ -15,7 +15,7 @@ import io
 import time
 import zipfile
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -73,13 +73,15 @@ def parameters_handle(producer_name: str, concept: str, media_key: str) -> str:
 
 @dataclass(frozen=True)
 class Publication:
-    """A feed ready to submit and the media it references (key -> npz bytes)."""
+    """A feed ready to submit and the media it references (key -> npz bytes; ``mime`` names
+    the type of any blob that is not npz, e.g. a heatmap PNG)."""
 
     source: str
     trust_prior: float
     feed: dict[str, Any]
     media: dict[str, bytes]
     handles: tuple[str, ...]
+    mime: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -143,8 +145,8 @@ def build_publication(producer: Producer, model: Model) -> Publication:
 class Sink(Protocol):
     """Where publications go: the local KB, or a RoboBrain server through its client."""
 
-    def put_media(self, key: str, data: bytes) -> None:
-        """Store one blob; it must land under ``key`` (its sha256)."""
+    def put_media(self, key: str, data: bytes, mime: str = NPZ_MIME) -> None:
+        """Store one blob of type ``mime``; it must land under ``key`` (its sha256)."""
         ...
 
     def ensure_trust(self, source: str, prior: float) -> None:
@@ -164,8 +166,8 @@ class KBSink:
         self.media = media
         self.apply = apply
 
-    def put_media(self, key: str, data: bytes) -> None:
-        obj = self.media.put(data, filename="parameters.npz", mime=NPZ_MIME)
+    def put_media(self, key: str, data: bytes, mime: str = NPZ_MIME) -> None:
+        obj = self.media.put(data, filename=_filename(mime), mime=mime)
         if obj.key != key:
             raise ProducerError(f"media store returned key {obj.key} for content {key}")
 
@@ -200,8 +202,8 @@ class ClientSink:
         self.client = client
         self.wait_s = wait_s
 
-    def put_media(self, key: str, data: bytes) -> None:
-        obj = self.client.upload_media(data, filename="parameters.npz", mime=NPZ_MIME)
+    def put_media(self, key: str, data: bytes, mime: str = NPZ_MIME) -> None:
+        obj = self.client.upload_media(data, filename=_filename(mime), mime=mime)
         if obj.key != key:
             raise ProducerError(f"server stored key {obj.key} for content {key}")
 
@@ -219,10 +221,14 @@ class ClientSink:
 def publish(publication: Publication, sink: Sink) -> Published:
     """Media first, then the producer's trust prior, then the feed; returns where it went."""
     for key, blob in publication.media.items():
-        sink.put_media(key, blob)
+        sink.put_media(key, blob, publication.mime.get(key, NPZ_MIME))
     sink.ensure_trust(publication.source, publication.trust_prior)
     out = sink.submit(publication.feed)
     return Published(out.feed_id, out.created, publication.handles, out.status)
+
+
+def _filename(mime: str) -> str:
+    return "heatmap.png" if mime == "image/png" else "parameters.npz"
 
 
 def now() -> float:

@@ -228,10 +228,43 @@ def test_producer_publishes_named_parameters_in_props() -> None:
     assert {e["type"] for e in pub.feed["edges"]} == {"SpatiallyDistributedAs"}
     heat = {n["props"]["parameters"]: n for n in pub.feed["nodes"] if n["type"] == "Heatmap"}
     assert set(heat) == {n["handle"] for n in params}
-    for node in params:  # the heatmap node points at the npz that holds the heatmap array
-        assert heat[node["handle"]]["media"][0]["key"] == node["props"]["media_key"]
+    for node in params:  # the heatmap node shows a PNG and points at the npz's heatmap array
+        png, npz = heat[node["handle"]]["media"]
+        assert png["mime"] == "image/png" and png["show"] and png["key"] == \
+            heat[node["handle"]]["props"]["png"]
+        assert npz["key"] == node["props"]["media_key"] and not npz["show"]
+        assert pub.media[png["key"]][:8] == b"\x89PNG\r\n\x1a\n"
+        assert pub.mime[png["key"]] == "image/png"
     with pytest.raises(ValueError, match="kappa_h"):
         Affordance.from_props({**params[0]["props"]["affordance"], "kappa_h": "x"})
+
+
+def test_the_heatmap_png_is_stored_as_image_media_and_reached_by_rql(tmp_path: Path) -> None:
+    import rql
+    from engine.media import open_media
+    from engine.runtime import Engine
+    from engine.settings import Settings
+    from learners import KBSink, publish
+
+    producer = PlanItProducer()
+    model = producer.train(producer.config(quick=True))
+    engine = Engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    try:
+        media = open_media(engine.settings)
+        done = publish(producer.publish(model), KBSink(engine, media))
+        assert done.status == "applied"
+        kind = model.parameters[0].concept
+        [node] = rql.execute(engine.store, "fetch ({handle: $c}) -> ['SpatiallyDistributedAs'] "
+                             "-> (v:Heatmap)", params={"c": kind})["result"]
+        png_key = node["props"]["png"]
+        assert node["media"][0] == png_key and media.stat(png_key).mime == "image/png"
+        with media.open(png_key) as f:
+            assert f.read()[:4] == b"\x89PNG"
+        # the same model publishes the same PNG bytes: the same feed, nothing new
+        again = publish(producer.publish(model), KBSink(engine, media))
+        assert again.feed_id == done.feed_id and not again.created
+    finally:
+        engine.close()
 
 
 def test_tpp_baseline_features_and_perceptron_update() -> None:

@@ -71,10 +71,16 @@ def fit_em(data: Iterable[tuple[Scene, np.ndarray]], *, eta_0: float = 0.1,
         raise ValueError(f"fit_em: dist_max must be > 0 m, got {dist_max!r}")
     model = start or initial_model(eta_0)
     feats = [[activity_features(s, a, p) for a in s.activities] for s, p in batches]
+    # every instance's features pooled per activity kind once, in the order of resp below
+    per_kind: dict[str, list[Mapping[str, np.ndarray]]] = {k: [] for k in ACTIVITIES}
+    for (scene, _), fs in zip(batches, feats, strict=True):
+        for act, f in zip(scene.activities, fs, strict=True):
+            per_kind[act.kind].append(f)
+    pooled = {kind: {k: np.concatenate([f[k] for f in fl]) for k in fl[0]}
+              for kind, fl in per_kind.items() if fl}
     history: list[float] = []
     for _ in range(iterations):
-        resp: dict[str, list[tuple[np.ndarray, dict[str, np.ndarray]]]] = {k: [] for k in
-                                                                            ACTIVITIES}
+        resp: dict[str, list[np.ndarray]] = {k: [] for k in ACTIVITIES}
         ll = 0.0
         for (scene, pts), fs in zip(batches, feats, strict=True):
             p, dens = _components(model, scene, fs, len(pts))
@@ -83,9 +89,9 @@ def fit_em(data: Iterable[tuple[Scene, np.ndarray]], *, eta_0: float = 0.1,
             ll += float(np.log(tot).sum())
             post = joint / tot
             for j, act in enumerate(scene.activities):
-                resp[act.kind].append((post[j + 1], fs[j]))
+                resp[act.kind].append(post[j + 1])
         history.append(ll)
-        model = _m_step(model, resp, dist_max)
+        model = _m_step(model, resp, pooled, dist_max)
     return EMResult(model, tuple(history), sum(len(p) for _, p in batches))
 
 
@@ -100,18 +106,19 @@ def _components(model: AffordanceModel, scene: Scene, feats: Sequence[Mapping[st
     return p / p.sum(), np.vstack(dens)
 
 
-def _m_step(model: AffordanceModel,
-            resp: Mapping[str, Sequence[tuple[np.ndarray, Mapping[str, np.ndarray]]]],
-            dist_max: float = DIST_MAX) -> AffordanceModel:
+def _m_step(model: AffordanceModel, resp: Mapping[str, Sequence[np.ndarray]],
+            pooled: Mapping[str, Mapping[str, np.ndarray]], dist_max: float = DIST_MAX
+            ) -> AffordanceModel:
+    """``resp``: per kind, each instance's responsibilities; ``pooled``: their features."""
     affs = dict(model.affordances)
     mass: dict[str, float] = {}
     for kind, items in resp.items():
         if not items:
             continue
-        w = np.concatenate([r for r, _ in items])
+        w = np.concatenate(items)
         if w.sum() < 1e-6:
             continue
-        f = {k: np.concatenate([fs[k] for _, fs in items]) for k in items[0][1]}
+        f = pooled[kind]
         a = affs[kind]
         mu_h, k_h = _vm_fit(f["angle_h"], w)
         a = replace(a, mu_h=mu_h, kappa_h=k_h)

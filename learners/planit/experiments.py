@@ -232,15 +232,18 @@ def select_settings(train: Sequence[Scene], labels: Mapping[str, Sequence[Labell
     k = max(2, min(folds, len(train)))
     splits = [([s for j, s in enumerate(train) if j % k != f], train[f::k]) for f in range(k)]
     best = Selection(eta_0_grid[0], dist_max_grid[0], math.inf)
+    stacked = {s.name: (np.vstack([resample(lab.trajectory.points) for lab in labels[s.name]]),
+                        [lab.score for lab in labels[s.name]]) for s in train}
     for dist_max in dist_max_grid:
         for eta_0 in eta_0_grid:
             rates: list[float] = []
             for fit, val in splits:
                 model = learn(fit, labels, eta_0, iterations, dist_max)
                 for s in val:
-                    r = misclassification(
-                        [model.log_cost(s, resample(lab.trajectory.points))
-                         for lab in labels[s.name]], [lab.score for lab in labels[s.name]])
+                    pts, scores = stacked[s.name]
+                    # every trajectory's resampled waypoints in one call: eq. 3.1 per row
+                    costs = np.log(model.waypoint_cost(s, pts)).reshape(len(scores), -1)
+                    r = misclassification(list(costs.sum(axis=1)), scores)
                     if r is not None:
                         rates.append(r)
             rate = float(np.mean(rates)) if rates else 1.0

@@ -2,16 +2,18 @@
 
 A run draws the rooms (planners.navigation.scene), lets the simulated crowd label
 trajectories in them, learns the affordances by EM on the training rooms (the background
-weight chosen on an inner split of those) and evaluates on held-out rooms of each kind.
+settings chosen on inner folds of those) and evaluates on held-out rooms of each kind.
 ``publish`` makes, per activity seen in training, ``watching -SpatiallyDistributedAs->
 planit.watching@<hash>``: a Parameters node whose props carry the named parameters (as the
 original PlanIt feeds' ``nodeProps`` did) and whose npz holds ``theta`` and the Fig. 3.5
-``heatmap`` (docs/planit.md).
+``heatmap``, and ``watching -SpatiallyDistributedAs-> planit.watching.heatmap@<hash>``: a
+Heatmap node showing the Fig. 3.5-style PNG (docs/planit.md).
 """
 
 from __future__ import annotations
 
 import copy
+import hashlib
 from collections.abc import Mapping
 from typing import Any
 
@@ -30,6 +32,7 @@ from learners.planit.experiments import (
     select_settings,
 )
 from learners.planit.model import THETA_FIELDS, Affordance, canonical_heatmap
+from learners.planit.render import PNG_MIME, heatmap_png
 from learners.producer import Model, ParameterSet, ProducerError, Progress
 from learners.publish import HASH_CHARS, NPZ_MIME, Publication, build_publication, now
 from planners.navigation.scene import KINDS, make_dataset
@@ -138,24 +141,32 @@ class PlanItProducer:
                 "recovery_error": round(err["mean"], 6)}
 
     def publish(self, model: Model) -> Publication:
-        """The platform's layout plus, per activity, a Heatmap node (Fig. 3.5) on the same
-        npz (its ``heatmap`` array): ``watching -SpatiallyDistributedAs-> planit.watching.
-        heatmap@<hash>``."""
+        """The platform's layout plus, per activity, a Heatmap node with the Fig. 3.5-style
+        PNG (shown by viewers) and the same npz (its ``heatmap`` array): ``watching
+        -SpatiallyDistributedAs-> planit.watching.heatmap@<hash>``."""
         pub = build_publication(self, model)
         feed = copy.deepcopy(pub.feed)
+        media, mime = dict(pub.media), dict(pub.mime)
+        sets = {ps.concept: ps for ps in model.parameters}
         for node in [n for n in feed["nodes"] if n.get("type") == "Parameters"]:
             props = node["props"]
             kind, key = props["concept"], props["media_key"]
+            png = heatmap_png(Affordance.from_props(props["affordance"], node["handle"]),
+                              np.asarray(sets[kind].arrays["heatmap"]), HEATMAP["extent_m"])
+            png_key = hashlib.sha256(png).hexdigest()
+            media[png_key], mime[png_key] = png, PNG_MIME
             handle = f"{self.name}.{kind}.heatmap@{key[:HASH_CHARS]}"
             feed["nodes"].append({
                 "ref": handle, "handle": handle, "type": "Heatmap",
                 "name": f"{kind} affordance heatmap",
-                "props": {"array": "heatmap", "parameters": node["handle"], **HEATMAP},
-                "media": [{"key": key, "mime": NPZ_MIME, "show": False}]})
+                "props": {"array": "heatmap", "parameters": node["handle"], "png": png_key,
+                          **HEATMAP},
+                "media": [{"key": png_key, "mime": PNG_MIME, "show": True},
+                          {"key": key, "mime": NPZ_MIME, "show": False}]})
             feed["edges"].append({"src": kind, "type": "SpatiallyDistributedAs",
                                   "dst": handle})
         try:
             validate(feed)
         except FeedError as exc:
             raise ProducerError(f"planit: the published feed is invalid: {exc}") from None
-        return Publication(pub.source, pub.trust_prior, feed, pub.media, pub.handles)
+        return Publication(pub.source, pub.trust_prior, feed, media, pub.handles, mime)

@@ -24,7 +24,8 @@ from api.client import RoboBrainClient
 from planners.navigation.affordance import Affordance, AffordanceModel
 from planners.navigation.scene import Scene
 
-__all__ = ["PROGRAM", "MissingKnowledge", "NavigationPlanner", "NavPlan", "PlannerError"]
+__all__ = ["PROGRAM", "MissingKnowledge", "NavigationPlanner", "NavPlan", "PlannerError",
+           "draw_room", "render"]
 
 #: One RQL program for every activity of the scene, bound as ``$activities``.
 PROGRAM = """\
@@ -195,6 +196,24 @@ class NavigationPlanner:
         return plan
 
 
+def draw_room(ax: Any, scene: Scene) -> None:
+    """Furniture outlines with names and humans with their facing, in white, on ``ax``
+    (the planner's PNG and the PlanIt labelling images draw rooms the same way)."""
+    from matplotlib.patches import Rectangle
+
+    for f in scene.furniture:
+        hw, hd = f.half
+        c, si = math.cos(f.yaw), math.sin(f.yaw)
+        corner = (f.x - c * hw + si * hd, f.y - si * hw - c * hd)
+        ax.add_patch(Rectangle(corner, 2 * hw, 2 * hd, angle=math.degrees(f.yaw),
+                               fill=False, edgecolor="white"))
+        ax.text(f.x, f.y, f.name, color="white", ha="center", va="center", fontsize=7)
+    for h in scene.humans:
+        ax.plot(h.x, h.y, "wo")
+        ax.arrow(h.x, h.y, 0.3 * math.cos(h.yaw), 0.3 * math.sin(h.yaw), color="white",
+                 head_width=0.08)
+
+
 def render(plan: NavPlan, path: Any) -> None:
     """The path over the planning affordance map (Fig. 3.14) as a PNG."""
     import matplotlib
@@ -206,19 +225,7 @@ def render(plan: NavPlan, path: Any) -> None:
     heat = plan.model.activity_map(s, 0.05)
     fig, ax = plt.subplots(figsize=(6, 6 * s.height / s.width))
     ax.imshow(heat, origin="lower", extent=(0, s.width, 0, s.height), cmap="jet")
-    from matplotlib.patches import Rectangle
-
-    for f in s.furniture:
-        hw, hd = f.half
-        c, si = math.cos(f.yaw), math.sin(f.yaw)
-        corner = (f.x - c * hw + si * hd, f.y - si * hw - c * hd)
-        ax.add_patch(Rectangle(corner, 2 * hw, 2 * hd, angle=math.degrees(f.yaw),
-                               fill=False, edgecolor="white"))
-        ax.text(f.x, f.y, f.name, color="white", ha="center", va="center", fontsize=7)
-    for h in s.humans:
-        ax.plot(h.x, h.y, "wo")
-        ax.arrow(h.x, h.y, 0.3 * math.cos(h.yaw), 0.3 * math.sin(h.yaw), color="white",
-                 head_width=0.08)
+    draw_room(ax, s)
     ax.plot(plan.path[:, 0], plan.path[:, 1], "w-", lw=2)
     ax.set_title(f"{s.name}: {plan.outcome or 'planned'}")
     fig.savefig(path, dpi=90)

@@ -79,6 +79,15 @@ class ModuleResult:
         caught = self.counts.get("killed", 0) + self.counts.get("timeout", 0)
         return caught / done if done else 0.0
 
+    @property
+    def score_without_case(self) -> float:
+        """The score with the survivors that only change letter case left out (equivalent:
+        SQLite ignores the case of keywords and names; docs/mutation.md)."""
+        done = (self.total - self.counts.get("no_tests", 0) - self.counts.get("skipped", 0)
+                - len(self.case_only))
+        caught = self.counts.get("killed", 0) + self.counts.get("timeout", 0)
+        return caught / done if done else 0.0
+
 
 def tracked_files(root: Path) -> list[Path]:
     """What git would commit here (tracked and untracked, not ignored): the tree to copy."""
@@ -173,9 +182,10 @@ def case_only(diff: str) -> bool:
 
 
 def report(results: list[ModuleResult]) -> str:
-    """One line per module (killed / survived / timed out of the total), then survivors."""
+    """One line per module (killed / survived / timed out of the total, the score, and the
+    score without the letter-case survivors: ``-case``), then the survivors."""
     lines = [f"{'module':<22} {'killed':>6} {'surv.':>6} {'t/out':>6} {'other':>6} "
-             f"{'total':>6} {'score':>6} {'secs':>6}"]
+             f"{'total':>6} {'score':>6} {'secs':>6} {'-case':>6}"]
     for r in results:
         if r.error:
             lines.append(f"{r.module:<22} not run: {r.error}")
@@ -183,7 +193,8 @@ def report(results: list[ModuleResult]) -> str:
         c = r.counts
         other = r.total - c["killed"] - c["survived"] - c["timeout"]
         lines.append(f"{r.module:<22} {c['killed']:>6} {c['survived']:>6} {c['timeout']:>6} "
-                     f"{other:>6} {r.total:>6} {r.score:>6.1%} {r.seconds:>6}")
+                     f"{other:>6} {r.total:>6} {r.score:>6.1%} {r.seconds:>6} "
+                     f"{r.score_without_case:>6.1%}")
     for r in results:
         if r.survivors:
             lines.append(f"survivors in {r.module} ({len(r.case_only)} only change letter case): "
@@ -216,7 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(report(results))
     if args.json:
-        args.json.write_text(json.dumps([asdict(r) | {"score": r.score} for r in results],
+        args.json.write_text(json.dumps([asdict(r) | {"score": r.score, "score_without_case":
+                                                      r.score_without_case} for r in results],
                                         indent=2), encoding="utf-8")
     return 1 if any(r.error for r in results) else 0
 

@@ -239,7 +239,7 @@ class Guard:
     """Called by the builder's loop for each queued document (``apply``); replays (start-up,
     followers, rebuild) apply without it: what they replay was checked when first applied."""
 
-    def __init__(self, kb: KB, run: Runner, *, holds: HoldBook | None = None) -> None:
+    def __init__(self, kb: KB, run: Runner | None, *, holds: HoldBook | None = None) -> None:
         self.kb = kb
         self.run = run
         self.holds = holds or HoldBook(kb)
@@ -264,6 +264,8 @@ class Guard:
                  ) -> dict[str, _Verdict]:
         """Each golden query's failures on ``store`` now ([]: it holds)."""
         out: dict[str, _Verdict] = {}
+        if self.run is None:
+            raise RuntimeError("this guard has no runner for golden queries")
         for name, g in (self.goldens() if goldens is None else goldens).items():
             self.checked += 1
             try:
@@ -282,6 +284,12 @@ class Guard:
             ops = builder.apply(doc)
             self._passed(doc)
             return ops
+        if self.run is None:  # fail closed: a feed that cannot be checked waits for review
+            reason = (f"golden queries are in force ({', '.join(sorted(goldens))}) but this "
+                      "builder cannot run them: build with api.runtime.open_engine (the CLI, "
+                      "the server and the worker do), or approve the feed")
+            self.holds.hold(doc.id, sorted(goldens), reason)
+            raise Held(doc.id, reason)
         store = builder.store
         before = self._before if self._before is not None else self.evaluate(store, goldens)
         journal = Journal(store)

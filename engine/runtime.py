@@ -15,11 +15,10 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-import rql
 from engine.builder import BuildReport, Validator
 from engine.golden import KIND as GOLDEN_KIND
 from engine.golden import apply_golden
-from engine.golden_guard import Guard
+from engine.golden_guard import Guard, Runner
 from engine.inference import InferenceBuilder
 from engine.input_policy import configure as configure_input_policy
 from engine.kb import KB, Document
@@ -57,11 +56,14 @@ class Engine:
     """What every entry point (CLI, service, worker) opens."""
 
     def __init__(self, settings: Settings, *, store: GraphStore | None = None,
-                 validators: Mapping[str, Validator] | None = None) -> None:
+                 validators: Mapping[str, Validator] | None = None,
+                 golden_runner: Runner | None = None) -> None:
         """``validators``: each document kind's schema check for the builder. The engine layer
         owns no schema (DESIGN.md: engine imports no layer above it), so the entry points
         pass ingest's (``api.runtime.open_engine``); without them the builder applies what
-        the KB holds with its own checks only (edge-type registry, handlers)."""
+        the KB holds with its own checks only (edge-type registry, handlers).
+        ``golden_runner``: runs a golden query's RQL (the same entry points pass it); without
+        it a feed that arrives while golden queries are in force is held, unchecked."""
         self.settings = settings
         self.data_dir = Path(settings.data_dir)
         self.data_dir.mkdir(parents=True, exist_ok=True)
@@ -74,7 +76,7 @@ class Engine:
         )
         # Golden queries guard every feed the builder applies here (docs/golden.md).
         self.builder.handlers[GOLDEN_KIND] = apply_golden
-        self.guard = Guard(self.kb, self._run_golden)
+        self.guard = Guard(self.kb, golden_runner)
         self.builder.guard = self.guard
         self._ops_since_snapshot = 0
         self.loaded: dict[str, Any] = {}
@@ -90,11 +92,6 @@ class Engine:
         self.store.close()
         self.guard.close()
         self.kb.close()
-
-    def _run_golden(self, store: GraphStore, program: str, params: dict[str, Any]
-                    ) -> dict[str, Any]:
-        """One golden program's answer (the guard's runner: golden programs are RQL)."""
-        return rql.execute(store, program, params=params, settings=self.settings)
 
     # -- durability of the memory store ---------------------------------------------------
     def _load_memory(self) -> dict[str, Any]:

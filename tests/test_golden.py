@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 import rql
+from api.runtime import open_engine
 from engine.golden import KIND, GoldenError, check_expect, golden_body, judge, retire_body
 from engine.golden_guard import Journal, NotHeld
 from engine.memory import MemoryStore
@@ -43,7 +44,7 @@ def mark(engine: Engine, name: str, program: str, expect: dict, params: dict | N
 
 @pytest.fixture
 def engine(tmp_path: Path) -> Engine:
-    eng = Engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    eng = open_engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
     submit_feeds(eng.kb, [SEED])
     eng.drain()
     mark(eng, "color", COLOR, {"equals": ["white"]})
@@ -85,7 +86,7 @@ def test_approval_applies_it_at_its_approval_position_and_rebuild_agrees(engine:
     engine.rebuild()
     assert graph_signature(engine.store) == live
     engine.close()
-    again = Engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    again = open_engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
     try:
         assert graph_signature(again.store) == live
     finally:
@@ -131,7 +132,7 @@ def test_held_status_survives_a_restart(engine: Engine, tmp_path: Path) -> None:
     (bad,) = submit_feeds(engine.kb, [REPAINT])
     engine.drain()
     engine.close()
-    again = Engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    again = open_engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
     try:
         assert again.kb.get(bad.id).status == "held"
         assert again.store.get_nodes(["knife"]) == {}
@@ -232,3 +233,25 @@ def test_the_kb_holds_only_queued_documents_and_requeues_only_held_ones(engine: 
     assert engine.kb.get(doc.id).status == "queued" and engine.kb.get(doc.id).reason is None
     assert [d.id for d in engine.kb.queued(10)] == [doc.id]
     assert engine.kb.requeue_held(doc.id) is False
+
+
+def test_a_builder_that_cannot_run_golden_queries_holds_feeds_unchecked(engine: Engine,
+                                                                        tmp_path: Path) -> None:
+    engine.close()
+    bare = Engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    try:
+        (doc,) = submit_feeds(bare.kb, [SPOON])
+        assert bare.drain().held == 1
+        reason = bare.kb.get(doc.id).reason
+        assert "golden queries are in force (color, uses) but this builder cannot run them" \
+            in reason
+        assert bare.store.get_nodes(["spoon"]) == {}
+    finally:
+        bare.close()
+    again = open_engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none"))
+    try:
+        again.guard.holds.approve(doc.id, user="admin")
+        again.drain()
+        assert again.kb.get(doc.id).status == "applied"
+    finally:
+        again.close()

@@ -206,3 +206,57 @@ def test_users_prefer_in_units_of_feature_spread(world: SyntheticWorld) -> None:
         assert np.array_equal(unit.labels(ctx), wide.labels(ctx))
         assert unit.regret_terms(ctx, 0, Feedback("x", 1))[0] == pytest.approx(
             10 * wide.regret_terms(ctx, 0, Feedback("x", 1))[0])
+
+
+@pytest.mark.parametrize("kind", ["click-one-to-replace-top", "click-one-from-5",
+                                  "waypoint-correction"])
+def test_improvement_feedback_is_never_worse_than_the_top(world: SyntheticWorld,
+                                                          kind: str) -> None:
+    # Step 2 of section 2.4: the user's correction satisfies s*(ybar) > s*(y); perception
+    # noise only picks which better one (approximate-argmax alone may be worse: its slack)
+    [user] = population(1, seed=5, noise=1.0)
+    rng = np.random.default_rng(1)
+    given = 0
+    for i in range(80):
+        ctx = world.context("environment", "egg", i % 6, 300 + i)
+        order = rng.permutation(ctx.n)
+        fb = user.feedback(ctx, order, kind)
+        _, gain, _ = user.regret_terms(ctx, int(order[0]), fb)
+        if fb.index is not None or fb.phi is not None:
+            given += 1
+            assert gain > 0
+    assert given > 40
+
+
+def _rescaled(ctx, factor: np.ndarray):
+    from learners.coactive.world import Context
+
+    phi = ctx.phi * factor
+    return Context(ctx.key, ctx.task_class, ctx.obj, ctx.environment,
+                   phi[:, :N_O].reshape(ctx.n, 6, 6, 4), phi[:, N_O:], ctx.length)
+
+
+def test_standardized_learners_do_not_depend_on_feature_units(world: SyntheticWorld) -> None:
+    # pybullet features span 1e-4 (spectral powers) to ~3 (angles): a learner that sees
+    # phi / spread ranks the same whatever the units, and publishes raw-unit weights
+    from learners.coactive.users import feature_scale
+
+    stream = [world.context("human", "knife", 1, s) for s in range(12)]
+    scale = feature_scale(world.contexts("human", 6, start=500))
+    factor = 10.0 ** np.random.default_rng(0).uniform(-4, 1, N_O + N_E)
+    [user] = population(1, seed=2)
+    for make in (lambda sc: TPP(scale=sc), lambda sc: MMPOnline(C=1.0, scale=sc)):
+        a, b = make(scale), make(scale * factor)
+        for ctx in stream:
+            big = _rescaled(ctx, factor)
+            assert np.array_equal(ranking(a, ctx), ranking(b, big))
+            fb = user.feedback(ctx, ranking(a, ctx), "click-one-to-replace-top")
+            top = int(ranking(a, ctx)[0])
+            a.update(ctx, top, fb)
+            b.update(big, top, fb)
+        raw = b.raw_weights()
+        assert np.allclose(big.phi @ (big.mask @ raw), b.scores(big))
+    w_O, w_E = b.rows()["sharp"]
+    assert np.allclose(np.concatenate([w_O.ravel(), w_E]), raw[CONCEPTS.index("sharp")])
+    with pytest.raises(ValueError, match="scale must be 219 positive numbers"):
+        TPP(scale=np.ones(5))

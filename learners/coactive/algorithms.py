@@ -18,7 +18,7 @@ from learners.coactive.users import Feedback
 from learners.coactive.world import CONCEPTS, LIFT, N_E, N_O, UPRIGHT, Context
 
 __all__ = ["Geometric", "LinearModel", "MMPOnline", "Manual", "OnlineLearner", "OracleSVM",
-           "Ranker", "TPP"]
+           "Ranker", "TPP", "inverse_scale"]
 
 D = N_O + N_E
 
@@ -43,31 +43,66 @@ def ranking(ranker: Ranker, ctx: Context) -> np.ndarray:
     return np.lexsort((np.arange(ctx.n), -s))
 
 
+def inverse_scale(scale: np.ndarray | None) -> np.ndarray:
+    """1 / scale per feature (0 where the scale is infinite: a feature that never varied in
+    training carries no weight); all ones without a scale."""
+    if scale is None:
+        return np.ones(D)
+    s = np.asarray(scale, dtype=float)
+    if s.shape != (D,) or np.isnan(s).any() or (s <= 0).any():
+        raise ValueError(f"scale must be {D} positive numbers (inf allowed), got shape {s.shape}")
+    return np.where(np.isfinite(s), 1.0 / s, 0.0)
+
+
 class LinearModel:
-    """Per-concept linear weights ``W`` (7 x 219) scoring ``phi @ (mask @ W)``."""
+    """Per-concept linear weights ``W`` (7 x 219) scoring ``(phi / scale) @ (mask @ W)``.
+
+    ``scale`` (each feature's spread on *training* contexts, ``experiments.learner_scale``)
+    standardizes the features the learner sees: raw pybullet features span five orders of
+    magnitude (spectral powers ~1e-4, angles ~1), and a perceptron on raw features can only
+    move the score along the widest ones (eq. A.2's ``C ||w*||`` term, docs/learners.md).
+    ``rows()`` gives the weights back in raw feature units, which is what the planner scores.
+    """
 
     name = "linear"
 
-    def __init__(self, weights: np.ndarray | None = None) -> None:
+    def __init__(self, weights: np.ndarray | None = None, *, scale: np.ndarray | None = None
+                 ) -> None:
         self.W = np.zeros((len(CONCEPTS), D)) if weights is None else np.array(weights, float)
         if self.W.shape != (len(CONCEPTS), D):
             raise ValueError(f"weights must have shape {(len(CONCEPTS), D)}, got {self.W.shape}")
+        self.inv = inverse_scale(scale)
+
+    def features(self, ctx: Context) -> np.ndarray:
+        """(n, 219): the candidates' features as this learner sees them (standardized)."""
+        return ctx.phi * self.inv
+
+    def expanded(self, ctx: Context) -> np.ndarray:
+        """(n, 7 * 219): ``outer(mask, features)`` per candidate."""
+        return (ctx.mask[None, :, None] * self.features(ctx)[:, None, :]).reshape(ctx.n, -1)
 
     def scores(self, ctx: Context) -> np.ndarray:
-        return ctx.phi @ (ctx.mask @ self.W)
+        return self.features(ctx) @ (ctx.mask @ self.W)
+
+    def raw_weights(self) -> np.ndarray:
+        """(7, 219) weights on raw features: ``phi @ (mask @ raw) == scores``."""
+        return self.W * self.inv[None, :]
 
     def rows(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Per concept: (w_O with shape (M, M, 4), w_E with shape (75,)), as published."""
+        """Per concept: (w_O with shape (M, M, 4), w_E with shape (75,)) in raw feature
+        units, as published."""
         m = int(round((N_O / 4) ** 0.5))
-        return {c: (self.W[i, :N_O].reshape(m, m, 4).copy(), self.W[i, N_O:].copy())
+        raw = self.raw_weights()
+        return {c: (raw[i, :N_O].reshape(m, m, 4).copy(), raw[i, N_O:].copy())
                 for i, c in enumerate(CONCEPTS)}
 
 
-def _feedback_phi(ctx: Context, fb: Feedback) -> np.ndarray | None:
+def _feedback_phi(model: LinearModel, ctx: Context, fb: Feedback) -> np.ndarray | None:
+    """The improved trajectory's features as ``model`` sees them (None: top kept)."""
     if fb.phi is not None:
-        return np.asarray(fb.phi, dtype=float)
+        return np.asarray(fb.phi, dtype=float) * model.inv
     if fb.index is not None:
-        return ctx.phi[fb.index]
+        return model.features(ctx)[fb.index]
     return None
 
 
@@ -77,10 +112,10 @@ class TPP(LinearModel):
     name = "TPP"
 
     def update(self, ctx: Context, shown: int, feedback: Feedback) -> None:
-        better = _feedback_phi(ctx, feedback)
+        better = _feedback_phi(self, ctx, feedback)
         if better is None:
             return  # the user kept the top trajectory: no preference, no update
-        self.W += np.outer(ctx.mask, better - ctx.phi[shown])
+        self.W += np.outer(ctx.mask, better - self.features(ctx)[shown])
 
 
 class MMPOnline(LinearModel):
@@ -90,19 +125,21 @@ class MMPOnline(LinearModel):
 
     name = "MMP-online"
 
-    def __init__(self, C: float = 1.0, epochs: int = 60) -> None:
-        super().__init__()
+    def __init__(self, C: float = 1.0, epochs: int = 60, *, scale: np.ndarray | None = None
+                 ) -> None:
+        super().__init__(scale=scale)
         self.C = C
         self.epochs = epochs
         self.examples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     def update(self, ctx: Context, shown: int, feedback: Feedback) -> None:
-        demo = _feedback_phi(ctx, feedback)
+        phi = self.features(ctx)
+        demo = _feedback_phi(self, ctx, feedback)
         if demo is None:
-            demo = ctx.phi[shown]  # the user accepted the top: it is the demonstration
-        expanded = ctx.expanded()
+            demo = phi[shown]  # the user accepted the top: it is the demonstration
+        expanded = self.expanded(ctx)
         demo_x = (ctx.mask[:, None] * demo[None, :]).ravel()
-        loss = np.linalg.norm(ctx.phi - demo[None, :], axis=1)
+        loss = np.linalg.norm(phi - demo[None, :], axis=1)
         self.examples.append((expanded, demo_x, loss))
         self._train()
 
@@ -126,8 +163,9 @@ class OracleSVM(LinearModel):
 
     name = "Oracle-SVM"
 
-    def __init__(self, C: float = 0.1, *, pairs_per_context: int = 80, seed: int = 0) -> None:
-        super().__init__()
+    def __init__(self, C: float = 0.1, *, pairs_per_context: int = 80, seed: int = 0,
+                 scale: np.ndarray | None = None) -> None:
+        super().__init__(scale=scale)
         self.C = C
         self.pairs_per_context = pairs_per_context
         self.seed = seed
@@ -138,7 +176,7 @@ class OracleSVM(LinearModel):
         rng = np.random.default_rng(self.seed)
         rows, ys = [], []
         for ctx, lab in zip(contexts, labels, strict=True):
-            x = ctx.expanded()
+            x = self.expanded(ctx)
             pairs = [(i, j) for i in range(ctx.n) for j in range(ctx.n) if lab[i] > lab[j]]
             if len(pairs) > self.pairs_per_context:
                 pick = rng.choice(len(pairs), self.pairs_per_context, replace=False)

@@ -28,7 +28,8 @@ from learners.coactive.users import feature_scale, population
 from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
 
 __all__ = ["Config", "feedback_types", "generalization", "mean_se", "oracle_crossover",
-           "crossover", "make_world", "regret", "select_mmp_c", "select_oracle_c", "table21"]
+           "crossover", "learner_scale", "make_world", "regret", "select_mmp_c", "select_oracle_c",
+           "table21"]
 
 REPLACE_TOP = "click-one-to-replace-top"
 C_GRID = (0.01, 0.1, 1.0, 10.0)
@@ -67,6 +68,16 @@ def world_scale(world: SyntheticWorld | ManipulationWorld) -> np.ndarray:
                           for c in world.contexts(cls, 2, start=99_000)])
 
 
+def learner_scale(cfg: Config, per_class: int = 10) -> np.ndarray:
+    """The feature standardization every linear learner uses (TPP, MMP-online, Oracle-SVM
+    alike): each feature's spread over ``per_class`` contexts per class of the first
+    *training* world (unlabelled planner samples of a world whose seed is never reported),
+    so nothing of the reported worlds or users enters it."""
+    world = make_world(cfg, cfg.train_seeds[0])
+    return feature_scale([c for cls in TASK_CLASSES
+                          for c in world.contexts(cls, per_class, start=98_000)])
+
+
 def mean_se(per_seed: list[float] | np.ndarray) -> tuple[float, float]:
     """Mean and standard error of per-seed means."""
     a = np.asarray(per_seed, dtype=float)
@@ -95,18 +106,21 @@ def _runs(cfg: Config, seeds: tuple[int, ...], **users: float):
 def select_mmp_c(cfg: Config, kind: str = REPLACE_TOP) -> float:
     """MMP-online's C: the best mean nDCG@3 on the training worlds' tasks."""
     best, best_c = -1.0, C_GRID[0]
+    scale = learner_scale(cfg)
     for c in C_GRID:
         scores = []
         for _, world, user in _runs(cfg, cfg.train_seeds):
             for cls in TASK_CLASSES:
                 stream = _task_stream(world, cls, 0, cfg.iterations, 50_000)
-                scores.append(run_online(MMPOnline(C=c), user, stream, kind).mean()["ndcg@3"])
+                scores.append(run_online(MMPOnline(C=c, scale=scale), user, stream,
+                                         kind).mean()["ndcg@3"])
         if np.mean(scores) > best:
             best, best_c = float(np.mean(scores)), c
     return best_c
 
 
-def select_oracle_c(contexts: list[Context], labels: list[np.ndarray], folds: int = 3) -> float:
+def select_oracle_c(contexts: list[Context], labels: list[np.ndarray], folds: int = 3,
+                    scale: np.ndarray | None = None) -> float:
     """Oracle-SVM's C by cross-validation over the training contexts (folds of contexts)."""
     best, best_c = -1.0, C_GRID[0]
     idx = np.arange(len(contexts))
@@ -117,7 +131,8 @@ def select_oracle_c(contexts: list[Context], labels: list[np.ndarray], folds: in
             train = idx[idx % folds != f]
             if not len(test) or not len(train):
                 continue
-            model = OracleSVM(C=c).fit([contexts[i] for i in train], [labels[i] for i in train])
+            model = OracleSVM(C=c, scale=scale).fit([contexts[i] for i in train],
+                                                    [labels[i] for i in train])
             for i in test:
                 order = np.lexsort((np.arange(contexts[i].n), -model.scores(contexts[i])))
                 scores.append(ndcg(labels[i][order], labels[i], 3))
@@ -134,9 +149,10 @@ def table21(cfg: Config, *, mmp_c: float | None = None, kind: str = REPLACE_TOP,
     class and algorithm: ``{alg: {cls | 'mean': {'ndcg@1': (mean, se), 'ndcg@3': ...}}}``."""
     c = (select_mmp_c(cfg, kind) if "MMP-online" in algorithms else 1.0) if mmp_c is None \
         else mmp_c
+    scale = learner_scale(cfg)
     every: dict[str, Callable[[], Ranker]] = {
-        "Geometric": Geometric, "Manual": Manual, "MMP-online": lambda: MMPOnline(C=c),
-        "TPP": TPP,
+        "Geometric": Geometric, "Manual": Manual,
+        "MMP-online": lambda: MMPOnline(C=c, scale=scale), "TPP": lambda: TPP(scale=scale),
     }
     makers = {a: every[a] for a in algorithms}
     per: dict[str, dict[str, dict[int, list[tuple[float, float]]]]] = {
@@ -206,20 +222,22 @@ def generalization(cfg: Config, *, mmp_c: float = 1.0) -> dict:
     algs = ("TPP pre-trained", "TPP untrained", "MMP-online pre-trained",
             "MMP-online untrained", "Manual")
     out: dict = {}
+    sc = learner_scale(cfg)
     for setting in SETTINGS:
         per: dict[str, dict[int, list[list[float]]]] = {a: {} for a in algs}
         for seed, world, user in _runs(cfg, cfg.seeds):
             for cls in TASK_CLASSES:
                 train, test = _split(world, cls, setting)
                 pre = _pretrain_stream(world, train, cfg.pretrain, 70_000)
-                tpp, mmp = TPP(), MMPOnline(C=mmp_c)
+                tpp, mmp = TPP(scale=sc), MMPOnline(C=mmp_c, scale=sc)
                 run_online(tpp, user, pre, REPLACE_TOP)
                 run_online(mmp, user, pre, REPLACE_TOP)
                 stream = _task_stream(world, cls, 0, cfg.iterations, 80_000,
                                       envs=test["envs"], objects=test["objects"])
-                for name, learner in (("TPP pre-trained", tpp), ("TPP untrained", TPP()),
+                for name, learner in (("TPP pre-trained", tpp),
+                                      ("TPP untrained", TPP(scale=sc)),
                                       ("MMP-online pre-trained", mmp),
-                                      ("MMP-online untrained", MMPOnline(C=mmp_c)),
+                                      ("MMP-online untrained", MMPOnline(C=mmp_c, scale=sc)),
                                       ("Manual", Manual())):
                     per[name].setdefault(seed, []).append(
                         run_online(learner, user, stream, REPLACE_TOP).ndcg3)
@@ -246,12 +264,13 @@ def feedback_types(cfg: Config, kinds: tuple[str, ...] = (
     per: dict[str, dict[int, list[list[float]]]] = {k: {} for k in kinds}
     alphas: dict[str, list[float]] = {k: [] for k in kinds}
     slacks: dict[str, list[float]] = {k: [] for k in kinds}
+    sc = learner_scale(cfg)
     for seed, world, user in _runs(cfg, cfg.seeds):
         for cls in TASK_CLASSES:
             for task in range(cfg.tasks_per_class):
                 stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1))
                 for kind in kinds:
-                    s = run_online(TPP(), user, stream, kind)
+                    s = run_online(TPP(scale=sc), user, stream, kind)
                     per[kind].setdefault(seed, []).append(s.ndcg1)
                     a, xi = s.alpha_slack()
                     alphas[kind].append(a)
@@ -270,22 +289,23 @@ def oracle_crossover(cfg: Config) -> dict:
     per: dict[str, dict[int, list[list[float]]]] = {"Oracle-SVM": {}, "TPP untrained": {},
                                                      "TPP pre-trained": {}}
     chosen: list[float] = []
+    sc = learner_scale(cfg)
     for seed, world, user in _runs(cfg, cfg.seeds):
         for cls in TASK_CLASSES:
             train, test = _split(world, cls, "new object and environment")
             pre = _pretrain_stream(world, train, cfg.pretrain, 70_000)
             labels = [user.labels(ctx) for ctx in pre]
-            c = select_oracle_c(pre, labels)
+            c = select_oracle_c(pre, labels, scale=sc)
             chosen.append(c)
-            oracle = OracleSVM(C=c, seed=seed).fit(pre, labels)
-            tpp_pre = TPP()
+            oracle = OracleSVM(C=c, seed=seed, scale=sc).fit(pre, labels)
+            tpp_pre = TPP(scale=sc)
             run_online(tpp_pre, user, pre, REPLACE_TOP)
             stream = _task_stream(world, cls, 0, cfg.iterations, 80_000, envs=test["envs"],
                                   objects=test["objects"])
             per["Oracle-SVM"].setdefault(seed, []).append(
                 run_online(oracle, user, stream, REPLACE_TOP, update=False).ndcg1)
             per["TPP untrained"].setdefault(seed, []).append(
-                run_online(TPP(), user, stream, REPLACE_TOP).ndcg1)
+                run_online(TPP(scale=sc), user, stream, REPLACE_TOP).ndcg1)
             per["TPP pre-trained"].setdefault(seed, []).append(
                 run_online(tpp_pre, user, stream, REPLACE_TOP).ndcg1)
     curves = _curves(per)
@@ -316,16 +336,17 @@ def regret(cfg: Config, *, T: int = 100, kinds: tuple[str, ...] = (
     A.2 with the measured alpha, slacks xi_t, C = max ||phi|| and ||w*||. The appendix
     assumes one w* for every round, so these users have no task-specific preferences."""
     out: dict = {}
+    sc = learner_scale(cfg)
     for kind in kinds:
         regs, bounds = [], []
         for _seed, world, user in _runs(cfg, cfg.seeds, task_specific=0.0):
             stream = [c for i in range(T) for c in world.contexts(
                 TASK_CLASSES[i % 3], 1, start=40_000 + i)]
-            s: Session = run_online(TPP(), user, stream, kind)
+            s: Session = run_online(TPP(scale=sc), user, stream, kind)
             reg = np.cumsum(s.regret) / np.arange(1, T + 1)
             # the bound holds for every alpha in (0, 1] with its slacks: take the tightest
             slack = {a: s.alpha_slack(a)[1] for a in ALPHAS}
-            bound = [min(regret_bound(t, a, s.feature_norm, user.weight_norm(), slack[a])
+            bound = [min(regret_bound(t, a, s.feature_norm, user.weight_norm(sc), slack[a])
                          for a in ALPHAS) for t in range(1, T + 1)]
             regs.append(reg)
             bounds.append(bound)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from learners.coactive.algorithms import TPP
-from learners.coactive.experiments import Config, make_world, world_scale
+from learners.coactive.experiments import Config, learner_scale, make_world, world_scale
 from learners.coactive.session import evaluate_ranker, run_online
 from learners.coactive.sim import ManipulationWorld
 from learners.coactive.users import FEEDBACK_KINDS, population
@@ -63,11 +63,14 @@ class TPPProducer:
     def train(self, config: Mapping[str, Any], progress: Progress | None = None) -> Model:
         self._check(config)
         seed = int(config["seed"])
-        world = make_world(Config(candidates=int(config["candidates"]),
-                                  world=str(config["world"])), seed)
+        cfg = Config(candidates=int(config["candidates"]), world=str(config["world"]),
+                     train_seeds=(seed + 100,))
+        world = make_world(cfg, seed)
         users = population(int(config["users"]), seed=seed, scale=world_scale(world))
         per_class = int(config["iterations_per_class"])
-        learner = TPP()
+        # features standardized by their spread in another world of the planner (unlabelled
+        # samples); the published rows are in raw units again (LinearModel.rows)
+        learner = TPP(scale=learner_scale(cfg))
         total = len(users) * per_class * len(TASK_CLASSES)
         done, feedbacks, seen = 0, 0, {BASE}
         for u, user in enumerate(users):

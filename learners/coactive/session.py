@@ -49,7 +49,7 @@ class Session:
     ndcg3: list[float] = field(default_factory=list)
     regret: list[float] = field(default_factory=list)       # s*(y*) - s*(y_t)
     gain: list[float] = field(default_factory=list)         # s*(ybar_t) - s*(y_t)
-    feature_norm: float = 0.0                               # C: max ||phi||
+    feature_norm: float = 0.0                               # C: max ||phi|| (learner's)
     feedbacks: int = 0
 
     def mean(self) -> dict[str, float]:
@@ -79,6 +79,8 @@ def run_online(learner: OnlineLearner | Ranker, user: User, stream: list[Context
         top = int(order[0])
         fb = user.feedback(ctx, order, kind)
         room, gain, norm = user.regret_terms(ctx, top, fb)
+        if hasattr(learner, "expanded"):  # C of eq. A.2 in the learner's own feature space
+            norm = float(np.linalg.norm(learner.expanded(ctx), axis=1).max())
         out.regret.append(room)
         out.gain.append(gain)
         out.feature_norm = max(out.feature_norm, norm)

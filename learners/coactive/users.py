@@ -114,8 +114,14 @@ class User:
                     "environment:" + ctx.environment)
             return feats @ wx
 
+        def norm(scale: np.ndarray | None) -> float:
+            if scale is None:
+                return float(np.linalg.norm(w))
+            sc = np.asarray(scale, dtype=float)
+            return float(np.linalg.norm(w * np.where(np.isfinite(sc), sc, 0.0)))
+
         self.name = name
-        self._norm = float(np.linalg.norm(w))
+        self._norm: Callable[[np.ndarray | None], float] = norm
         self._score: Callable[..., np.ndarray] = score
         self._rng = np.random.default_rng(seed)
         self.noise = noise
@@ -126,28 +132,33 @@ class User:
     # -- what a person can give ------------------------------------------------------------
     def feedback(self, ctx: Context, ranking: np.ndarray, kind: str) -> Feedback:
         """Feedback of ``kind`` on the robot's ``ranking`` (indices, best first)."""
-        perceived = self._score(ctx) + self._rng.normal(0.0, self.noise * self._spread(ctx),
-                                                        ctx.n)
+        true = self._score(ctx)
+        perceived = true + self._rng.normal(0.0, self.noise * self._spread(ctx), ctx.n)
         top = int(ranking[0])
+        # A re-rank click or a correction is an improvement (section 2.4, Step 2: feedback
+        # says s*(ybar) > s*(y)): perception noise decides *which* better trajectory the user
+        # picks, never that a worse one is called better. Only approximate-argmax, whose five
+        # are drawn at random, may return one worse than the top: that is its slack.
+        better = true > true[top]
         if kind == "click-one-to-replace-top":
             for i in ranking[1:]:
-                if perceived[i] > perceived[top]:
+                if better[i] and perceived[i] > perceived[top]:
                     return Feedback(kind, int(i))
             return Feedback(kind, None)
         if kind == "click-one-from-5":
             shown = ranking[:5]
             best = int(shown[np.argmax(perceived[shown])])
-            return Feedback(kind, None if best == top else best)
+            return Feedback(kind, best if better[best] else None)
         if kind == "approximate-argmax":
             shown = self._rng.choice(ctx.n, size=min(5, ctx.n), replace=False)
             best = int(shown[np.argmax(perceived[shown])])
             return Feedback(kind, None if best == top else best)
         if kind == "waypoint-correction":
             # Moving one waypoint improves the trajectory part of the way towards what the
-            # user has in mind (the best candidate they perceive), never all the way.
-            target = int(np.argmax(perceived))
-            if target == top:
+            # user has in mind (the best better candidate they perceive), never all the way.
+            if not better.any():
                 return Feedback(kind, None)
+            target = int(np.argmax(np.where(better, perceived, -np.inf)))
             step = float(np.clip(self._rng.normal(0.45, 0.15), 0.1, 0.9))
             phi = ctx.phi[top] + step * (ctx.phi[target] - ctx.phi[top])
             return Feedback(kind, None, phi)
@@ -168,9 +179,10 @@ class User:
         return float(s.max() - s[shown]), s_bar - float(s[shown]), float(
             np.linalg.norm(ctx.expanded(), axis=1).max())
 
-    def weight_norm(self) -> float:
-        """||w*|| (for the bound of eq. A.2 only)."""
-        return self._norm
+    def weight_norm(self, scale: np.ndarray | None = None) -> float:
+        """||w*|| (for the bound of eq. A.2 only), in the coordinates of a learner that
+        standardizes features by ``scale`` (``phi / scale``: w* becomes ``w* * scale``)."""
+        return self._norm(scale)
 
     def _spread(self, ctx: Context) -> float:
         return float(np.std(self._score(ctx))) or 1.0

@@ -30,7 +30,8 @@ app.add_typer(feeds_app, name="feeds")
 # Modules that add their own commands with ``register(app)``.
 COMMAND_MODULES: list[str] = ["api.cli_serve", "api.cli_inference", "api.cli_query",
                                "api.cli_learn", "api.cli_plan", "api.cli_navigation",
-                               "api.cli_types", "api.cli_anticipate", "api.cli_golden"]
+                               "api.cli_types", "api.cli_anticipate", "api.cli_golden",
+                               "api.cli_export"]
 
 
 @app.callback()

@@ -4,6 +4,14 @@
     robobrain query --json --param who=Human "fetch ({name: \\$who}) -> ['CanUse'] -> (v)"
     robobrain query -f plan.rql --limit 10
     robobrain query --explain -f plan.rql          # the plan (and Cypher), nothing runs
+    robobrain query --as-of 2026-12-01T00:00Z -f plan.rql   # as the graph stood then
+    robobrain query --as-of 1234 -f plan.rql       # ... at KB position 1234
+    robobrain query --graph file:robot.rbk -f plan.rql      # offline, from an export
+
+``--as-of`` answers on the graph rebuilt from the KB up to that position or time (an
+interval snapshot plus a bounded replay, engine/asof.py); ``--graph file:PATH`` answers from
+an offline export (``robobrain export``), with no data dir. Either notes on stderr which KB
+position the answer reflects; with ``--json`` the answer's ``as_of`` says it.
 
 ``--json`` prints the answer JSON (rql/answer.py) alone on stdout. A program that is
 rejected exits 3 with the positioned message (line:column, caret, expected) on stderr; a
@@ -121,6 +129,12 @@ def register(app: typer.Typer) -> None:
                                               "Cypher) instead of running")] = False,
         limit: Annotated[int | None, typer.Option(help="answer size [default: "
                                                   "$ROBOBRAIN_RQL_DEFAULT_LIMIT]")] = None,
+        as_of: Annotated[str | None, typer.Option(
+            "--as-of", help="answer as the graph stood at this KB position (an integer) or "
+            "ISO 8601 time (e.g. 2026-12-01T00:00Z; no zone: UTC)")] = None,
+        graph: Annotated[str | None, typer.Option(
+            "--graph", help="file:PATH: answer offline from an export (robobrain export) "
+            "[default: the global --graph]")] = None,
     ) -> None:
         """Run an RQL program on the graph and print its answer."""
         import rql
@@ -141,18 +155,97 @@ def register(app: typer.Typer) -> None:
             rql.analyze(text, params=params, max_path_length=limits.max_path_length)
         except rql.RQLError as exc:
             raise _fail(exc) from None
-        from api.cli import err
-        from api.runtime import open_graph
-
-        with err.status("loading graph"):
-            store = open_graph(settings)
-        try:
-            answer = rql.execute(store, text, params=params, limits=limits)
-        except rql.RQLError as exc:
-            raise _fail(exc) from None
-        finally:
-            store.close()
+        target = graph if graph is not None else settings.graph
+        if target.startswith("file:"):
+            if as_of is not None:
+                _usage("--as-of and --graph file: together: an export holds one KB position")
+            answer = _offline(target[len("file:"):], text, params, limits)
+        elif as_of is not None:
+            answer = _as_of(settings, text, params, limits, as_of)
+        else:
+            if graph is not None:
+                _usage(f"--graph {graph!r}: give file:PATH (an export); the live graph is "
+                       "the global option: robobrain --graph URL query ...")
+            answer = _live(settings, text, params, limits)
         if as_json:
             sys.stdout.write(json.dumps(answer, default=str) + "\n")
         else:
             _print_answer(answer)
+        if "as_of" in answer and not as_json:
+            from api.cli import err
+
+            at = answer["as_of"]
+            err.print(f"as of KB position {at['position']}" + (f" ({at['time']})" if
+                      at.get("time") else ""), markup=False, highlight=False)
+
+
+def _usage(message: str) -> None:
+    from api.cli_output import error
+
+    error(message)
+    raise typer.Exit(2)
+
+
+def _live(settings: Any, text: str, params: dict[str, Any], limits: Any) -> dict[str, Any]:
+    import rql
+    from api.cli import err
+    from api.runtime import open_graph
+
+    with err.status("loading graph"):
+        store = open_graph(settings)
+    try:
+        return rql.execute(store, text, params=params, limits=limits)
+    except rql.RQLError as exc:
+        raise _fail(exc) from None
+    finally:
+        store.close()
+
+
+def _as_of(settings: Any, text: str, params: dict[str, Any], limits: Any,
+           value: str) -> dict[str, Any]:
+    """The answer on the graph as it stood at ``value`` (only the KB is opened)."""
+    import rql
+    from api.cli import EXIT_INVALID, err
+    from api.cli_output import error
+    from engine.asof import AsOfError, for_settings, resolve
+    from engine.kb import KB
+    from engine.runtime import KB_FILE
+
+    kb = KB(Path(settings.data_dir) / KB_FILE)
+    try:
+        try:
+            at = resolve(kb, value)
+            with err.status(f"rebuilding the graph as of KB position {at.position}"):
+                store = for_settings(kb, settings).graph(at.position)
+        except AsOfError as exc:
+            error(f"--as-of: {exc}")
+            raise typer.Exit(EXIT_INVALID) from None
+        try:
+            answer = rql.execute(store, text, params=params, limits=limits)
+        except rql.RQLError as exc:
+            raise _fail(exc) from None
+    finally:
+        kb.close()
+    answer["as_of"] = at.to_dict()
+    return answer
+
+
+def _offline(path: str, text: str, params: dict[str, Any], limits: Any) -> dict[str, Any]:
+    """The answer from an export file, with no data dir."""
+    import rql
+    from api.cli import EXIT_INVALID, EXIT_NOT_FOUND
+    from api.cli_output import error
+    from api.offline import OfflineClient
+    from engine.export import ExportError
+
+    if not Path(path).exists():
+        error(f"no such export: {path} (write one with: robobrain export --program FILE "
+              f"--out {path})")
+        raise typer.Exit(EXIT_NOT_FOUND)
+    try:
+        return OfflineClient(path, limits=limits).query(text, params=params).raw
+    except ExportError as exc:
+        error(str(exc))
+        raise typer.Exit(EXIT_INVALID) from None
+    except rql.RQLError as exc:
+        raise _fail(exc) from None

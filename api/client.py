@@ -23,6 +23,8 @@ from typing import Any, BinaryIO
 
 import httpx
 
+from engine import export as _export
+
 __all__ = [
     "Answer", "AuthError", "Document", "Edge", "FeedRejected", "MediaObject", "Neighborhood",
     "Node", "NotFoundError", "QueryError", "RoboBrainClient", "RoboBrainError", "SearchHit",
@@ -246,15 +248,53 @@ class RoboBrainClient:
 
     # -- RQL ----------------------------------------------------------------------------------
     def query(self, program: str, *, limit: int | None = None,
-              params: dict[str, Any] | None = None, **kw: Any) -> Answer:
+              params: dict[str, Any] | None = None, as_of: int | str | None = None,
+              **kw: Any) -> Answer:
         """Run ``program``; keyword arguments bind its ``$parameters`` (``params=`` for
-        names that clash with ``limit`` or ``params``)."""
+        names that clash with ``limit``, ``params`` or ``as_of``). ``as_of``: answer as the
+        graph stood at that KB position or ISO 8601 time (``raw["as_of"]`` says which
+        position); offline, ``api.offline.OfflineClient`` answers the same way."""
         body: dict[str, Any] = {"program": program, "params": {**(params or {}), **kw}}
         if limit is not None:
             body["limit"] = limit
+        if as_of is not None:
+            body["as_of"] = as_of
         raw = self._call("POST", "/rql", json=body).json()
         return Answer(value=raw.get("result"), truncated=bool(raw.get("truncated", False)),
                       reason=raw.get("reason"), raw=raw)
+
+    # -- offline subgraphs (docs/asof.md) ----------------------------------------------------
+    def export(self, programs: str | list[str], *, params: dict[str, Any] | None = None,
+               since: int | None = None, media: bool = True) -> bytes:
+        """The ``.rbk`` file of what ``programs`` read (``since``: only the update from the
+        export at that KB position)."""
+        query: dict[str, Any] = {"program": [programs] if isinstance(programs, str)
+                                 else list(programs), "media": str(media).lower()}
+        if params:
+            query["params"] = json.dumps(params)
+        if since is not None:
+            query["since"] = since
+        return self._call("GET", "/export", params=query).content
+
+    def export_file(self, path: str | Path, programs: str | list[str], *,
+                    params: dict[str, Any] | None = None, media: bool = True) -> Path:
+        """Download the export of ``programs`` to ``path`` (checked before it is written)."""
+        data = self.export(programs, params=params, media=media)
+        _export.read(data, "the server's export")  # verify before replacing anything
+        return _export.save(data, Path(path))
+
+    def update_file(self, path: str | Path) -> int:
+        """Bring the export at ``path`` up to the server's graph with an update holding only
+        what changed since its KB position; returns the number of records changed."""
+        path = Path(path)
+        old = _export.read_file(path)
+        progs = [p["program"] for p in old.programs]
+        params = old.programs[0]["params"] if old.programs else {}
+        media = all(m.get("included") for m in old.media.values()) if old.media else True
+        delta = _export.read_delta(self.export(progs, params=params, since=old.position,
+                                               media=media), "the server's update")
+        _export.save(_export.write(_export.apply_delta(old, delta)), path)
+        return delta.changes
 
     def explain(self, program: str, **params: Any) -> dict[str, Any]:
         """The plan and the Cypher of ``program`` (nothing is run)."""

@@ -189,6 +189,10 @@ class RQLRequest(PolicyModel):
                                    description="values of the program's $parameters")
     limit: int | None = Field(None, ge=1, description="answer size (default and maximum from "
                               "the settings rql_default_limit / rql_max_limit)")
+    as_of: int | str | None = Field(
+        None, description="answer as the graph stood at this KB position (an integer) or "
+        "time (ISO 8601, e.g. 2026-12-01T00:00Z; no zone: UTC); the answer's `as_of` says "
+        "which position it reflects (docs/asof.md)", examples=[1234, "2026-12-01T00:00Z"])
 
 
 class DefinitionIn(PolicyModel):

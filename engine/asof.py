@@ -30,10 +30,12 @@ from engine.inference import InferenceBuilder
 from engine.kb import KB
 from engine.memory import MemoryStore
 from engine.perf import gc_paused
+from engine.settings import Settings
 
 log = logging.getLogger(__name__)
 
-__all__ = ["AsOf", "AsOfError", "PastGraphs", "PastKB", "parse_as_of", "resolve", "trust_at"]
+__all__ = ["AsOf", "AsOfError", "PastGraphs", "PastKB", "for_settings", "parse_as_of", "resolve",
+           "trust_at"]
 
 ASOF_DIR = "asof"  # under the data dir: the interval snapshots
 EXAMPLE = "an integer KB position such as 1234, or an ISO 8601 time such as 2026-12-01T00:00Z"
@@ -266,3 +268,12 @@ class PastGraphs:
             with self._lock, gc_paused():
                 self._build(top)
         return self.stats["snapshots_written"] - before
+
+
+def for_settings(kb: KB, settings: Settings) -> PastGraphs:
+    """The past graphs of a data dir, sized by its settings (``asof_snapshot_every``,
+    ``asof_cache_size``); snapshots in ``data_dir/asof``."""
+    return PastGraphs(kb, Path(settings.data_dir) / ASOF_DIR, every=settings.asof_snapshot_every,
+                      cache_size=settings.asof_cache_size,
+                      default_trust=settings.default_source_trust,
+                      wordnet_dir=settings.wordnet_dir)

@@ -60,6 +60,15 @@ class Settings(BaseSettings):
     snapshot_every_ops: int = Field(
         1_000_000, ge=1, description="write a memory snapshot after this many new ops"
     )
+    asof_snapshot_every: int = Field(
+        500, ge=1, description="as-of answers (docs/asof.md): an interval snapshot of the past "
+        "graph every this many KB positions (data_dir/asof), so an as-of question replays at "
+        "most this many documents"
+    )
+    asof_cache_size: int = Field(
+        4, ge=0, description="past graphs kept built in memory for as-of answers and exports "
+        "(an LRU; 0: none)"
+    )
     starter_knowledge: str = Field(
         "wordnet", description="knowledge loaded on first start: 'wordnet' or 'none'"
     )

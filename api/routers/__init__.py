@@ -3,5 +3,4 @@
 from __future__ import annotations
 
 ROUTERS = ["health", "rql", "definitions", "feeds", "feedback", "nodes", "search", "media",
-           "stats", "admin", "session", "types", "golden", "gaps",
-           "labels"]
+           "stats", "admin", "session", "types", "golden", "gaps", "export"]

@@ -1,7 +1,9 @@
 """``robobrain plan navigation SCENE``: a path among humans with PlanIt affordances;
-``robobrain plan scenes DIR``: the chapter's 112 rooms written as scene files.
+``robobrain plan scenes DIR``: the chapter's 112 rooms written as scene files;
+``robobrain plan labelling``: trajectories published for contributors to label.
 
     robobrain plan scenes rooms/                  # seed 0's 112 rooms, checked by checksum
+    robobrain plan labelling --rooms 4 --per-room 3   # trajectories for contributors to label
     robobrain plan navigation rooms/living_room-003.json
     robobrain plan navigation room.json --start 0.5 0.5 --goal 5 4 --png path.png --json
 
@@ -29,6 +31,50 @@ def register(app: typer.Typer) -> None:
     """The command hangs under ``robobrain plan`` (api/cli_plan.py registers the group)."""
     plan_app.command("navigation")(navigation)
     plan_app.command("scenes")(scenes)
+    plan_app.command("labelling")(labelling)
+
+
+def labelling(
+    ctx: typer.Context,
+    rooms: Annotated[int, typer.Option(help="how many rooms (half bedrooms)")] = 4,
+    per_room: Annotated[int, typer.Option(help="trajectories to label per room")] = 3,
+    seed: Annotated[int, typer.Option(help="the rooms' and trajectories' seed")] = 0,
+    server: Annotated[str | None, typer.Option(help="publish to this RoboBrain server "
+                                                    "[default: the local KB]")] = None,
+    api_key: Annotated[str | None, typer.Option(help="API key for --server (contribute)")
+                       ] = None,
+) -> None:
+    """Publish PlanIt trajectories for contributors to label (their images in the media
+    store, listed by GET /labels/tasks and the web app's Label page)."""
+    from api.cli import EXIT_FAILURE, open_engine, out, settings_of
+    from api.cli_output import error
+    from learners.planit.labelling import labelling_publication
+    from learners.producer import ProducerError
+    from learners.publish import ClientSink, KBSink, publish
+    from planners.navigation.scene import SceneError, make_dataset
+
+    try:
+        pub = labelling_publication(make_dataset(rooms, seed), per_room, seed=seed)
+    except (SceneError, ValueError) as exc:
+        error(exc)
+        raise typer.Exit(2) from None
+    try:
+        if server:
+            with RoboBrainClient(server, api_key) as rb:
+                done = publish(pub, ClientSink(rb))
+        else:
+            from engine.media import open_media
+
+            engine = open_engine(ctx)
+            try:
+                done = publish(pub, KBSink(engine, open_media(settings_of(ctx))))
+            finally:
+                engine.close()
+    except (ProducerError, RoboBrainError) as exc:
+        error(exc)
+        raise typer.Exit(EXIT_FAILURE) from None
+    out.print(f"published {len(done.handles)} trajectories to label ({done.status}, feed "
+              f"{done.feed_id}); contributors label them at /ui/ (Label) or POST /labels")
 
 
 def scenes(

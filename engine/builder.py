@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from engine import edge_types, feedback, trust
+from engine import edge_types, feedback, labels, trust
 from engine.belief import noisy_or, posterior
 from engine.documents import BuildError, Handler, Op
 from engine.golden_guard import Guard, Held
@@ -76,7 +76,8 @@ class GraphBuilder:
         self.handlers: dict[str, Handler] = {
             "feed": type(self).apply_feed, "feedback": feedback.apply_feedback,
             "edit": feedback.apply_edit, trust.KIND: trust.apply_trust,
-            edge_types.KIND: edge_types.apply_edge_type, **(handlers or {})}
+            edge_types.KIND: edge_types.apply_edge_type, labels.KIND: labels.apply_label,
+            **(handlers or {})}
         self._doc_source: dict[str, str] = {}
         self._trust: dict[str, float] = kb.trust()
         self._prior_cache: dict[tuple[str, ...], float] = {}

@@ -24,13 +24,16 @@ from pydantic import BaseModel
 from engine.builder import Validator
 from engine.kb import Document
 from ingest.errors import FeedError, FeedIssue
+from ingest.labels import KIND as LABEL_KIND
+from ingest.labels import TrajectoryLabel
 from ingest.parser import validate_model
 from ingest.schema import Edit, Feed, Feedback
 
 # Shown in a rejection: where each kind's fields are described.
 SCHEMA_DOCS = {"feed": "README.md 'Feeds' (ingest/schema.py Feed)",
                "feedback": "docs/api.md POST /feedback (ingest/schema.py Feedback)",
-               "edit": "docs/api.md POST /edits (ingest/schema.py Edit)"}
+               "edit": "docs/api.md POST /edits (ingest/schema.py Edit)",
+               "label": "docs/planit.md POST /labels (ingest/labels.py TrajectoryLabel)"}
 MAX_ISSUES_SHOWN = 5
 UNAPPLIED = {"created_at"}  # metadata the builder never reads (its text form may vary)
 
@@ -91,5 +94,5 @@ def _model(kind: str, model: type[BaseModel]) -> Validator:
 def document_validators() -> dict[str, Validator]:
     """kind -> its schema check (raises DocumentError), for ``GraphBuilder(validators=...)``."""
     return {"feed": check_feed, "feedback": _model("feedback", Feedback),
-            "edit": _model("edit", Edit)}
+            "edit": _model("edit", Edit), LABEL_KIND: _model(LABEL_KIND, TrajectoryLabel)}
 

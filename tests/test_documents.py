@@ -233,7 +233,7 @@ def test_validators_run_for_queued_documents_only(tmp_path):
 
 
 def test_the_engine_wires_every_schema(engine, tmp_path):
-    assert set(document_validators()) == {"feed", "feedback", "edit"}
+    assert set(document_validators()) == {"feed", "feedback", "edit", "label"}
     assert engine.builder.validators.keys() == document_validators().keys()
     bare = Engine(Settings(data_dir=tmp_path / "bare", starter_knowledge="none"))
     try:  # the engine alone knows no schema: the entry points' open_engine gives them

@@ -41,7 +41,8 @@ def _apply_all(builder: GraphBuilder, kb: KB) -> None:
 def test_a_bare_graph_builder_applies_every_core_kind(tmp_path: Path) -> None:
     kb, store = KB(tmp_path / "kb.sqlite"), MemoryStore()
     builder = GraphBuilder(kb, store)
-    assert set(builder.handlers) == {"feed", "feedback", "edit", "trust", "edge_type"}
+    assert set(builder.handlers) == {"feed", "feedback", "edit", "trust", "edge_type",
+                                     "label"}
     _apply_all(builder, kb)
     edge = store.get_edges([("human", "CanUse", "cup")])[("human", "CanUse", "cup")]
     assert edge.approvals == 1  # feedback
@@ -79,7 +80,7 @@ def test_inference_builder_adds_undo_and_an_unknown_kind_is_named(tmp_path: Path
     kb, store = KB(tmp_path / "kb.sqlite"), MemoryStore()
     inference = InferenceBuilder(kb, store)
     assert set(inference.handlers) == {"feed", "feedback", "edit", "trust", "edge_type",
-                                       "undo"}
+                                       "label", "undo"}
     kb.submit("undo", {"op": "op:nope", "user": "admin", "nonce": "1"}, source="admin")
     report = inference.run()
     assert report.rejections and "no operation with id 'op:nope'" in report.rejections[0][1]

@@ -3,4 +3,5 @@
 from __future__ import annotations
 
 ROUTERS = ["health", "rql", "definitions", "feeds", "feedback", "nodes", "search", "media",
-           "stats", "admin", "session", "types", "golden", "gaps", "export"]
+           "stats", "admin", "session", "types", "golden", "gaps", "export",
+           "labels"]

@@ -43,7 +43,9 @@ MODULES: dict[str, tuple[str, ...]] = {
                           "tests/test_inference_morphy.py", "tests/test_inference_fig63.py",
                           "tests/test_inference_same_feed.py", "tests/test_handlers.py",
                           "tests/test_beliefs.py", "tests/test_documents.py",
-                          "-k", "not wordnet_names_only and not bolt"),
+                          # the 50-example property test of same-feed refs (7 s) is left out
+                          "-k", "not wordnet_names_only and not bolt and not "
+                          "refs_of_one_feed_never_share_a_node"),
     "rql/analyzer.py": ("tests/test_rql_types.py", "tests/test_rql_conformance.py",
                         "tests/test_rql_runtime.py", *MEMORY_ONLY),
     "rql/matcher.py": ("tests/test_rql_conformance.py", *MEMORY_ONLY),

@@ -198,3 +198,16 @@ export async function submitFeed(feed) {
 export async function feedStatus(id) {
   return call("GET", `/feeds/${enc(id)}`);
 }
+
+// -- PlanIt labelling (docs/planit.md): trajectories to label and a contributor's labels ----
+export async function labelTasks(limit = 100) {
+  return call("GET", `/labels/tasks?limit=${limit}`);
+}
+
+export async function postLabel(trajectory, labels, contributor) {
+  return call("POST", "/labels", { trajectory, labels, contributor: contributor || undefined });
+}
+
+export async function storedLabels(trajectory) {
+  return call("GET", `/labels?trajectory=${enc(trajectory)}`);
+}

@@ -4,6 +4,7 @@
 import * as api from "./api.js";
 import { debounce, fmtBelief, h } from "./dom.js";
 import { WorkList } from "./gaps.js";
+import { LabellingPage } from "./labelling.js";
 import { edgeKey, GraphView, typeColor } from "./graphview.js";
 import { NodePanel } from "./panel.js";
 import { RqlConsole } from "./rqlconsole.js";
@@ -20,6 +21,7 @@ class App {
     this.panel = new NodePanel(document.getElementById("panel"), this);
     this.console = new RqlConsole(this);
     this.worklist = new WorkList(this); // held feeds and unanswered questions
+    this.labelling = new LabellingPage(this); // PlanIt trajectory labels (docs/planit.md)
     this.pages = new Map(); // handle -> neighborhood loaded so far
     this.expanded = new Set();
     this.edgeTypes = [];

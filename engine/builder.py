@@ -9,7 +9,7 @@ document twice changes nothing. Each change is a typed record in the KB's operat
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -100,18 +100,18 @@ class GraphBuilder:
             docs = self.kb.queued(batch if max_docs is None else min(batch, max_docs))
             if not docs:
                 break
-            for doc in docs:
-                try:
-                    self.check(doc)
-                    ops = self.apply(doc) if self.guard is None else self.guard.apply(self, doc)
-                except Held:
+            outcomes = (self._apply_each(docs) if self.guard is None
+                        else self.guard.apply_all(self, docs))
+            for doc, outcome in outcomes:
+                if isinstance(outcome, Held):  # the guard held it: out of the queue, unapplied
                     report.held += 1
                     continue
-                except BuildError as exc:
-                    self.kb.mark_rejected(doc.id, str(exc))
+                if isinstance(outcome, BuildError):
+                    self.kb.mark_rejected(doc.id, str(outcome))
                     report.rejected += 1
-                    report.rejections.append((doc.id, str(exc)))
+                    report.rejections.append((doc.id, str(outcome)))
                     continue
+                ops = outcome
                 self.kb.mark_applied(doc.id, ops)
                 report.applied += 1
                 report.ops += len(ops)
@@ -120,6 +120,16 @@ class GraphBuilder:
                 if on_applied is not None:
                     on_applied(doc, len(ops))
         return report
+
+    def _apply_each(self, docs: list[Document]) -> Iterator[tuple[Document, list[Op] | BuildError]]:
+        """Each document's ops, or the BuildError it was rejected with (lazily: the loop
+        records one before the next is applied)."""
+        for doc in docs:
+            try:
+                self.check(doc)
+                yield doc, self.apply(doc)
+            except BuildError as exc:
+                yield doc, exc
 
     def check(self, doc: Document) -> None:
         """Raise BuildError (and change nothing) if a queued document does not match its

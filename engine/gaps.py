@@ -60,6 +60,13 @@ def _values(result: Any) -> list[Any]:
     return [] if result is None else [result]
 
 
+def _has_value(result: Any) -> bool:
+    """Whether an answer has a value (stops at the first: O(1) for most answers)."""
+    if isinstance(result, list):
+        return any(_has_value(v) for v in result)
+    return result is not None
+
+
 def _beliefs(value: Any) -> list[float]:
     if isinstance(value, dict):
         if value.get("kind") in ("node", "edge", "path"):
@@ -73,11 +80,11 @@ def gap_kind(answer: dict[str, Any], *, belief_below: float = 0.0) -> str | None
     """'empty', 'low belief' or None (answered). A truncated answer is never a gap."""
     if answer.get("truncated"):
         return None
-    values = _values(answer.get("result"))
-    if not values:
+    result = answer.get("result")
+    if not _has_value(result):
         return "empty"
     if belief_below > 0.0:  # every value believed, and every belief under the bar
-        per_value = [_beliefs(v) for v in values]
+        per_value = [_beliefs(v) for v in _values(result)]
         if all(per_value) and all(b < belief_below for bs in per_value for b in bs):
             return "low belief"
     return None

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 import orjson
 
-from engine.documents import Op
+from engine.documents import BuildError, Op
 from engine.golden import KIND, Golden, goldens_in_force, judge
 from engine.kb import KB, Document
 from engine.model import Edge, EdgeKey, Node
@@ -56,6 +56,10 @@ class Held(Exception):
         super().__init__(reason)
         self.doc_id = doc_id
         self.reason = reason
+
+
+# What the guard says of one document: its ops (apply it), or why it changed nothing.
+Outcome = list[Op] | BuildError | Held
 
 
 class NotHeld(ValueError):
@@ -207,10 +211,17 @@ class Journal:
     def clear(self) -> None:
         raise RuntimeError("a journaled application cannot clear the graph")
 
-    def undo(self) -> None:
-        """Put back every record this journal changed, newest change first."""
-        while self._undo:
+    def mark(self) -> int:
+        """A point to ``undo`` back to."""
+        return len(self._undo)
+
+    def undo(self, to: int = 0) -> bool:
+        """Put back every record changed since ``to`` (a ``mark``), newest change first;
+        whether there was any."""
+        undid = len(self._undo) > to
+        while len(self._undo) > to:
             self._undo.pop()()
+        return undid
 
     # the protocol's reads, spelled out so that the Journal is a GraphStore for type checks
     def get_nodes(self, handles: Iterable[str]) -> dict[str, Node]:
@@ -235,8 +246,19 @@ class _Verdict:
     fails: list[str]
 
 
+def _broken(before: dict[str, _Verdict], after: dict[str, _Verdict]) -> list[str]:
+    """The golden queries that held before and fail after."""
+    return [n for n, v in after.items() if v.fails and n in before and not before[n].fails]
+
+
+def _reset(builder: GraphBuilder) -> None:
+    reset = getattr(builder, "reset", None)
+    if reset is not None:  # the inference's caches may have seen the undone records
+        reset()
+
+
 class Guard:
-    """Called by the builder's loop for each queued document (``apply``); replays (start-up,
+    """Called by the builder's loop for the queued documents (``apply_all``); replays (start-up,
     followers, rebuild) apply without it: what they replay was checked when first applied."""
 
     def __init__(self, kb: KB, run: Runner | None, *, holds: HoldBook | None = None) -> None:
@@ -276,51 +298,108 @@ class Guard:
             out[name] = _Verdict(judge(g.expect, answer))
         return out
 
-    def apply(self, builder: GraphBuilder, doc: Document) -> list[Op]:
-        """Apply ``doc`` with ``builder``; raise :class:`Held` (graph unchanged) if it is a
-        feed that breaks a golden query that held before it."""
-        goldens = self.goldens()
-        if doc.kind != "feed" or not goldens or self.holds.approved(doc.id):
+    def apply_all(self, builder: GraphBuilder, docs: list[Document]) -> Iterator[
+            tuple[Document, Outcome]]:
+        """Check and apply ``docs`` in order with ``builder``: each one's ops, its BuildError
+        (changed nothing), or :class:`Held` (changed nothing). Consecutive guarded feeds are
+        applied together and the golden queries run once after them; only when one breaks
+        are they applied again one by one, to hold exactly the feeds that break it. Yields
+        unit by unit: the builder records each before the next unit is applied."""
+        i = 0
+        while i < len(docs):
+            j = i
+            while j < len(docs) and self._guarded(docs[j]):
+                j += 1
+            if j == i:
+                yield docs[i], self._unguarded(builder, docs[i])
+                i += 1
+                continue
+            yield from self._feeds(builder, docs[i:j])
+            i = j
+
+    def _guarded(self, doc: Document) -> bool:
+        return doc.kind == "feed" and bool(self.goldens()) and not self.holds.approved(doc.id)
+
+    def _unguarded(self, builder: GraphBuilder, doc: Document) -> Outcome:
+        try:
+            builder.check(doc)
             ops = builder.apply(doc)
-            self._passed(doc)
-            return ops
+        except BuildError as exc:
+            return exc
+        self._passed(doc)
+        return ops
+
+    def _feeds(self, builder: GraphBuilder, segment: list[Document]
+               ) -> list[tuple[Document, Outcome]]:
+        goldens = self.goldens()
         if self.run is None:  # fail closed: a feed that cannot be checked waits for review
-            reason = (f"golden queries are in force ({', '.join(sorted(goldens))}) but this "
-                      "builder cannot run them: build with api.runtime.open_engine (the CLI, "
-                      "the server and the worker do), or approve the feed")
-            self.holds.hold(doc.id, sorted(goldens), reason)
-            raise Held(doc.id, reason)
+            names = sorted(goldens)
+            reason = (f"golden queries are in force ({', '.join(names)}) but this builder "
+                      "cannot run them: build with api.runtime.open_engine (the CLI, the "
+                      "server and the worker do), or approve the feed")
+            return [(doc, self._hold(doc, names, reason)) for doc in segment]
+        before = self._before if self._before is not None else self.evaluate(builder.store,
+                                                                              goldens)
+        results: list[tuple[Document, Outcome]] = []
+        after = before
+        if len(segment) > 1:  # the common case: nothing breaks, one run of the golden queries
+            journal, results = self._trial(builder, segment)
+            if any(isinstance(r, list) and r for _, r in results):
+                after = self.evaluate(builder.store, goldens)
+            if _broken(before, after):
+                journal.undo()
+                _reset(builder)
+                results, after = [], before
+        if not results:
+            for doc in segment:
+                outcome, after = self._one(builder, doc, goldens, after)
+                results.append((doc, outcome))
+        self._order += sum(1 for _, r in results if isinstance(r, list))  # marked applied next
+        self._before = after
+        return results
+
+    def _one(self, builder: GraphBuilder, doc: Document, goldens: dict[str, Golden],
+             before: dict[str, _Verdict]) -> tuple[Outcome, dict[str, _Verdict]]:
+        journal, [(_, outcome)] = self._trial(builder, [doc])
+        if not isinstance(outcome, list) or not outcome:
+            return outcome, before
+        after = self.evaluate(builder.store, goldens)
+        broken = _broken(before, after)
+        if not broken:
+            return outcome, after
+        journal.undo()
+        _reset(builder)
+        reason = "; ".join(f"golden '{n}' broke: {', '.join(after[n].fails)}" for n in broken)
+        return self._hold(doc, broken, reason), before
+
+    @staticmethod
+    def _trial(builder: GraphBuilder, docs: list[Document]
+               ) -> tuple[Journal, list[tuple[Document, Outcome]]]:
+        """Apply ``docs`` through one journal; a document the builder rejects is undone."""
         store = builder.store
-        before = self._before if self._before is not None else self.evaluate(store, goldens)
         journal = Journal(store)
         builder.store = journal
+        results: list[tuple[Document, Outcome]] = []
         try:
-            ops = builder.apply(doc)
+            for doc in docs:
+                mark = journal.mark()
+                try:
+                    builder.check(doc)
+                    results.append((doc, builder.apply(doc)))
+                except BuildError as exc:
+                    if journal.undo(mark):
+                        _reset(builder)
+                    results.append((doc, exc))
         except BaseException:
             journal.undo()
             raise
         finally:
             builder.store = store
-        if not ops:
-            self._after(before)
-            return ops
-        after = self.evaluate(store, goldens)
-        broken = [n for n, v in after.items() if v.fails and n in before and not before[n].fails]
-        if not broken:
-            self._after(after)
-            return ops
-        journal.undo()
-        reset = getattr(builder, "reset", None)
-        if reset is not None:  # the inference's caches may have seen the undone records
-            reset()
-        self._before = before
-        reason = "; ".join(f"golden '{n}' broke: {', '.join(after[n].fails)}" for n in broken)
-        self.holds.hold(doc.id, broken, reason)
-        raise Held(doc.id, reason)
+        return journal, results
 
-    def _after(self, verdicts: dict[str, _Verdict]) -> None:
-        self._order += 1  # the builder marks the document applied next
-        self._before = verdicts
+    def _hold(self, doc: Document, goldens: list[str], reason: str) -> Held:
+        self.holds.hold(doc.id, goldens, reason)
+        return Held(doc.id, reason)
 
     def _passed(self, doc: Document) -> None:
         self._order += 1

@@ -255,3 +255,82 @@ def test_a_builder_that_cannot_run_golden_queries_holds_feeds_unchecked(engine: 
         assert again.kb.get(doc.id).status == "applied"
     finally:
         again.close()
+
+
+def fine_feed(i: int) -> dict:
+    return {"source": f"lab{i}", "nodes": [{"handle": "cup"}, {"handle": f"part{i}"}],
+            "edges": [{"src": "cup", "type": "HasPart", "dst": f"part{i}"}]}
+
+
+def test_a_batch_runs_the_golden_queries_once_and_holds_only_the_feed_that_breaks(
+        engine: Engine) -> None:
+    engine.guard.checked = 0
+    submit_feeds(engine.kb, [fine_feed(i) for i in range(3)])
+    assert engine.drain().applied == 3
+    assert engine.guard.checked == 4  # 2 golden queries, before and after the 3 feeds
+    docs = submit_feeds(engine.kb, [fine_feed(3), REPAINT, fine_feed(4), SPOON])
+    report = engine.drain()
+    assert (report.applied, report.held) == (3, 1)
+    statuses = [engine.kb.get(d.id).status for d in docs]
+    assert statuses == ["applied", "held", "applied", "applied"]
+    orders = [engine.kb.get(d.id).applied_order for d in docs if d.id != docs[1].id]
+    assert orders == sorted(orders)  # in submission order
+    assert engine.store.get_nodes(["knife"]) == {}
+    live = graph_signature(engine.store)
+    engine.rebuild()
+    assert graph_signature(engine.store) == live
+
+
+def test_a_rejected_feed_in_a_guarded_batch_changes_nothing(engine: Engine) -> None:
+    dangling = {"source": "x", "nodes": [{"handle": "cup"}],
+                "edges": [{"src": "cup", "type": "NoSuchType", "dst": "cup"}]}
+    ids = [engine.kb.submit("feed", fine_feed(7), source="lab7").id,
+           engine.kb.submit("feed", dangling, source="x").id,
+           engine.kb.submit("feed", fine_feed(8), source="lab8").id]
+    report = engine.drain()
+    assert (report.applied, report.rejected, report.held) == (2, 1, 0)
+    assert [engine.kb.get(i).status for i in ids] == ["applied", "rejected", "applied"]
+    live = graph_signature(engine.store)
+    engine.rebuild()
+    assert graph_signature(engine.store) == live
+
+
+def random_feeds(seed: int, n: int = 24) -> list[dict]:
+    """Feeds over a small pool: some add a CanUse from 'human' (breaking 'uses' equals)."""
+    rng = random.Random(seed)
+    pool = ["cup", "mug", "bowl", "pan", "knife", "human"]
+    out = []
+    for i in range(n):
+        a, b = rng.sample(pool, 2)
+        kind = rng.choice(["HasPart", "SimilarTo", "CanUse"])
+        nodes = [{"handle": a}, {"handle": b}]
+        if rng.random() < 0.3:
+            nodes[0]["props"] = {"color": rng.choice(["white", "red"])}
+        out.append({"source": f"s{i % 4}", "nodes": nodes,
+                    "edges": [{"src": a, "type": kind, "dst": b}]})
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_batched_checks_hold_the_same_feeds_as_one_by_one(tmp_path: Path, seed: int) -> None:
+    results = []
+    for batch in (64, 1):
+        eng = open_engine(Settings(data_dir=tmp_path / f"b{batch}", starter_knowledge="none",
+                                   builder_batch=batch))
+        try:
+            submit_feeds(eng.kb, [SEED])
+            eng.drain()
+            mark(eng, "uses", USES, {"equals": ["cup", "mug"]}, params={"h": "human"})
+            mark(eng, "color", COLOR, {"contains": "white"})
+            docs = submit_feeds(eng.kb, random_feeds(seed))
+            eng.drain()
+            statuses = [eng.kb.get(d.id).status for d in docs]
+            live = graph_signature(eng.store)
+            eng.rebuild()
+            assert graph_signature(eng.store) == live
+            results.append((statuses, [(n["handle"], n["props"], n["sources"])
+                                       for n in live[0]], [e["sources"] for e in live[1]]))
+        finally:
+            eng.close()
+    assert "held" in results[0][0] and "applied" in results[0][0]
+    assert results[0] == results[1]

@@ -124,9 +124,12 @@ def register(app: typer.Typer) -> None:
         if server:
             from api.client import RoboBrainClient
 
-            with RoboBrainClient(server, api_key=api_key) as client, \
-                    err.status(f"publishing to {server}"):
-                done = send(publication, ClientSink(client))
+            client = RoboBrainClient(server, api_key=api_key)
+            sink = ClientSink(client)  # sets the trust prior when the key is an admin's
+            with client, err.status(f"publishing to {server}"):
+                done = send(publication, sink)
+            if sink.trust_note:
+                err.print(sink.trust_note)
         else:
             from engine.media import open_media
 

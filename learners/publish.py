@@ -194,13 +194,20 @@ class KBSink:
 class ClientSink:
     """Publishes to a running server: ``POST /media`` for each npz, then ``POST /feeds``.
 
-    The server's API key needs the contribute role. Source trust is an admin action
-    (``robobrain trust`` / ``PUT /admin/trust/{source}``), so this sink leaves it alone.
+    The server's API key needs the contribute role. The producer's trust prior is set like
+    the ``KBSink`` sets it (only when the server has no trust for the source yet), through
+    ``GET`` / ``PUT /admin/trust``, which needs an admin key. ``set_trust``: ``None`` sets it
+    when the key may (a contribute-only key leaves it to the operator, and ``trust_note``
+    says so), ``True`` requires it (a key that may not raises ``ProducerError``), ``False``
+    never touches trust.
     """
 
-    def __init__(self, client: RoboBrainClient, *, wait_s: float = 60.0) -> None:
+    def __init__(self, client: RoboBrainClient, *, wait_s: float = 60.0,
+                 set_trust: bool | None = None) -> None:
         self.client = client
         self.wait_s = wait_s
+        self.set_trust = set_trust
+        self.trust_note = ""
 
     def put_media(self, key: str, data: bytes, mime: str = NPZ_MIME) -> None:
         obj = self.client.upload_media(data, filename=_filename(mime), mime=mime)
@@ -208,7 +215,26 @@ class ClientSink:
             raise ProducerError(f"server stored key {obj.key} for content {key}")
 
     def ensure_trust(self, source: str, prior: float) -> None:
-        return None
+        from api.client import AuthError
+
+        if self.set_trust is False:
+            self.trust_note = "trust left alone (set_trust=False)"
+            return
+        try:
+            # the client has no trust methods yet: its generic call, on the admin routes
+            current = self.client._call("GET", "/admin/trust").json().get("trust", {})
+            if source in current:
+                self.trust_note = (f"{source} keeps the trust {current[source]} already set "
+                                   "on the server")
+                return
+            self.client._call("PUT", f"/admin/trust/{source}", json={"trust": prior})
+            self.trust_note = f"{source} trust prior set to {prior}"
+        except AuthError as exc:
+            msg = (f"the API key may not set the trust of {source} ({exc.status}: admin role "
+                   f"needed); an operator can run `robobrain trust {source} {prior}`")
+            if self.set_trust:
+                raise ProducerError(msg) from exc
+            self.trust_note = msg
 
     def submit(self, feed: dict[str, Any]) -> Published:
         [doc_id] = self.client.submit_feed(feed)

@@ -183,3 +183,41 @@ def test_publish_to_a_running_server_like_any_partner(live_server: str) -> None:
         arrays = load_npz(client.media(node.props["media_key"]))
     ps = next(p for p in model.parameters if p.concept == "fragile")
     assert all(np.array_equal(arrays[k], v) for k, v in ps.arrays.items())
+
+
+def test_client_sink_sets_the_trust_prior_with_an_admin_key_only(tmp_path: Path) -> None:
+    import httpx
+    from fixtures_api import KEYS, start_server, stop_server
+
+    from api.client import RoboBrainClient
+    from learners import ClientSink, ProducerError
+
+    producer = TPPProducer()
+    model = producer.train(producer.config(quick=True))
+    pub = producer.publish(model.with_metrics(producer.evaluate(model)))
+    env = {"ROBOBRAIN_API_KEYS": json.dumps(KEYS), "ROBOBRAIN_ANONYMOUS_ROLE": "read"}
+    proc, url = start_server(tmp_path / "keyed", env=env)
+    try:
+        def trust() -> dict[str, float]:
+            r = httpx.get(f"{url}/admin/trust", headers={"X-API-Key": "admin-key"})
+            return r.json()["trust"]
+
+        with RoboBrainClient(url, api_key="contrib-key") as client:
+            strict = ClientSink(client, set_trust=True)
+            with pytest.raises(ProducerError, match="admin role needed.*robobrain trust "
+                                                    "learner:tpp 0.7"):
+                strict.ensure_trust("learner:tpp", producer.trust_prior)
+            sink = ClientSink(client)  # default: set it if the key may, else say why not
+            assert publish(pub, sink).status == "applied"
+            assert "admin role needed" in sink.trust_note
+        assert "learner:tpp" not in trust()
+        with RoboBrainClient(url, api_key="admin-key") as admin:
+            sink = ClientSink(admin)
+            publish(pub, sink)
+            assert trust()["learner:tpp"] == pytest.approx(0.7)
+            admin._call("PUT", "/admin/trust/learner:tpp", json={"trust": 0.4})  # operator
+            publish(pub, sink)
+            assert trust()["learner:tpp"] == pytest.approx(0.4)  # never overridden
+            assert "keeps the trust 0.4" in sink.trust_note
+    finally:
+        stop_server(proc)

@@ -17,7 +17,7 @@ from engine.memory import MemoryStore
 from engine.model import Edge, Node
 from engine.runtime import Engine
 from engine.settings import Settings
-from engine.store import graph_signature
+from engine.store import GraphStore, graph_signature
 from ingest.parser import submit_feeds
 
 COLOR = "map(\\v -> v.color) (fetch ({handle: 'mug'}))"
@@ -197,10 +197,11 @@ def test_predicates_judge_answers() -> None:
     assert judge({"equals": [3]}, {"result": 3}) == []
 
 
-def test_the_journal_undoes_any_sequence_of_writes() -> None:
+def test_the_journal_undoes_any_sequence_of_writes(store: GraphStore) -> None:
+    """On every backend (the memory store and a real Bolt server)."""
     rng = random.Random(7)
-    for _ in range(20):
-        store = MemoryStore()
+    for _ in range(20 if isinstance(store, MemoryStore) else 4):
+        store.clear()
         handles = [f"n{i}" for i in range(8)]
         store.put_nodes(Node(h, h) for h in handles[:5])
         store.put_edges(Edge(a, "SimilarTo", b) for a, b in zip(handles[:4], handles[1:5], strict=True))

@@ -28,9 +28,18 @@ def _answer(raw: dict[str, Any]) -> tuple[Any, bool, Any]:
     return raw["result"], raw["truncated"], raw["reason"]
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
-def test_the_exported_file_answers_every_conformance_program_as_the_graph_did(case) -> None:
-    store = MemoryStore()
+# Every case on the memory store and through the protocol alone; the paper's on Bolt too.
+RUNS = [(c, b) for c in CASES for b in ("memory", "memory-protocol", "bolt")
+        if b != "bolt" or c.file in ("paper", "sweet_tea")]
+
+
+@pytest.mark.parametrize(("case", "rql_store"), RUNS, indirect=["rql_store"],
+                         ids=[f"{c.id}[{b}]" for c, b in RUNS])
+def test_the_exported_file_answers_every_conformance_program_as_the_graph_did(case, rql_store
+                                                                            ) -> None:
+    """On the RQL backends (memory, protocol-only, Bolt): the file, a memory graph, answers
+    as that backend did."""
+    store = rql_store
     build_graph(store, case.graph)
     limits = rql.limits_from(case.limits or None)
     online = rql.execute(store, case.program, params=case.params, limits=limits)

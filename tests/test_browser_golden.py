@@ -76,6 +76,9 @@ def test_a_held_feed_shows_its_reason_and_an_admin_approves_it(served: str, page
     assert row.locator(".why").text_content() == (
         "golden 'human_uses' broke: equals: lost nothing, gained ['spoon']")
     assert row.locator(".status").text_content() == "held"
+    golden = page.locator("#golden-list li.golden[data-name='human_uses']")
+    assert golden.get_attribute("data-holds") == "true"
+    assert 'expects {"equals":["glass","mug"]}' in golden.text_content()
     # a contributor may not approve: the answer says so, nothing changes
     row.locator("button.approve").click()
     row.locator(".msg.err").wait_for()

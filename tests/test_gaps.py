@@ -118,3 +118,24 @@ def test_low_belief_answers_count_with_the_setting_and_counts_survive_a_restart(
             assert [g["asked"] for g in client.get("/gaps").json()["gaps"]] == [2]
     finally:
         eng.close()
+
+
+def test_hints_follow_saved_definitions_parameters_and_directions(tmp_path: Path) -> None:
+    from api.definitions import DefinitionLibrary
+    from api.gaps import hint
+
+    lib = DefinitionLibrary(tmp_path / "kb.sqlite")
+    lib.save("affordances", "affordances n := fetch({name: n}) -> ['HasAffordance'] -> (v)",
+             user="t")
+    lib.refresh()
+    assert hint("affordances 'teapot'", {}, lib) == {
+        "node": {"name": "teapot"}, "node_type": None, "edge_type": "HasAffordance",
+        "direction": "out", "other_type": None}
+    assert hint("map(\\u -> affordances u) ['kettle']", {}, lib) is None  # u: not a literal
+    assert hint("count (fetch ((v:Object) -['CanUse']-> ({handle: $h})))", {"h": "cup"},
+                lib) == {"node": {"handle": "cup"}, "node_type": None, "edge_type": "CanUse",
+                         "direction": "in", "other_type": "Object"}
+    assert hint("1 + 2", {}, lib) is None
+    assert hint("fetch ({handle: $missing}) -['CanUse']-> (v)", {}, lib) is None
+    assert hint("not rql (", {}, lib) is None
+    lib.close()

@@ -183,6 +183,10 @@ export async function gaps(limit = 20) {
   return call("GET", `/gaps?limit=${limit}`);
 }
 
+export async function golden() {
+  return call("GET", "/golden");
+}
+
 export async function holds() {
   return call("GET", "/golden/holds");
 }

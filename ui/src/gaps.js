@@ -55,9 +55,11 @@ export class WorkList {
     if (!this.shown) return;
     let held = [];
     let gaps = { gaps: [], open: 0 };
+    let golden = [];
     let problem = null;
     try {
-      [held, gaps] = await Promise.all([api.holds().then((x) => x.holds), api.gaps(20)]);
+      [held, gaps, golden] = await Promise.all([api.holds().then((x) => x.holds), api.gaps(20),
+        api.golden().then((x) => x.golden)]);
     } catch (e) {
       problem = e.message;
     }
@@ -68,6 +70,9 @@ export class WorkList {
       h("h3", { text: `Held feeds (${held.length})` }),
       held.length ? h("ul", { id: "held-list" }, held.map((x) => this._held(x)))
         : h("div.muted", { id: "held-list", text: "no feed is held by a golden query" }),
+      h("h3", { text: `Golden queries (${golden.length})` }),
+      golden.length ? h("ul", { id: "golden-list" }, golden.map((g) => this._golden(g)))
+        : h("div.muted", { id: "golden-list", text: "no golden query guards the feeds" }),
       h("h3", { text: `Unanswered questions (${gaps.open})` }),
       gaps.gaps.length ? h("ul", { id: "gap-list" }, gaps.gaps.map((g) => this._gap(g)))
         : h("div.muted", { id: "gap-list", text: "every question asked has an answer" }),
@@ -94,6 +99,15 @@ export class WorkList {
         }
       } }, "Approve (admin)"));
     return li;
+  }
+
+  _golden(g) {
+    const call = g.program.split("\n").pop();
+    const params = Object.keys(g.params || {}).length ? ` ${JSON.stringify(g.params)}` : "";
+    return h("li.golden", { dataset: { name: g.name, holds: String(g.holds) } },
+      h("strong", { text: g.name }), " ", h("span.mono", { text: call + params }),
+      h("div.muted", { text: `expects ${JSON.stringify(g.expect)}` }),
+      h(g.holds ? "div.holds" : "div.why", { text: g.holds ? "holds now" : `fails now: ${g.fails.join("; ")}` }));
   }
 
   _gap(g) {

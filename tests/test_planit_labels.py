@@ -17,6 +17,8 @@ from engine.settings import Settings
 from learners import KBSink, publish
 from learners.planit.em import fit_em
 from learners.planit.labelling import kb_labels, labelling_publication
+from learners.planit.producer import PlanItProducer
+from learners.producer import ProducerError
 from planners.navigation.scene import make_dataset
 
 
@@ -71,6 +73,20 @@ def test_labels_posted_through_the_api_reach_the_em_learner(tasks: list[str],
     assert expected > 0 and sum(len(p) for _, p in data) == expected
     result = fit_em(data, eta_0=0.2, iterations=5)
     assert result.waypoints == expected and np.isfinite(result.log_likelihood).all()
+
+    # the producer (robobrain learn planit) trains on them beside the simulated crowd
+    producer = PlanItProducer()
+    config = producer.config(quick=True)
+    alone = producer.train(config)
+    both = producer.train({**config, "label_kb": str(seeded_engine.kb.path)})
+    assert both.data["contributed"] == {"labels": len(tasks), "contributors": 1,
+                                        "rooms": len(contributed.scenes),
+                                        "bad_waypoints": expected}
+    assert both.data["bad_waypoints"] == alone.data["bad_waypoints"] + expected
+    assert both.data["train_environments"] == alone.data["train_environments"] + len(
+        contributed.scenes)
+    with pytest.raises(ProducerError, match="label_kb must be the path"):
+        producer.train({**config, "label_kb": "/nonexistent/kb.sqlite"})
 
 
 def test_bad_labels_are_refused_with_what_to_fix_and_store_nothing(tasks: list[str],

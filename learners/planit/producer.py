@@ -15,10 +15,13 @@ from __future__ import annotations
 import copy
 import hashlib
 from collections.abc import Mapping
+from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from engine.kb import KB
 from ingest.errors import FeedError
 from ingest.parser import validate
 from learners.planit.crowd import TRUE_MODEL, Crowd
@@ -31,6 +34,7 @@ from learners.planit.experiments import (
     resample,
     select_settings,
 )
+from learners.planit.labelling import ContributedLabels, kb_labels
 from learners.planit.model import THETA_FIELDS, Affordance, canonical_heatmap
 from learners.planit.render import PNG_MIME, heatmap_png
 from learners.producer import Model, ParameterSet, ProducerError, Progress
@@ -67,11 +71,13 @@ class PlanItProducer:
                    "Beta; eqs. 3.1-3.5) learned by EM from crowd labels")
 
     def config(self, *, quick: bool = False, seed: int = 0) -> dict[str, Any]:
-        """Quick: 8 rooms, 8 trajectories each (a second); else the chapter's 112 rooms."""
+        """Quick: 8 rooms, 8 trajectories each (a second); else the chapter's 112 rooms.
+        ``label_kb``: a KB file whose contributors' labels (``POST /labels``) join the
+        training rooms (None: the simulated crowd only)."""
         return {"seed": seed, "environments": 8 if quick else 112,
                 "trajectories_per_environment": 8 if quick else 22,
                 "held_out_share": 0.25, "em_iterations": 8 if quick else 25,
-                "labellers": 20, "careless": 0.2}
+                "labellers": 20, "careless": 0.2, "label_kb": None}
 
     def _check(self, config: Mapping[str, Any]) -> None:
         for key in ("environments", "trajectories_per_environment", "em_iterations",
@@ -82,6 +88,10 @@ class PlanItProducer:
         if config["environments"] < 4:
             raise ProducerError("planit: config.environments must be >= 4 (train and held-out "
                                 "rooms of both kinds)")
+        kb = config.get("label_kb")
+        if kb is not None and not (isinstance(kb, str) and Path(kb).is_file()):
+            raise ProducerError(f"planit: config.label_kb must be the path of an existing KB "
+                                f"file (data_dir/kb.sqlite) or null, got {kb!r}")
         for key in ("held_out_share", "careless"):
             v = config.get(key)
             if not isinstance(v, int | float) or not 0.0 <= v < 1.0:
@@ -101,6 +111,10 @@ class PlanItProducer:
             n_held = max(1, round(len(mine) * float(config["held_out_share"])))
             train += mine[:-n_held]
             held += mine[-n_held:]
+        contributed = self._contributed(config.get("label_kb"))
+        if contributed is not None:  # contributors' rooms train; the held-out stay simulated
+            labels = {**labels, **contributed.labels}
+            train += list(contributed.scenes.values())
         iterations = int(config["em_iterations"])
         sel = select_settings(train, labels, iterations=iterations)
         if progress is not None:
@@ -115,10 +129,32 @@ class PlanItProducer:
                 sum(len(v) for v in labels.values()), "bad_waypoints": bad, "seed": seed,
                 "crowd": "learners.planit.crowd (simulated)",
                 "selection": {"eta_0": sel.eta_0, "dist_max": sel.dist_max,
-                              "inner_misclassification": round(sel.inner_miscls, 6)}}
+                              "inner_misclassification": round(sel.inner_miscls, 6)},
+                "contributed": None if contributed is None else {
+                    "labels": len(contributed), "contributors": len(contributed.contributors),
+                    "rooms": len(contributed.scenes),
+                    "bad_waypoints": int(sum(len(p) for _, p in contributed.em_data()))}}
         return Model(self.name, params, dict(config), data, now(),
                      state={"model": model, "labels": labels, "held_out": held,
                             "seen": seen})
+
+    @staticmethod
+    def _contributed(path: str | None) -> ContributedLabels | None:
+        """Contributors' labels from a KB, their rooms renamed ``contributed/<room>`` so they
+        never collide with the simulated rooms of the same name."""
+        if path is None:
+            return None
+        kb = KB(Path(path))
+        try:
+            got = kb_labels(kb)
+        except ValueError as exc:
+            raise ProducerError(f"planit: {exc}") from None
+        finally:
+            kb.close()
+        scenes = {f"contributed/{n}": replace(s, name=f"contributed/{n}")
+                  for n, s in got.scenes.items()}
+        labels = {f"contributed/{n}": v for n, v in got.labels.items()}
+        return ContributedLabels(scenes, labels, got.contributors)
 
     def evaluate(self, model: Model) -> dict[str, float]:
         state = model.state or {}

@@ -168,3 +168,17 @@ def test_cli_errors_say_what_to_do(tmp_path: Path) -> None:
     (tmp_path / "bad.rbk").write_bytes(b"junk")
     r = _cli(data, "query", "--graph", f"file:{tmp_path / 'bad.rbk'}", "fetch (v)")
     assert r.exit_code == 3 and "not a readable zip archive" in r.output
+
+
+def test_as_of_answers_neither_open_nor_close_gaps(client) -> None:
+    """Gaps are the graph's now: a question empty in the past is no gap, and one answered in
+    the past but empty now stays open."""
+    plate = "fetch ({name: 'Human'}) -> ['CanUse'] -> ({name: 'plate'})"
+    client.post("/rql", json={"program": plate, "as_of": 2})  # empty then (before the feed)
+    assert client.get("/gaps").json()["open"] == 0
+    client.post("/rql", json={"program": "fetch ({name: 'Robot'}) -> ['CanUse'] -> (v)"})
+    [gap] = client.get("/gaps").json()["gaps"]
+    _add_feed(client)
+    client.post("/rql", json={"program": plate})  # answered now: no gap
+    client.post("/rql", json={"program": gap["program"], "as_of": 1})
+    assert [g["asked"] for g in client.get("/gaps").json()["gaps"]] == [gap["asked"]]

@@ -223,7 +223,8 @@ def _run(service: Service, program: str, params: dict[str, Any], limit: int | No
             end_run()  # a long-run turn goes to the next program now
     if at is not None:
         answer["as_of"] = at.to_dict()  # which KB position the answer reflects
-    observe_gap(service, program, params, answer)  # empty answers: the contributors' work list
+    else:  # a past answer is no gap of the graph now (and does not close one)
+        observe_gap(service, program, params, answer)  # empty answers: the contributors' work list
     try:
         return orjson.dumps(answer, option=orjson.OPT_NON_STR_KEYS)
     except TypeError as exc:  # too deep, or a number JSON cannot hold: a limit, not a 500

@@ -182,3 +182,19 @@ def test_no_binding_leak_report_at_exit_after_the_engine_froze_the_heap(tmp_path
                           timeout=120, cwd=Path(__file__).resolve().parent.parent)
     assert done.returncode == 0, done.stderr
     assert "leaked" not in done.stderr
+
+
+def test_validity_checker_refuses_arm_self_collision(scene) -> None:
+    # the wrist folded back onto the forearm, clear of the table and every object
+    # (found by sampling the joint limits: joint 6 near its 2.09 rad limit)
+    ctx, cands = scene
+    world = world_for(make_context("human", 5))
+    folded = np.array([0.36, -0.89, -0.52, 1.33, 0.75, 1.92, -0.8])
+    assert not world.is_valid(folded)
+    assert world.self_collision() == (4, 6)
+    assert world.is_valid(world.q_start) and world.self_collision() is None
+    out = execute(world, np.stack([folded, folded]))
+    assert not out.success and "itself (arm links 4 and 6)" in out.reason
+    scene_world = world_for(ctx)
+    assert all(scene_world.self_collision() is None for c in cands for q in c
+               if scene_world.is_valid(q))

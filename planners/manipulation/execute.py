@@ -4,7 +4,8 @@ The replay is kinematic and finer than the plan (``SUBSTEPS`` configurations per
 The outcome uses the objects' true attributes (the catalog), never what the planner was
 told, so wrong knowledge shows up as failures:
 
-- collision: the arm or the held object touches the table, an object or the human;
+- collision: the arm or the held object touches the table, an object or the human, or the
+  arm touches itself (or the held object its upper arm);
 - spill: a liquid container tilted more than ``SPILL_TILT_DEG`` from upright;
 - danger: a sharp object came closer than ``HUMAN_SAFE_DISTANCE`` to the human.
 """
@@ -61,7 +62,9 @@ def execute(world: World, joints: np.ndarray, *, spill_tilt_deg: float = SPILL_T
     failure = ""
     for q in fine:
         if not world.is_valid(q):
-            what = _touching(world) or "an object (arm)"
+            pair = world.self_collision()
+            what = (f"itself (arm links {pair[0]} and {pair[1]})" if pair is not None
+                    else _touching(world) or "an object (arm)")
             failure = failure or f"collision with {what}"
         pose = world.held_pose()
         tilt = math.degrees(math.acos(float(np.clip(z_axis(pose.orn)[2], -1.0, 1.0))))

@@ -33,6 +33,12 @@ CLEARANCE = 0.02
 EE_DOWN = (0.0, math.pi, 0.0)
 _REST = [0.0, 0.6, 0.0, -1.3, 0.0, 1.2, 0.0]
 _JOINTS = list(range(DOF))
+#: Arm link pairs checked for self-collision: every pair that no joint connects (base -1 and
+#: links 0-6; a link touches its neighbours at the joint by construction).
+SELF_PAIRS: tuple[tuple[int, int], ...] = tuple(
+    (a, b) for a in range(-1, DOF) for b in range(a + 2, DOF))
+#: Arm links the held object may touch: the wrist (5) and the flange (6) hold it.
+HOLDING_LINKS = (5, 6)
 
 
 @dataclass(frozen=True)
@@ -203,7 +209,8 @@ class World:
 
     def is_valid(self, q: np.ndarray | list[float]) -> bool:
         """No collision of the arm or the held object with the table, the objects, the human
-        or a temporary obstacle (the arm's base and first link rest on the table)."""
+        or a temporary obstacle (the arm's base and first link rest on the table), of the arm
+        with itself, or of the held object with the arm below the wrist that holds it."""
         self.set_config(q)
         c = self.cid
         for body in (*self.obstacles, *self._temporary):
@@ -213,7 +220,30 @@ class World:
                     return False
             if pb.getClosestPoints(self.held, body, COLLISION_MARGIN, physicsClientId=c):
                 return False
-        return True
+        return self.self_collision() is None
+
+    def self_collision(self) -> tuple[int, int] | None:
+        """The first (link, link) pair of the arm in collision at the current configuration
+        (the held object counts as link ``DOF``), or None. Pairs whose bounding boxes are
+        apart are skipped: the exact check costs ~0.05 ms a pair."""
+        c, r = self.cid, self.robot
+        boxes = {link: pb.getAABB(r, link, physicsClientId=c) for link in range(-1, DOF)}
+        boxes[DOF] = pb.getAABB(self.held, physicsClientId=c)
+        m = COLLISION_MARGIN
+
+        def near(a: int, b: int) -> bool:
+            (alo, ahi), (blo, bhi) = boxes[a], boxes[b]
+            return all(alo[k] - m <= bhi[k] and blo[k] - m <= ahi[k] for k in range(3))
+
+        for a, b in SELF_PAIRS:
+            if near(a, b) and pb.getClosestPoints(r, r, m, linkIndexA=a, linkIndexB=b,
+                                                  physicsClientId=c):
+                return a, b
+        for link in range(-1, DOF):
+            if link not in HOLDING_LINKS and near(link, DOF) and pb.getClosestPoints(
+                    self.held, r, m, linkIndexB=link, physicsClientId=c):
+                return link, DOF
+        return None
 
     # -- temporary obstacles (diversity, section 2.5.3) --------------------------------
     def add_temporary_sphere(self, center: np.ndarray, radius: float) -> int:

@@ -182,3 +182,12 @@ def test_as_of_answers_neither_open_nor_close_gaps(client) -> None:
     client.post("/rql", json={"program": plate})  # answered now: no gap
     client.post("/rql", json={"program": gap["program"], "as_of": 1})
     assert [g["asked"] for g in client.get("/gaps").json()["gaps"]] == [gap["asked"]]
+
+
+def test_get_export_as_of_is_the_export_of_that_moment(client) -> None:
+    then = client.get("/export", params={"program": PAPER}).content
+    _add_feed(client)
+    resp = client.get("/export", params={"program": PAPER, "as_of": "2"})
+    assert resp.headers["x-robobrain-position"] == "2" and resp.content == then
+    body = assert_envelope(client.get("/export", params={"program": PAPER, "as_of": "x"}), 422)
+    assert "ISO 8601" in body["message"]

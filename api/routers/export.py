@@ -50,8 +50,10 @@ def _library(service: Service) -> list[dict[str, str]]:
 
 
 def _export(service: Service, programs: list[str], params: dict[str, Any],
-            since: int | None, media: bool) -> tuple[bytes, int, str]:
-    """(file bytes, KB position, kind) of an export or an update. Runs in a worker thread."""
+            since: int | None, media: bool, as_of: str | None = None
+            ) -> tuple[bytes, int, str]:
+    """(file bytes, KB position, kind) of an export or an update (``as_of``: of the graph as
+    it stood then). Runs in a worker thread."""
     rql = rql_module()
     limits = rql.limits_from(None, service.settings)
     library = _library(service)
@@ -61,12 +63,19 @@ def _export(service: Service, programs: list[str], params: dict[str, Any],
 
     store_media = service.media if media else None
     engine = service.engine
-    with service.lock.read():
-        position = service.position  # what this process's graph reflects
-        fresh = export_programs(engine.store, programs, params=params, prepare=prep,
-                                library=library, limits=limits, position=position,
-                                time=iso_time(engine.kb.applied_at(position)),
+    if as_of is not None:
+        past, at = as_of_graph(service, as_of)
+        position = at.position
+        fresh = export_programs(past, programs, params=params, prepare=prep, library=library,
+                                limits=limits, position=position, time=iso_time(at.time),
                                 media=store_media, include_media=media)
+    else:
+        with service.lock.read():
+            position = service.position  # what this process's graph reflects
+            fresh = export_programs(engine.store, programs, params=params, prepare=prep,
+                                    library=library, limits=limits, position=position,
+                                    time=iso_time(engine.kb.applied_at(position)),
+                                    media=store_media, include_media=media)
     if since is None:
         return write(fresh), position, "export"
     if since > position:
@@ -87,7 +96,8 @@ def _export(service: Service, programs: list[str], params: dict[str, Any],
     "object binding their `$names`) and answers a self-contained, versioned, checksummed "
     "`.rbk` file (a zip: manifest.json, graph.json, media/): the nodes, edges and beliefs "
     "their fetches read, the media those nodes reference (`media=false`: keys only) and the "
-    "KB position. `since=P`: only the update from the export at position P (apply it with "
+    "KB position. `as_of`: of the graph as it stood at a KB position or time. `since=P`: only "
+    "the update from the export at position P (apply it with "
     "`robobrain export --apply` or the client's `update_file`). docs/asof.md.",
     response_class=Response,
     responses=error_responses(400, 401, 404, 413, 422, 429, 503)
@@ -102,6 +112,8 @@ async def export(
                                        "answer only the update since it")] = None,
     media: Annotated[bool, Query(description="include the media objects (else keys only)")
                      ] = True,
+    as_of: Annotated[str | None, Query(max_length=64, description="export the graph as it "
+                                       "stood at this KB position or ISO 8601 time")] = None,
 ) -> Response:
     rql = rql_module()
     if len(program) > MAX_PROGRAMS:
@@ -110,7 +122,7 @@ async def export(
     bound = _params(params)
     try:
         data, position, kind = await run_in_threadpool(_export, service, program, bound, since,
-                                                       media)
+                                                       media, as_of)
     except Rejected as rej:
         return rej.response()
     except rql.RQLError as exc:

@@ -67,6 +67,11 @@ def test_a_contributor_labels_a_trajectory_and_the_label_is_stored(served: dict[
             assert pg.locator(f"#label-tasks li.done[data-trajectory='{trajectory}']").count() == 1
             ARTIFACTS.mkdir(parents=True, exist_ok=True)
             pg.screenshot(path=str(ARTIFACTS / "labelling.png"))  # for a look, never committed
+            # a link to /ui/#label opens the page directly (and opens no node named 'label')
+            pg.goto(base + "/ui/#label")
+            pg.reload()
+            pg.locator("#label-tasks li").first.wait_for()
+            assert pg.locator("#status").text_content() == ""
         finally:
             browser.close()
     stored = httpx.get(base + "/labels", params={"trajectory": trajectory}).json()["labels"]

@@ -41,7 +41,7 @@ class App {
     }
     this.refreshStats();
     const hash = decodeURIComponent(location.hash.slice(1));
-    if (hash) this.openNode(hash, { expand: true });
+    if (hash && hash !== "label") this.openNode(hash, { expand: true }); // #label: the Label page
   }
 
   async refreshStats() {

@@ -16,7 +16,7 @@ from api.app import create_app
 from engine.inference.explain import explain
 from engine.media import LocalMediaStore
 from ingest.errors import FeedError
-from ingest.legacy import legacy_to_native
+from ingest.legacy import is_legacy, legacy_to_native
 from ingest.media import attach_media
 from ingest.parser import parse_text, submit_feeds
 
@@ -255,3 +255,74 @@ def test_cli_explain_prints_edge_evidence(tmp_path: Path, monkeypatch, legacy_ex
     assert "from Hallucinating Humans <http://pr.cs.cornell.edu/hallucinatinghumans/>" in (
         got.output)
     assert "keywords Human, Affordance, Object, shoe, Standing" in got.output
+
+
+# -- the conversion, field by field (fast: the mutation run of ingest/legacy.py uses these) --
+def issues_of(obj: dict) -> list[tuple[str, str]]:
+    return [(i.path, i.message) for i in legacy_to_native(obj)[1]]
+
+
+def test_what_counts_as_legacy():
+    assert is_legacy({"text": "#a"}) and is_legacy({"graphStructure": []})
+    assert is_legacy({"feedtype": "x", "source": "s"})
+    assert not is_legacy({"nodes": [], "text": "a native feed with a stray field"})
+    assert not is_legacy({"source": "s", "edges": []}) and not is_legacy({})
+
+
+def test_each_field_of_the_wrong_type_is_named():
+    got = issues_of({"text": 5, "media": "a.jpg", "mediamap": {}, "mediatype": 1,
+                     "mediashow": True, "graphStructure": 3, "keywords": 4})
+    assert got == [("text", "expected str, got int"),
+                   ("graphStructure", "expected list, got int"),
+                   ("media", "expected list, got str"), ("mediamap", "expected list, got dict"),
+                   ("mediatype", "expected list, got int"), ("mediashow", "expected list, got bool"),
+                   ("keywords", "expected list, got int"),
+                   ("text", "no #hashtags: a legacy feed names its nodes as #words")]
+    assert issues_of({"graphStructure": []}) == [
+        ("text", "missing field: the sentence with #hashtags")]
+    assert issues_of({"text": "#a", "nodeProps": [1]}) == [
+        ("nodeProps", 'expected an object {"0": {...}} by hashtag index, got list')]
+
+
+def test_comma_joined_lists_of_the_backend():
+    native, issues = legacy_to_native({
+        "text": "A #cup on a #table", "graphStructure": "can_use: #0 -> #1, ,is_type_of:#1->#0",
+        "keywords": "cup, table ,, kitchen"})
+    assert issues == []
+    assert native["edges"] == [{"src": "cup", "type": "CanUse", "dst": "table"},
+                               {"src": "table", "type": "IsTypeOf", "dst": "cup"}]
+    assert native["props"] == {"text": "A #cup on a #table",
+                               "keywords": ["cup", "table", "kitchen"], "format": "legacy"}
+    assert (native["source"], native["source_url"], native["feed_type"]) == (
+        "legacy", "", "generic")
+
+
+def test_a_colon_inside_the_type_and_a_hashed_x_type():
+    assert issues_of({"text": "#a #b", "graphStructure": ["has:part: #0 -> #1"]}) == [
+        ("graphStructure.0", "after 'has:', expected '#i -> #j' (hashtag indexes, from 0), "
+                             "got 'part: #0 -> #1'")]
+    [(path, message)] = issues_of({"text": "#a #b", "graphStructure": ["#Xylo_of: #0 -> #1"]})
+    assert path == "graphStructure.0" and "'Xylo_of'" in message
+
+
+@pytest.mark.parametrize("kind, expected", [
+    ("point_cloud", "PointCloud"), ("heat-map", "HeatMap"), ("deep feature", "DeepFeature"),
+    ("IMAGE", "Image"), ("p3d", "P3d"), ("3d", "Media"), ("", "Media"), ("_", "Media"),
+])
+def test_media_node_types_from_mediatype(kind, expected):
+    native, issues = legacy_to_native({"text": "The #$shot of a #cup", "media": ["s.png"],
+                                       "mediatype": [kind], "mediamap": ["#0"]})
+    assert issues == [] and native["nodes"][0]["type"] == expected
+
+
+def test_mediashow_per_file_and_its_default():
+    native, issues = legacy_to_native({
+        "text": "A #cup", "media": ["a.png", "b.png", "c.png"],
+        "mediamap": ["#0", "#0", "#0"], "mediashow": ["False", "FALSE"]})
+    assert issues == []
+    shows = {n["name"]: n["media"][0]["show"] for n in native["nodes"] if "media" in n}
+    assert shows == {"a.png": False, "b.png": False, "c.png": True}  # c: no entry, shown
+    native, _ = legacy_to_native({"text": "A #cup", "media": ["a.png"], "mediamap": ["#0"],
+                                  "mediashow": ["True"]})
+    assert [n["media"][0] for n in native["nodes"] if "media" in n] == [
+        {"uri": "a.png", "show": True}]

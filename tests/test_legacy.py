@@ -326,3 +326,57 @@ def test_mediashow_per_file_and_its_default():
                                   "mediashow": ["True"]})
     assert [n["media"][0] for n in native["nodes"] if "media" in n] == [
         {"uri": "a.png", "show": True}]
+
+
+RICH = {"text": "The #cup and the #$cup: a #cup on a #Table_Top shown as #$heat",
+        "feedtype": "Object Affordance", "source_text": "Lab", "source_url": "http://lab.example",
+        "username": "arzav", "_id": "x1",
+        "media": ["/home/u/cup.jpg", "heat.png", "extra.png", "  "],
+        "mediatype": ["Image", "heatmap"], "mediamap": ["#1", "#4", "#0#3", "#9"],
+        "mediashow": [],
+        "graphStructure": ["has_appearance: #0 -> #1", "same_synset: #2 -> #3",
+                           "can_use: #3 -> #0"],
+        "nodeProps": {"0": {"a": 1}, "2": {"b": 2}}, "edgeProps": {"2": {"w": 0.5}}}
+
+
+def test_a_rich_feed_converted_whole():
+    """Worked by hand: #0 and #2 are one node (props merged), #$cup beside #cup is '$cup',
+    the #$ hashtags are their media files (typed by mediatype, path kept), 'extra.png' tied
+    to no #$ hashtag is a media node of its own with a HasMedia edge per hashtag."""
+    native, issues = legacy_to_native(RICH)
+    assert [(i.path, i.message) for i in issues] == [
+        ("mediatype", "has 2 entries but media has 4"), ("media.3", "expected a file name")]
+    shown = [{"uri": u, "show": True} for u in ("cup.jpg", "heat.png", "extra.png")]
+    assert native == {
+        "source": "Lab", "source_url": "http://lab.example", "feed_type": "Object Affordance",
+        "nodes": [
+            {"ref": "cup", "name": "cup", "type": "Concept", "props": {"a": 1, "b": 2}},
+            {"ref": "$cup", "name": "cup", "type": "Image", "media": [shown[0]],
+             "props": {"mediapath": "/home/u/cup.jpg"}},
+            {"ref": "table_top", "name": "Table Top", "type": "Concept"},
+            {"ref": "heat", "name": "heat", "type": "Heatmap", "media": [shown[1]]},
+            {"ref": "media:extra.png", "handle": "media:extra.png", "name": "extra.png",
+             "type": "Image", "media": [shown[2]]},
+        ],
+        "edges": [
+            {"src": "cup", "type": "HasAppearance", "dst": "$cup"},
+            {"src": "cup", "type": "IsSynonymOf", "dst": "table_top",
+             "props": {"legacy_type": "same_synset"}},
+            {"src": "table_top", "type": "CanUse", "dst": "cup", "props": {"w": 0.5}},
+            {"src": "cup", "type": "HasMedia", "dst": "media:extra.png"},
+            {"src": "table_top", "type": "HasMedia", "dst": "media:extra.png"},
+        ],
+        "props": {"text": RICH["text"], "keywords": [], "format": "legacy",
+                  "fields": {"username": "arzav", "_id": "x1"}},
+    }
+
+
+def test_a_concept_after_its_media_hashtag_and_dangling_media_ties():
+    native, issues = legacy_to_native({"text": "#$cup then #cup", "media": ["c.png", "d.png"],
+                                       "mediamap": ["#0", "#1#7"]})
+    assert [n["ref"] for n in native["nodes"]] == ["cup", "cup.concept", "media:d.png"]
+    assert [(i.path, i.message) for i in issues] == [("mediamap.1", "dangling node reference #7")]
+    assert native["edges"] == [{"src": "cup.concept", "type": "HasMedia", "dst": "media:d.png"}]
+    _, issues = legacy_to_native({"text": "#a #b", "graphStructure": ["can_use: #0 -> #2"]})
+    assert [(i.path, i.message) for i in issues] == [
+        ("graphStructure.0", "dangling node reference #2: the text has 2 hashtag(s), #0..#1")]

@@ -2,13 +2,14 @@
 golden``: the program a golden query runs, its default expectation, and how each stands now.
 
 A golden query calls a saved definition with fixed arguments. The program is frozen when it
-is marked: the library's prelude as it is then, and the call ``name $golden_p ...`` with the
-arguments as parameters (never spliced into the text), so a later edit of the library does
-not change what the golden query checks; marking it again does.
+is marked: the saved definitions it uses as they are then, and the call ``name $golden_p ...``
+with the arguments as parameters (never spliced into the text), so a later edit of the
+library does not change what the golden query checks; marking it again does.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -16,6 +17,7 @@ import rql
 from api.definitions import DefinitionLibrary
 from engine.golden import Golden, check_expect, check_name, expect_now, golden_body, judge
 from engine.store import GraphStore
+from rql import ast as A
 
 PARAM_PREFIX = "golden_"
 
@@ -42,10 +44,50 @@ def golden_program(library: DefinitionLibrary, definition: str, args: list[Any]
         raise GoldenInputError(
             f"'{definition}' takes {len(d.params)} argument(s) ({', '.join(d.params) or '-'}), "
             f"got {len(args)}: pass one --arg (or one 'args' item) per parameter")
-    prelude, _, _ = library.prelude()
+    prelude = needed_definitions(library, definition)
     call = definition + "".join(f" ${PARAM_PREFIX}{p}" for p in d.params)
     params = {f"{PARAM_PREFIX}{p}": a for p, a in zip(d.params, args, strict=True)}
     return f"{prelude}\n{call}", params
+
+
+def needed_definitions(library: DefinitionLibrary, name: str) -> str:
+    """The saved definitions ``name`` uses, itself included (transitively, in library
+    order): what a golden query freezes, not the whole library."""
+    sources = {d.name: d.source.strip() for d in library.list()}
+    bodies: dict[str, A.Node] = {}
+    for n, src in sources.items():
+        try:
+            st = rql.parse(src).statements[0]
+        except (rql.RQLError, IndexError, RecursionError):
+            continue
+        if isinstance(st, A.Define):
+            bodies[n] = st.body
+    need: set[str] = set()
+    todo = [name]
+    while todo:
+        n = todo.pop()
+        if n in need or n not in bodies:
+            continue
+        need.add(n)
+        todo.extend(_names(bodies[n]))
+    return "\n".join(src for n, src in sources.items() if n in need)
+
+
+def _names(node: Any) -> list[str]:
+    """Every name an AST node refers to (a walk over its dataclass fields)."""
+    out: list[str] = []
+    stack = [node]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, A.Name):
+            out.append(x.id)
+        if isinstance(x, tuple | list):
+            stack.extend(x)
+        elif dataclasses.is_dataclass(x) and not isinstance(x, type):
+            stack.extend(getattr(x, f.name) for f in dataclasses.fields(x)
+                         if f.name not in ("span",) and not f.name.endswith("_span")
+                         and not f.name.endswith("_spans"))
+    return out
 
 
 def prepare_golden(store: GraphStore, library: DefinitionLibrary, name: str, *,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import pytest
 from fastapi.testclient import TestClient
 from fixtures_api import ADMIN, assert_envelope
 
@@ -90,3 +91,34 @@ def test_bad_golden_requests_say_what_to_fix_and_store_nothing(client: TestClien
     assert client.get("/golden").json()["golden"] == []
     assert client.get("/feeds", params={"kind": "feed", "status": "held"}).json()[
         "documents"] == []
+
+
+def test_a_golden_query_freezes_only_the_definitions_it_uses(client: TestClient) -> None:
+    for name, src in [("users", "users := fetch ({handle: 'human'}) -['CanUse']-> (v)"),
+                      ("named", "named := map(\\v -> v.name) users"),
+                      ("other", "other := fetch ({handle: 'egg'}) -['HasAttribute']-> (v)")]:
+        assert client.put(f"/definitions/{name}", json={"source": src}).status_code == 200
+    g = client.put("/golden/names", json={"definition": "named"}).json()
+    assert g["program"].splitlines() == [
+        "users := fetch ({handle: 'human'}) -['CanUse']-> (v)",
+        "named := map(\\v -> v.name) users", "named"]
+    assert g["expect"] == {"equals": ["cup", "mug"]} and g["holds"]
+    # editing or deleting a definition it does not use changes nothing it checks
+    assert client.delete("/definitions/other").status_code == 204
+    assert client.get("/golden").json()["golden"][0]["holds"] is True
+
+
+def test_the_number_of_golden_queries_is_bounded(client: TestClient,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    from api.routers import golden as golden_router
+
+    monkeypatch.setattr(golden_router, "MAX_GOLDEN", 2)
+    client.put("/definitions/uses", json={"source": USES})
+    for name in ("a", "b"):
+        assert client.put(f"/golden/{name}", json={"definition": "uses",
+                                                   "args": ["human"]}).status_code == 200
+    err = assert_envelope(client.put("/golden/c", json={"definition": "uses",
+                                                        "args": ["human"]}), 409, "conflict")
+    assert "there are 2 golden queries already" in err["message"]
+    r = client.put("/golden/a", headers=ADMIN, json={"definition": "uses", "args": ["egg"]})
+    assert r.status_code == 200  # replacing one is not adding one

@@ -21,6 +21,7 @@ from engine.golden import KIND, GoldenError, retire_body
 from engine.golden_guard import NotHeld
 
 router = APIRouter(tags=["golden"])
+MAX_GOLDEN = 200  # golden queries in force at once: each one runs after every builder batch
 
 NAME = Annotated[str, Path(pattern=r"^[A-Za-z0-9_.\-]{1,100}$",
                            description="the golden query's name", examples=["uses_of_human"])]
@@ -110,6 +111,10 @@ def list_holds(service: ServiceDep, _: Reader,
 def put_golden(name: NAME, service: ServiceDep, principal: Contributor,
                item: Annotated[GoldenIn, Body()]) -> GoldenOut:
     guard = service.engine.guard
+    if name not in guard.goldens() and len(guard.goldens()) >= MAX_GOLDEN:
+        raise APIError(f"there are {MAX_GOLDEN} golden queries already (each runs after every "
+                       "builder batch): retire one first (DELETE /golden/{name})", status=409,
+                       type="conflict", details={"max": MAX_GOLDEN})
     if name in guard.goldens() and not principal.can("admin"):
         raise Forbidden(f"golden query '{name}' exists: replacing it (which releases the "
                         f"feeds it held) takes the 'admin' role; your key has "

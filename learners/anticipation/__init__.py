@@ -2,6 +2,7 @@
 
 ``data`` (loading, folds, augmentation), ``models`` (Simple-RNN, F-RNN-UL, F-RNN-EL in
 torch; imported only when used), ``baselines`` (chance, SVM, random forest, HMMs),
+``iohmm`` (IOHMM and AIO-HMM of appendix B, EM in numpy),
 ``evaluate`` (Algorithm 3, section 4.9.3's metrics), ``experiment`` (nested CV beside the
 authors' protocol), ``producer`` (F-RNN-EL published as knowledge). See docs/anticipation.md.
 """

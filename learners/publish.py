@@ -254,7 +254,7 @@ def publish(publication: Publication, sink: Sink) -> Published:
 
 
 def _filename(mime: str) -> str:
-    return "heatmap.png" if mime == "image/png" else "parameters.npz"
+    return "image.png" if mime == "image/png" else "parameters.npz"
 
 
 def now() -> float:

@@ -335,7 +335,7 @@ def worker(
 @feeds_app.callback()
 def feeds_list(
     ctx: typer.Context,
-    status: Annotated[str | None, typer.Option(help="queued, applied or rejected")] = None,
+    status: Annotated[str | None, typer.Option(help="queued, applied, rejected or held")] = None,
     limit: Annotated[int, typer.Option(help="how many")] = 50,
     as_json: Annotated[bool, typer.Option("--json")] = False,
 ) -> None:

@@ -61,7 +61,14 @@ def observe(service: Any, program: str, params: dict[str, Any], answer: dict[str
             ) -> None:
     """Count a live answer of POST /rql: an empty (or low-belief) one opens or grows its gap,
     an answer closes it."""
-    kind = gap_kind(answer, belief_below=service.settings.gaps_belief_below)
+    observe_kind(service, program, params,
+                 gap_kind(answer, belief_below=service.settings.gaps_belief_below))
+
+
+def observe_kind(service: Any, program: str, params: dict[str, Any], kind: str | None
+                 ) -> None:
+    """``observe`` for an answer whose gap kind is known (an answer of the RQL slow lane,
+    api/rql_lane.py, which reports the kind instead of sending the answer twice)."""
     try:
         gap_book(service).observe(normalize(program), dict(params), kind)
     except sqlite3.Error as exc:  # the count is a by-product: the robot still gets its answer

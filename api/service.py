@@ -179,6 +179,10 @@ class Service:
         self.search = SearchIndex()
         self.definitions = DefinitionLibrary(engine.kb.path)
         self.add_listener(self.search.apply_ops_for(engine.store))
+        from api.rql_lane import SlowLane
+
+        # long RQL programs run in a separate process once one shows up (api/rql_lane.py)
+        self.lane = SlowLane(settings) if settings.rql_slow_lane else None
 
     # -- lifecycle ------------------------------------------------------------------------
     def start(self, *, background: bool = True) -> None:
@@ -200,6 +204,8 @@ class Service:
         self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout=30)
+        if self.lane is not None:
+            self.lane.close()
         if self.engine.kb.holds_builder:
             if self._ops_since_snapshot:
                 try:

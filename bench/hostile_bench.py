@@ -11,7 +11,12 @@ comment (each text new, so no cache knows it), the issue's hub-map program, and 
 p99 / max latency and /healthz latency for both runs, and what the hostile client got
 (answers, limit errors, 429s). Goal: robots' p99 under 50 ms with the hostile client.
 
-    .venv/bin/python bench/hostile_bench.py [--requests 400] [--seconds 20]
+Before measuring, the bench sends a few long programs until one is answered by the RQL slow
+lane (api/rql_lane.py: long programs run in a separate process, started on the first need),
+as a server that has been up a while has it; ``--no-lane`` runs the server without it
+(``ROBOBRAIN_RQL_SLOW_LANE=false``: long runs take turns in the server) for comparison.
+
+    .venv/bin/python bench/hostile_bench.py [--requests 400] [--seconds 20] [--no-lane]
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ HUB = 3000
 GOOD = {"program": "fetch ({handle: $h}) -> ['IsTypeOf'] -> (v)"}
 SLOW = "t f x := f (f x)\n" + "t (" * 26 + "\\y -> y + 1" + ")" * 26 + " 0"
 HUB_MAP = "map (\\x -> fetch (x) <- (h) -> (y)) (fetch ({handle: 'hub'}) -> (s))"
-FLOOD = "\n".join(f"x{i} := {i}" for i in range(9000)) + "\nnope"  # ~96 KB, fails analysis
+FLOOD = "\n".join(f"x{i} := {i}" for i in range(7000)) + "\nnope"  # 96 KB, fails analysis
 
 
 def keys() -> dict[str, str]:
@@ -71,9 +76,10 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(data_dir: Path, port: int) -> subprocess.Popen:
+def start_server(data_dir: Path, port: int, lane: bool = True) -> subprocess.Popen:
     env = {**os.environ, "ROBOBRAIN_DATA_DIR": str(data_dir), "ROBOBRAIN_STARTER_KNOWLEDGE":
-           "none", "ROBOBRAIN_API_KEYS": json.dumps(keys()), "ROBOBRAIN_ANONYMOUS_ROLE": "read"}
+           "none", "ROBOBRAIN_API_KEYS": json.dumps(keys()), "ROBOBRAIN_ANONYMOUS_ROLE": "read",
+           "ROBOBRAIN_RQL_SLOW_LANE": "true" if lane else "false"}
     cmd = [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')", "serve",
            "--port", str(port), "--workers", "1", "--log-level", "warning"]
     return subprocess.Popen(cmd, env=env, cwd=ROOT)
@@ -93,6 +99,22 @@ def wait_ready(url: str, proc: subprocess.Popen, timeout: float = 60) -> None:
             pass
         time.sleep(0.2)
     raise SystemExit(f"{url} not ready after {timeout:.0f} s")
+
+
+def warm_lane(url: str, timeout: float = 120) -> None:
+    """Send a program of about 0.1 s until the slow lane answers one (it starts on the first
+    long run)."""
+    import httpx
+
+    program = "t f x := f (f x)\n" + "t (" * 13 + "\\y -> y + 1" + ")" * 13 + " 0"
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        r = httpx.post(url + "/rql", json={"program": program},
+                       headers={"X-API-Key": "hostile"}, timeout=30)
+        if r.status_code == 200 and r.json()["stats"].get("lane"):
+            return
+        time.sleep(0.5)
+    raise SystemExit(f"the slow lane did not answer within {timeout:.0f} s")
 
 
 # -- the well-behaved robots (one process, asyncio) ------------------------------------------
@@ -218,6 +240,8 @@ def main() -> None:
     ap.add_argument("--requests", type=int, default=400, help="per robot and run")
     ap.add_argument("--seconds", type=float, default=20.0, help="at most, per run")
     ap.add_argument("--hostile-conns", type=int, default=6)
+    ap.add_argument("--no-lane", action="store_true",
+                    help="serve without the RQL slow lane (long runs take turns in the server)")
     ap.add_argument("--kinds", default=",".join(KINDS),
                     help="what the hostile client sends, comma-separated: " + ", ".join(KINDS))
     args = ap.parse_args()
@@ -226,11 +250,13 @@ def main() -> None:
         handles = build_graph(data)
         port = free_port()
         url = f"http://127.0.0.1:{port}"
-        proc = start_server(data, port)
+        proc = start_server(data, port, lane=not args.no_lane)
         try:
             wait_ready(url, proc)
             import httpx
 
+            if not args.no_lane:
+                warm_lane(url)
             for h in handles[:20]:  # warm the caches the robots rely on
                 httpx.post(url + "/rql", json={**GOOD, "params": {"h": h}},
                            headers={"X-API-Key": "robot-0"})
@@ -245,7 +271,8 @@ def main() -> None:
                 proc.kill()
                 proc.wait(30)
     print(f"{ROBOTS} robots x <= {args.requests} one-hop queries, <= {args.seconds:g} s per "
-          f"run; hostile client: {args.hostile_conns} connections; load average of the "
+          f"run; hostile client: {args.hostile_conns} connections; slow lane: "
+          f"{'off' if args.no_lane else 'on'}; load average of the "
           f"machine at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'run':26s} {'reqs':>6s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s} "
           f"{'hz p50':>8s} {'hz p99':>8s}   robots' status codes")

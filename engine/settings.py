@@ -66,7 +66,7 @@ class Settings(BaseSettings):
         "most this many documents"
     )
     asof_cache_size: int = Field(
-        4, ge=0, description="past graphs kept built in memory for as-of answers and exports "
+        2, ge=0, description="past graphs kept built in memory for as-of answers and exports "
         "(an LRU; 0: none)"
     )
     starter_knowledge: str = Field(
@@ -100,6 +100,12 @@ class Settings(BaseSettings):
     gaps_belief_below: float = Field(
         0.0, ge=0, le=1, description="an RQL answer whose every value has a belief below this "
         "counts as a gap (GET /gaps) like an empty one; 0: only empty answers count"
+    )
+    rql_slow_lane: bool = Field(
+        True, description="run RQL programs past 10 ms of CPU (and new programs over 4 KB), and "
+        "parse feed bodies over 256 KB, in a separate, lower-priority process with its own copy "
+        "of the graph, started on the first need, so that they cannot stall the server "
+        "(docs/api.md); false: all of it runs in the server (long runs take turns)"
     )
     rate_limit_per_s: float = Field(
         200.0, ge=0, description="requests per second one API key (or keyless client address) "

@@ -27,6 +27,13 @@ would otherwise take the interpreter from every short query and the event loop; 
 they queue behind each other while quick queries pass. A slot is given back by
 ``end_run()`` or, at the latest, when the same thread starts its next run.
 
+A run can also be *handed over* (``hand_over_after``, set by the API server for its own
+runs when its slow lane is up, api/rql_lane.py): once it has used ``LONG_RUN_S`` of its
+thread's CPU time, :class:`Handover` is raised and the server runs the program again in the
+lane, a separate process. CPU time, not wall time: a quick query that the OS descheduled
+must not be sent away. RQL only reads, so the run can start over elsewhere; ``run_from(t0)``
+lets the new run keep the first one's start, so the budget counts from the first start.
+
 Example::
 
     >>> b = Budget(0.2, 1 << 20)
@@ -127,6 +134,37 @@ def long_turn(timeout_s: float) -> Iterator[None]:
         gate.release()
 
 
+class Handover(BaseException):
+    """The run used its CPU allowance in this process (``hand_over_after``): run it again in
+    the slow lane. A BaseException, so that no ``except Exception`` of a store call swallows
+    it."""
+
+
+@contextmanager
+def hand_over_after(cpu_s: float | None) -> Iterator[None]:
+    """Runs started on this thread inside the block raise :class:`Handover` after ``cpu_s``
+    of the thread's CPU time (None: never; they take long-run turns instead)."""
+    before = getattr(_held, "handover_s", None)
+    _held.handover_s = cpu_s
+    try:
+        yield
+    finally:
+        _held.handover_s = before
+
+
+@contextmanager
+def run_from(t0: float) -> Iterator[None]:
+    """Runs started on this thread inside the block count their budget from ``t0`` (a
+    ``time.perf_counter()`` reading; on Linux and macOS it is the same clock in every
+    process), not from their own start: a run handed over keeps its first start."""
+    before = getattr(_held, "t0", None)
+    _held.t0 = t0
+    try:
+        yield
+    finally:
+        _held.t0 = before
+
+
 class Stop(Exception):
     """The soft time budget ran out in the middle of a fetch (caught by the fetch, which
     returns what it has and marks the answer truncated)."""
@@ -145,13 +183,13 @@ class Budget:
     """Time and memory left to one run (see the module doc); not thread-safe (one run)."""
 
     __slots__ = ("time_budget_s", "memory_bytes", "t0", "soft", "hard", "left",
-                 "mem_left", "spent", "long_at")
+                 "mem_left", "spent", "long_at", "handover_at")
 
     def __init__(self, time_budget_s: float, memory_bytes: int) -> None:
         end_run()  # a slot the previous run on this thread left behind
         self.time_budget_s = time_budget_s
         self.memory_bytes = memory_bytes
-        self.t0 = time.perf_counter()
+        self.t0 = getattr(_held, "t0", None) or time.perf_counter()
         self.soft = self.t0 + time_budget_s
         self.hard = self.soft + slack_s(time_budget_s)
         self.left = CHECK_EVERY
@@ -159,6 +197,10 @@ class Budget:
         self.spent = False  # the soft deadline has passed: fetches return at once
         # when this run must hold a long-run slot to go on (never, without slots)
         self.long_at = self.t0 + LONG_RUN_S if _gate is not None else float("inf")
+        cpu_s = getattr(_held, "handover_s", None)
+        self.handover_at = None if cpu_s is None else time.thread_time() + cpu_s
+        if cpu_s is not None:
+            self.long_at = float("inf")  # it leaves before it would need a turn
 
     # -- time -----------------------------------------------------------------------------
     def tick(self, n: int = 1) -> None:
@@ -177,6 +219,8 @@ class Budget:
                 raise Stop
 
     def _check(self) -> None:
+        if self.handover_at is not None and time.thread_time() > self.handover_at:
+            raise Handover
         now = time.perf_counter()
         if now > self.long_at:
             self._wait_turn(now)

@@ -1,19 +1,28 @@
-"""Feeds in (native or legacy JSON, JSON arrays, JSON Lines) and their status out."""
+"""Feeds in (native or legacy JSON, JSON arrays, JSON Lines) and their status out.
+
+Why the body is never parsed on the event loop: it is read there, then parsed and stored in
+a worker thread, or, over ``FEED_BYTES``, in the slow lane's process (api/rql_lane.py), where
+the collector's passes over a large feed's objects cannot stop this process's event loop.
+"""
 
 from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
+import orjson
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 
 from api.deps import Contributor, Reader, ServiceDep
 from api.errors import APIError, NotFound, error_responses
+from api.rql_lane import FEED_BYTES, LaneUnavailable
 from api.schemas import DocumentList, DocumentOut, FeedAccepted
-from engine.kb import Document
+from api.service import Service
+from engine.kb import KB, Document
 
 router = APIRouter(tags=["feeds"])
+FEED_WAIT_S = 300.0  # a 16 MB feed in a busy, lower-priority lane
 
 FEED_EXAMPLE = {
     "source": "partner-lab", "source_version": "1", "source_url": "https://example.org/f/1",
@@ -70,34 +79,74 @@ def document_out(doc: Document, *, body: bool = False) -> DocumentOut:
     "and nothing is stored. Resubmitting the same feed is a no-op returning the same id.",
     responses=error_responses(400, 401, 403, 413, 422))
 async def submit_feed(request: Request, service: ServiceDep, principal: Contributor
-                      ) -> JSONResponse:
-    from ingest.errors import FeedError
-    from ingest.parser import parse_text, submit_feeds
-
+                      ) -> Response:
     raw = await request.body()
+    lane = service.lane
+    if lane is not None and len(raw) > FEED_BYTES:
+        if lane.ready:
+            try:
+                return _answer(service, await run_in_threadpool(_in_lane, service, raw))
+            except LaneUnavailable:
+                pass  # gone meanwhile: parse it here
+        else:
+            lane.want()
+    return _answer(service, await run_in_threadpool(_store, service, raw))
 
-    def store() -> list[Any]:  # parsing and the KB write run off the event loop
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise APIError(f"the body is not UTF-8 text: {exc.reason} at byte {exc.start}",
-                           status=400, type="bad_request") from None
-        try:
-            feeds = parse_text(text, filename="request body")
-        except FeedError as exc:
-            issues = [i.to_dict() for i in exc.issues]
-            raise APIError(str(exc), status=422, type="invalid_feed",
-                           details={"issues": issues}) from None
-        return submit_feeds(service.engine.kb, feeds)
 
-    submitted = await run_in_threadpool(store)
+def parse_body(raw: bytes) -> list[Any]:
+    """The feeds of a request body (native or legacy JSON, a JSON array, JSON Lines); the
+    answer's APIError for a body that is not UTF-8 or not valid feeds."""
+    from ingest.errors import FeedError
+    from ingest.parser import parse_text
+
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise APIError(f"the body is not UTF-8 text: {exc.reason} at byte {exc.start}",
+                       status=400, type="bad_request") from None
+    try:
+        return parse_text(text, filename="request body")
+    except FeedError as exc:
+        issues = [i.to_dict() for i in exc.issues]
+        raise APIError(str(exc), status=422, type="invalid_feed",
+                       details={"issues": issues}) from None
+
+
+def _store(service: Service, raw: bytes) -> dict[str, Any]:
+    """Parse and store here, in a worker thread (a small body, or no slow lane)."""
+    return stored(service.engine.kb, parse_body(raw))
+
+
+def stored(kb: KB, feeds: list[Any]) -> dict[str, Any]:
+    """Store parsed feeds; their ids, whether each is new, and the first one's status (read
+    here, not on the event loop: reading a document parses its body)."""
+    from ingest.parser import submit_feeds
+
+    done = submit_feeds(kb, feeds)
+    first = kb.get(done[0].id)
+    return {"ids": [s.id for s in done], "created": [s.created for s in done],
+            "status": first.status if first else "queued"}
+
+
+def _in_lane(service: Service, raw: bytes) -> dict[str, Any] | Response:
+    """Parse and store in the slow lane (api/rql_lane.py): the megabytes of objects a large
+    feed parses into, and the collector's passes over them, stay out of this process."""
+    assert service.lane is not None
+    reply = service.lane.run({"kind": "feed", "body": raw}, FEED_WAIT_S)
+    if reply.kind != "answer":
+        return Response(reply.body, status_code=reply.status, media_type="application/json")
+    return orjson.loads(reply.body)
+
+
+def _answer(service: Service, submitted: dict[str, Any] | Response) -> Response:
+    if isinstance(submitted, Response):
+        return submitted
     service.notify()
-    first = service.engine.kb.get(submitted[0].id)
-    result = FeedAccepted(id=submitted[0].id, ids=[s.id for s in submitted],
-                          created=[s.created for s in submitted],
-                          status=first.status if first else "queued")
+    ids = submitted["ids"]
+    result = FeedAccepted(id=ids[0], ids=ids, created=submitted["created"],
+                          status=submitted["status"])
     return JSONResponse(result.model_dump(), status_code=202,
-                        headers={"Location": f"/feeds/{submitted[0].id}"})
+                        headers={"Location": f"/feeds/{ids[0]}"})
 
 
 @router.get("/feeds", response_model=DocumentList, summary="List KB documents and their status",

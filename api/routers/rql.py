@@ -9,7 +9,15 @@ pool, whatever the program (a salted text or a first run cannot slip onto the lo
 ``/healthz`` and other clients' requests are answered while programs run. Prepared programs
 are cached per (library version, edge-type registry, text), and so are rejected ones: a
 program that fails to parse or analyze is answered from the cache the next time, without
-parsing it again. Each client (API key, or address without one) may run
+parsing it again.
+
+Long programs leave the server's process (api/rql_lane.py): a run that has used
+``LONG_RUN_S`` of CPU time here is handed over (rql/budget.py ``Handover``) and runs again in
+the slow lane, a separate, lower-priority process with its own copy of the graph; a program
+that did is sent there directly the next time, and so is a new text over ``LONG_PROGRAM``
+characters (its parse too). Until the lane is up, long runs take turns here.
+
+Each client (API key, or address without one) may run
 ``rql_max_concurrent_per_key`` programs at once (api/limits.py checks it before the body is
 read; 429 with Retry-After beyond that), and every run is bounded by ``rql_time_budget_s``
 and ``rql_memory_budget_bytes``.
@@ -20,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import re
+import time
 from collections import OrderedDict
 from contextlib import nullcontext
 from typing import Any
@@ -38,10 +47,20 @@ from api.errors import (
     rql_error_response,
 )
 from api.gaps import observe as observe_gap
+from api.gaps import observe_kind as observe_gap_kind
+from api.rql_lane import LaneUnavailable
 from api.schemas import RQLRequest
 from api.service import Service
 from engine import input_policy, model
-from rql.budget import end_run, long_turn
+from rql.budget import (
+    LONG_RUN_S,
+    Handover,
+    end_run,
+    hand_over_after,
+    long_turn,
+    run_from,
+    slack_s,
+)
 
 router = APIRouter(tags=["rql"])
 
@@ -80,11 +99,12 @@ def rql_module() -> Any:
 
 
 class _Prepared:
-    __slots__ = ("prepared", "offset")
+    __slots__ = ("prepared", "offset", "slow")
 
     def __init__(self, prepared: Any, offset: int) -> None:
         self.prepared = prepared
         self.offset = offset  # lines of prelude ahead of the caller's program
+        self.slow = False  # a run of it was handed over: the next ones go to the lane
 
 
 class _Rejected:
@@ -93,14 +113,19 @@ class _Rejected:
 
     __slots__ = ("status", "body")
 
-    def __init__(self, exc: Any) -> None:
+    def __init__(self, status: int, body: bytes) -> None:
+        self.status = status
+        self.body = body
+
+    @classmethod
+    def of(cls, exc: Any) -> _Rejected:
         resp = rql_error_response(exc)
-        self.status = resp.status_code
-        self.body = bytes(resp.body)
+        return cls(resp.status_code, bytes(resp.body))
 
 
 class Rejected(Exception):
-    """Raised by ``prepare`` for a program rejected before (answered from the cache)."""
+    """Raised by ``prepare`` for a program rejected before (answered from the cache), and
+    for an error answer of the slow lane."""
 
     def __init__(self, entry: _Rejected) -> None:
         super().__init__("rejected")
@@ -128,13 +153,16 @@ def _cache_key(service: Service, program: str) -> tuple[int, int, bytes]:
             hashlib.blake2b(program.encode("utf-8", "surrogatepass"), digest_size=16).digest())
 
 
+def _cache(service: Service) -> OrderedDict[tuple[int, int, bytes], _Prepared | _Rejected]:
+    return service.cache.setdefault("rql", OrderedDict())
+
+
 def prepare(service: Service, program: str) -> _Prepared:
     """The prepared program (cached per library version, registry and text); RQLErrors
     positioned in the caller's text; a program rejected before raises :class:`Rejected`.
     Parses: call it off the event loop."""
     rql = rql_module()
-    cache: OrderedDict[tuple[int, int, bytes], _Prepared | _Rejected] = service.cache.setdefault(
-        "rql", OrderedDict())
+    cache = _cache(service)
     key = _cache_key(service, program)
     hit = cache.get(key)
     if hit is not None:
@@ -151,11 +179,11 @@ def prepare(service: Service, program: str) -> _Prepared:
                                max_path_length=service.settings.rql_max_path_length)
     except rql.RQLError as exc:
         err = _shifted(exc, offset, program)
-        _remember(cache, key, _Rejected(err))
+        _remember(cache, key, _Rejected.of(err))
         raise err from None
     except RecursionError:  # the input policy: nesting is bounded, never a 500
         err = rql.RQLLimitError(input_policy.NESTED_PROGRAM)
-        _remember(cache, key, _Rejected(err))
+        _remember(cache, key, _Rejected.of(err))
         raise err from None
     out = _Prepared(prep, offset)
     _remember(cache, key, out)
@@ -202,11 +230,42 @@ def check_library(prelude: str, name: str) -> None:
 
 def _run(service: Service, program: str, params: dict[str, Any], limit: int | None,
          as_of: int | str | None = None) -> bytes:
-    """Prepare (or find) and run a program under the graph's read lock (``as_of``: on the
-    graph as it stood then, api/asof.py, which no one writes); the answer's JSON.
-    Runs in a worker thread."""
-    rql = rql_module()
+    """Prepare (or find) and run a program under the graph's read lock, here or in the slow
+    lane (``as_of``: here, on the graph as it stood then, api/asof.py, which no one writes);
+    the answer's JSON. Runs in a worker thread."""
+    lane = service.lane if as_of is None else None
+    t0 = time.perf_counter()
+    if lane is not None and lane.ready:
+        hit = _cache(service).get(_cache_key(service, program))
+        if isinstance(hit, _Rejected):
+            raise Rejected(hit)
+        if (hit is None and len(program) > LONG_PROGRAM) or (hit is not None and hit.slow):
+            try:
+                return _in_lane(service, program, params, limit, t0)
+            except LaneUnavailable:
+                pass  # gone meanwhile: run it here
     prepared = prepare(service, program)
+    handover = LONG_RUN_S if lane is not None and lane.ready else None
+    cpu0 = time.thread_time()
+    try:
+        with hand_over_after(handover):
+            out = _run_here(service, prepared, program, params, limit, as_of)
+    except Handover:
+        prepared.slow = True
+        try:
+            return _in_lane(service, program, params, limit, t0)
+        except LaneUnavailable:  # gone meanwhile: the run starts over here, with turns
+            with run_from(t0):
+                return _run_here(service, prepared, program, params, limit, as_of)
+    if lane is not None and (time.thread_time() - cpu0 > LONG_RUN_S
+                             or len(program) > LONG_PROGRAM):
+        lane.want()  # a long one ran here (CPU time, not waits): the next ones need not
+    return out
+
+
+def _run_here(service: Service, prepared: _Prepared, program: str, params: dict[str, Any],
+              limit: int | None, as_of: int | str | None) -> bytes:
+    rql = rql_module()
     limits = rql.limits_from({"limit": limit} if limit is not None else None, service.settings)
     store, lock, at = service.engine.store, service.lock.read(), None
     if as_of is not None:
@@ -229,6 +288,28 @@ def _run(service: Service, program: str, params: dict[str, Any], limit: int | No
         return orjson.dumps(answer, option=orjson.OPT_NON_STR_KEYS)
     except TypeError as exc:  # too deep, or a number JSON cannot hold: a limit, not a 500
         raise rql.RQLLimitError(input_policy.answer_problem(exc)) from None
+
+
+def _in_lane(service: Service, program: str, params: dict[str, Any], limit: int | None,
+             t0: float) -> bytes:
+    """Run the program in the slow lane (the budget counts from ``t0``); raises
+    :class:`Rejected` with the lane's error answer, caching a rejected program."""
+    assert service.lane is not None
+    prelude, offset = _prelude_for(service, program)
+    key = _cache_key(service, program)
+    job = {"source": prelude + program, "offset": offset, "program": program,
+           "params": params, "limit": limit, "position": service.position, "t0": t0}
+    settings = service.settings
+    budget_s = settings.rql_time_budget_s
+    reply = service.lane.run(job, max(t0 + budget_s - time.perf_counter(), 0.0)
+                             + slack_s(budget_s))
+    if reply.kind == "answer":
+        observe_gap_kind(service, program, params, reply.gap)
+        return reply.body
+    entry = _Rejected(reply.status, reply.body)
+    if reply.kind == "rejected":
+        _remember(_cache(service), key, entry)
+    raise Rejected(entry)
 
 
 @router.post(

@@ -118,6 +118,10 @@ def prepare(module: str, tests: tuple[str, ...], work: Path,
         f"only_mutate = {json.dumps([only])}\n"
         f"also_copy = {json.dumps(also)}\n"
         f"pytest_add_cli_args_test_selection = {json.dumps(present)}\n"
+        # each mutant forks from a server that has only collected the tests: mutmut's default
+        # forks from the process that ran the clean tests, whose caches (rql's prepared
+        # programs, lru_cache) hold code built before the mutant was switched on
+        'process_isolation = "forkserver"\n'
         "pytest_add_cli_args = "
         f"{json.dumps(['-p', 'no:cacheprovider', '-q', '--timeout=300', *pytest_args])}\n"
     )

@@ -153,7 +153,7 @@ class PastGraphs:
     Thread-safe (one graph is built at a time); the graphs it returns are shared: read them.
     """
 
-    def __init__(self, kb: KB, directory: Path, *, every: int = 500, cache_size: int = 4,
+    def __init__(self, kb: KB, directory: Path, *, every: int = 500, cache_size: int = 2,
                  default_trust: float = 0.6, wordnet_dir: Path | str | None = None) -> None:
         if every < 1 or cache_size < 0:
             raise ValueError(f"every must be >= 1 and cache_size >= 0, got {every}, "

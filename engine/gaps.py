@@ -22,6 +22,10 @@ from typing import Any
 import orjson
 
 GAPS_FILE = "gaps.sqlite"
+MAX_PROGRAM_CHARS = 4096  # a longer program is not counted (robots' questions are short)
+MAX_GAPS = 100_000  # rows kept: past it, the least asked (then the oldest) go
+PRUNE_EVERY = 1000  # new rows between two prunes
+UNDECIDED = "undecided"  # gap_kind of a truncated answer without a value
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS gaps (
@@ -77,10 +81,11 @@ def _beliefs(value: Any) -> list[float]:
 
 
 def gap_kind(answer: dict[str, Any], *, belief_below: float = 0.0) -> str | None:
-    """'empty', 'low belief' or None (answered). A truncated answer is never a gap."""
-    if answer.get("truncated"):
-        return None
+    """'empty', 'low belief', None (answered), or ``UNDECIDED``: a truncated answer with no
+    value (a limit stopped it before it found one: it neither counts nor closes a gap)."""
     result = answer.get("result")
+    if answer.get("truncated"):
+        return None if _has_value(result) else UNDECIDED
     if not _has_value(result):
         return "empty"
     if belief_below > 0.0:  # every value believed, and every belief under the bar
@@ -111,6 +116,7 @@ class GapBook:
         with self._lock:
             rows = self._db.execute("SELECT key FROM gaps WHERE answered_at IS NULL")
             self._open: set[str] = {k for (k,) in rows}
+        self._since_prune = 0
 
     def close(self) -> None:
         with self._lock:
@@ -121,6 +127,8 @@ class GapBook:
         """Count one answer of ``program`` (normalized) with ``params``: a gap of ``kind``
         opens or grows; an answer (``kind`` None) closes the open gap of the same question.
         Returns the key when it wrote. Cost: a set lookup when nothing changes."""
+        if len(program) > MAX_PROGRAM_CHARS or kind == UNDECIDED:
+            return None
         key = gap_key(program, params)
         if kind is None and key not in self._open:
             return None
@@ -140,7 +148,23 @@ class GapBook:
                 (key, program, orjson.dumps(params, option=orjson.OPT_SORT_KEYS).decode(),
                  kind, now, now))
             self._open.add(key)
+            self._since_prune += 1
+            if self._since_prune >= PRUNE_EVERY:
+                self._prune()
         return key
+
+    def _prune(self, keep: int | None = None) -> int:
+        """Keep the ``keep`` (``MAX_GAPS``) most asked rows, so a flood of distinct empty
+        programs cannot grow the file without bound. Called with the lock held."""
+        self._since_prune = 0
+        cur = self._db.execute(
+            "DELETE FROM gaps WHERE key NOT IN (SELECT key FROM gaps ORDER BY "
+            "answered_at IS NOT NULL, asked DESC, last_at DESC LIMIT ?)",
+            (MAX_GAPS if keep is None else keep,))
+        if cur.rowcount:
+            self._open = {k for (k,) in self._db.execute(
+                "SELECT key FROM gaps WHERE answered_at IS NULL")}
+        return cur.rowcount
 
     def close_gap(self, key: str, *, at: float | None = None) -> None:
         """Mark a gap answered (its program has an answer now)."""

@@ -30,7 +30,8 @@ def test_what_counts_as_a_gap() -> None:
     assert gap_kind({"result": None}) == "empty"
     assert gap_kind({"result": [[], [node(0.9)]]}) is None
     assert gap_kind({"result": 0}) is None  # a count of nothing is an answer
-    assert gap_kind({"result": [], "truncated": True}) is None
+    assert gap_kind({"result": [], "truncated": True}) == "undecided"  # neither way
+    assert gap_kind({"result": [node(0.1)], "truncated": True}, belief_below=0.5) is None
     assert gap_kind({"result": [node(0.3)]}) is None  # no belief bar by default
     assert gap_kind({"result": [node(0.3)]}, belief_below=0.5) == "low belief"
     assert gap_kind({"result": [node(0.3), node(0.6)]}, belief_below=0.5) is None
@@ -139,3 +140,41 @@ def test_hints_follow_saved_definitions_parameters_and_directions(tmp_path: Path
     assert hint("fetch ({handle: $missing}) -['CanUse']-> (v)", {}, lib) is None
     assert hint("not rql (", {}, lib) is None
     lib.close()
+
+
+def test_long_programs_are_not_counted_and_the_book_stays_bounded(
+        tmp_path: Path, monkeypatch) -> None:
+    import engine.gaps as gaps_module
+
+    book = GapBook(tmp_path / "gaps.sqlite")
+    assert book.observe("x" * 5000, {}, "empty") is None and book.count_open() == 0
+    book.observe("p", {}, "empty")
+    assert book.observe("p", {}, "undecided") is None and book.top(1)[0].asked == 1
+    monkeypatch.setattr(gaps_module, "MAX_GAPS", 3)
+    monkeypatch.setattr(gaps_module, "PRUNE_EVERY", 1)
+    for _ in range(3):
+        book.observe("asked thrice", {}, "empty")
+    for i in range(5):
+        book.observe(f"flood {i}", {}, "empty")
+    kept = [g.program for g in book.top(10)]
+    assert len(kept) == 3 and kept[0] == "asked thrice"
+    book.observe("asked thrice", {}, None)  # the set of open gaps followed the prune
+    assert "asked thrice" not in [g.program for g in book.top(10)]
+    book.close()
+
+
+def test_a_listing_asks_again_only_within_one_time_budget(tmp_path: Path) -> None:
+    from api.gaps import gap_book
+
+    settings = Settings(data_dir=tmp_path / "data", starter_knowledge="none",
+                        sync_interval_s=0.05, rql_time_budget_s=1e-6)
+    eng = Engine(settings)
+    seed(eng)
+    try:
+        with TestClient(create_app(settings, eng)) as client:
+            book = gap_book(client.app.state.service)
+            book.observe("fetch ({handle: 'human'})-[:'CanUse']->(v)", {}, "empty")
+            # answered now, but the budget is spent before it is asked again: still listed
+            assert [g["asked"] for g in client.get("/gaps").json()["gaps"]] == [1]
+    finally:
+        eng.close()

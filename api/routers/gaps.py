@@ -1,12 +1,14 @@
 """GET /gaps: the most-asked questions the graph could not answer (engine.gaps, docs/golden.md).
 
 Before it lists them it asks each listed question again when the graph has changed since it
-last did (bounded: the page's programs, each under the RQL budgets): one answered now is
-closed and left out, so a contributor who just answered it sees it go.
+last did (bounded: three pages of programs, all within one RQL time budget, each under the
+RQL limits): one answered now is closed and left out, so a contributor who just answered it
+sees it go.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
@@ -40,10 +42,11 @@ class GapList(BaseModel):
     open: int = Field(description="open gaps in all")
 
 
-def _still_open(service: Any, gap: Gap) -> bool:
-    """Ask ``gap``'s question again now (once per graph version); False closes it."""
+def _still_open(service: Any, gap: Gap, deadline: float) -> bool:
+    """Ask ``gap``'s question again now (once per graph version, and only before
+    ``deadline``: a listing never runs past one RQL time budget); False closes it."""
     seen: dict[str, int] = service.cache.setdefault("gaps_checked", {})
-    if seen.get(gap.key) == service.version:
+    if seen.get(gap.key) == service.version or time.monotonic() >= deadline:
         return True
     try:
         prepared = prepare(service, gap.program)
@@ -54,7 +57,7 @@ def _still_open(service: Any, gap: Gap) -> bool:
     except (Rejected, rql.RQLError, RecursionError):
         seen[gap.key] = service.version
         return True  # it does not run now (a saved definition changed): still unanswered
-    if gap_kind(answer, belief_below=service.settings.gaps_belief_below) is None:
+    if gap_kind(answer, belief_below=service.settings.gaps_belief_below) is None:  # answered
         gap_book(service).close_gap(gap.key)
         seen.pop(gap.key, None)
         return False
@@ -75,6 +78,7 @@ def list_gaps(service: ServiceDep, _: Reader,
     service.definitions.refresh()
     out: list[GapOut] = []
     asked = 0
+    deadline = time.monotonic() + service.settings.rql_time_budget_s
     while len(out) < limit and asked < 3 * limit:  # bounded: at most 3 pages asked again
         # a gap closed here leaves the open ones, so the next page starts past those kept
         page = book.top(limit - len(out), offset + len(out))
@@ -82,7 +86,7 @@ def list_gaps(service: ServiceDep, _: Reader,
             break
         for gap in page:
             asked += 1
-            if _still_open(service, gap):
+            if _still_open(service, gap, deadline):
                 out.append(GapOut(**gap.to_dict(),
                                   hint=hint(gap.program, gap.params, service.definitions)))
     return GapList(gaps=out, open=book.count_open())

@@ -20,6 +20,7 @@ from engine.store import GraphStore
 from rql import ast as A
 
 PARAM_PREFIX = "golden_"
+MAX_RUN_MS = 500  # a golden query's run when it is marked (it runs after every builder batch)
 
 
 class GoldenInputError(ValueError):
@@ -99,7 +100,15 @@ def prepare_golden(store: GraphStore, library: DefinitionLibrary, name: str, *,
     program, params = golden_program(library, definition or name, args)
     if expect is not None:
         check_expect(expect)
+    t0 = time.perf_counter()
     answer = rql.execute(store, program, params=params)
+    ms = (time.perf_counter() - t0) * 1e3
+    if answer.get("truncated"):
+        raise GoldenInputError(f"the answer is cut ({answer.get('reason')}): a golden query "
+                               "must answer in full; narrow the definition or its arguments")
+    if ms > MAX_RUN_MS:
+        raise GoldenInputError(f"the query took {ms:.0f} ms; a golden query runs after every "
+                               f"builder batch, so it may take at most {MAX_RUN_MS} ms: narrow it")
     body = golden_body(name, program, expect if expect is not None else expect_now(answer),
                        params=params, user=user, nonce=str(time.time_ns()))
     body["definition"] = definition or name

@@ -295,6 +295,10 @@ class Guard:
             except Exception as exc:  # a program that fails is a golden answer that fails
                 out[name] = _Verdict([f"the query failed: {type(exc).__name__}: {exc}"])
                 continue
+            if answer.get("truncated"):  # a partial answer proves nothing either way
+                out[name] = _Verdict([f"the answer was cut ({answer.get('reason')}): a golden "
+                                      "query must answer in full"])
+                continue
             out[name] = _Verdict(judge(g.expect, answer))
         return out
 

@@ -335,3 +335,43 @@ def test_batched_checks_hold_the_same_feeds_as_one_by_one(tmp_path: Path, seed: 
             eng.close()
     assert "held" in results[0][0] and "applied" in results[0][0]
     assert results[0] == results[1]
+
+
+def test_a_cut_golden_answer_fails_and_a_feed_that_cuts_it_is_held(tmp_path: Path) -> None:
+    eng = open_engine(Settings(data_dir=tmp_path / "data", starter_knowledge="none",
+                               rql_default_limit=2))
+    try:
+        submit_feeds(eng.kb, [SEED])
+        eng.drain()
+        mark(eng, "uses", USES, {"at_least": 2}, params={"h": "human"})
+        (doc,) = submit_feeds(eng.kb, [SPOON])  # a third value: the answer is cut at 2
+        eng.drain()
+        assert eng.kb.get(doc.id).status == "held"
+        assert "golden 'uses' broke: the answer was cut (" in eng.kb.get(doc.id).reason
+    finally:
+        eng.close()
+
+
+def test_marking_refuses_a_cut_or_slow_golden_query(engine: Engine, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    import api.golden as api_golden
+    from api.definitions import DefinitionLibrary
+    from api.golden import GoldenInputError, prepare_golden
+
+    hub = {"source": "hub", "nodes": [{"handle": "hub"}] + [{"handle": f"s{i}"}
+                                                           for i in range(1001)],
+           "edges": [{"src": "hub", "type": "HasPart", "dst": f"s{i}"} for i in range(1001)]}
+    submit_feeds(engine.kb, [hub])
+    engine.drain()
+    lib = DefinitionLibrary(engine.kb.path)
+    lib.save("parts", "parts n := fetch ({handle: n}) -['HasPart']-> (v)", user="t")
+    try:
+        with pytest.raises(GoldenInputError, match="the answer is cut"):
+            prepare_golden(engine.store, lib, "p", definition="parts", args=["hub"],
+                           expect=None, user="t")
+        monkeypatch.setattr(api_golden, "MAX_RUN_MS", 0)
+        with pytest.raises(GoldenInputError, match="may take at most 0 ms"):
+            prepare_golden(engine.store, lib, "p", definition="parts", args=["mug"],
+                           expect=None, user="t")
+    finally:
+        lib.close()

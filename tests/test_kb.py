@@ -107,6 +107,10 @@ def test_applied_documents_get_consecutive_orders_and_leave_the_queue(kb):
     assert [kb.get(i).applied_order for i in ids] == [1, 2, 3]
     assert kb.last_applied_order() == 3 and kb.queue_length() == 0
     assert kb.counts() == {"applied": 3}
+    with pytest.raises(ValueError, match=f"document {ids[0]} is not queued: it cannot be "
+                                         "applied again"):
+        kb.mark_applied(ids[0], [])
+    assert kb.get(ids[0]).applied_order == 1
     assert [len(ops) for _, _, ops in kb.ops()] == [1, 1, 1]
 
 
@@ -403,6 +407,8 @@ class Day(date):
 def test_a_seal_verifies_only_its_own_kind_body_and_kb(tmp_path, kb):
     sealed = kb.get(kb.submit("feed", feed(1), source="s", meta={"via": "p"}, seal=True).id)
     plain = kb.get(kb.submit("feed", feed(2), source="s").id)
+    [many] = kb.submit_many([("feed", feed(4), "s", None, None)])
+    assert not kb.sealed(kb.get(many.id))  # unsealed unless asked
     assert kb.sealed(sealed) and not kb.sealed(plain)
     assert sealed.meta["via"] == "p" and len(sealed.meta["seal"]) == 64
     copied = kb.get(kb.submit("feed", feed(3), source="s", meta=sealed.meta).id)

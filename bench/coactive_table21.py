@@ -7,10 +7,11 @@ on the synthetic generator of learners/coactive/world.py (same dimensions). Ever
 the standard error over world seeds; MMP-online's C is chosen on training worlds (seeds 100,
 101) only. The published numbers (grocery store setting on Baxter, and household on PR2)
 are printed beside ours. A second table repeats TPP vs MMP-online with the weakest feedback
-(approximate-argmax), where the chapter's explanation of MMP's weakness (sub-optimal
-feedback taken as optimal demonstrations) should show most.
+(approximate-argmax), and a third with waypoint corrections (an improved trajectory that is
+not among the candidates and never optimal), where the chapter's explanation of MMP's
+weakness (sub-optimal feedback taken as optimal demonstrations) should show most.
 
-    .venv/bin/python bench/coactive_table21.py                    # pybullet: 3 seeds x 4 users x 2 tasks
+    .venv/bin/python bench/coactive_table21.py                    # pybullet: 5 seeds x 4 users x 2 tasks
     .venv/bin/python bench/coactive_table21.py --world synthetic  # 5 seeds x 4 users x 3 tasks
     .venv/bin/python bench/coactive_table21.py --quick
 """
@@ -73,12 +74,14 @@ def main() -> None:
                     help="the pybullet world's features (default) or the synthetic generator")
     ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache",
                     help="where sampled manipulation contexts are kept between runs")
+    ap.add_argument("--only", nargs="*", default=None, metavar="KIND",
+                    help="only these feedback kinds' tables (default: all three)")
     ap.add_argument("--json", type=Path, default=None, help="where the numbers go (default: "
                     "bench/results/coactive_table21[_synthetic].json)")
     args = ap.parse_args()
     cfg = ex.Config(world=args.world, cache_dir=str(args.cache))
     if args.world != "synthetic":  # sampling with OMPL costs ~0.4 s a context
-        cfg = replace(cfg, seeds=(0, 1, 2), candidates=15, tasks_per_class=2,
+        cfg = replace(cfg, seeds=(0, 1, 2, 3, 4), candidates=15, tasks_per_class=2,
                       train_seeds=(100,))
     if args.quick:
         cfg = replace(cfg, seeds=(0, 1), users=2, tasks_per_class=2, train_seeds=(100,))
@@ -89,29 +92,37 @@ def main() -> None:
         print(f"\r  runs {done}/{total_}", end="", file=sys.stderr, flush=True)
 
     algs = ("Geometric", "Manual", "MMP-online", "TPP")
-    main_table = ex.table21(cfg, progress=tick)
-    print(file=sys.stderr)
-    weak = ex.table21(cfg, kind="approximate-argmax", algorithms=("MMP-online", "TPP"),
-                      progress=tick)
-    print(file=sys.stderr)
-    wall = time.perf_counter() - t0
-    print(f"Table 2.1 analogue on the {cfg.world} world: {len(cfg.seeds)} world seeds x {cfg.users} users x "
-          f"{cfg.tasks_per_class} tasks per class, {cfg.iterations} feedbacks, "
-          f"{cfg.candidates} candidates per context ({total} user-worlds)")
-    print_table("feedback: click-one-to-replace-top (nDCG@1 (nDCG@3), mean ± s.e. over "
-                f"seeds; MMP-online C = {main_table['mmp_c']:g} from training worlds)",
-                main_table, algs)
-    print_table("feedback: approximate-argmax (the weakest; MMP-online C = "
-                f"{weak['mmp_c']:g})", weak, ("MMP-online", "TPP"))
-    print(f"\nwall time {wall:.1f} s")
     if args.json is None:
-        suffix = "_synthetic" if args.world == "synthetic" else ""
+        suffix = "_synthetic" if args.world != ex.ManipulationWorld.name else ""
         args.json = ROOT / "bench" / "results" / f"coactive_table21{suffix}.json"
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"config": cfg.__dict__, "replace_top": main_table,
-                                     "approximate_argmax": weak, "wall_s": wall,
-                                     "published": PUBLISHED}, indent=1, default=list))
-
+    out: dict = {"config": cfg.__dict__, "published": PUBLISHED}
+    tables = {}
+    for kind, key, title, which in (
+            ("click-one-to-replace-top", "replace_top", "feedback: click-one-to-replace-top "
+             "(nDCG@1 (nDCG@3), mean ± s.e. over seeds; MMP-online C = {c:g} from training "
+             "worlds)", algs),
+            ("waypoint-correction", "waypoint_correction", "feedback: waypoint-correction "
+             "(zero-G: one waypoint moved in joint space, re-checked and re-featurized in "
+             "pybullet: an improvement that is no candidate; MMP-online C = {c:g})",
+             ("MMP-online", "TPP")),
+            ("approximate-argmax", "approximate_argmax", "feedback: approximate-argmax (the "
+             "weakest; MMP-online C = {c:g})", ("MMP-online", "TPP"))):
+        if args.only and kind not in args.only:
+            continue
+        tables[key] = (title, which, ex.table21(cfg, kind=kind, algorithms=which,
+                                                progress=tick))
+        print(file=sys.stderr)
+        out[key] = tables[key][2]
+        out["wall_s"] = time.perf_counter() - t0
+        args.json.write_text(json.dumps(out, indent=1, default=list))  # after every table
+    wall = time.perf_counter() - t0
+    print(f"Table 2.1 analogue on the {cfg.world} world: {len(cfg.seeds)} world seeds x "
+          f"{cfg.users} users x {cfg.tasks_per_class} tasks per class, {cfg.iterations} "
+          f"feedbacks, {cfg.candidates} candidates per context ({total} user-worlds)")
+    for title, which, table in tables.values():
+        print_table(title.format(c=table["mmp_c"]), table, which)
+    print(f"\nwall time {wall:.1f} s")
 
 if __name__ == "__main__":
     main()

@@ -260,3 +260,42 @@ def test_standardized_learners_do_not_depend_on_feature_units(world: SyntheticWo
     assert np.allclose(np.concatenate([w_O.ravel(), w_E]), raw[CONCEPTS.index("sharp")])
     with pytest.raises(ValueError, match="scale must be 219 positive numbers"):
         TPP(scale=np.ones(5))
+
+
+def test_waypoint_correction_on_the_pybullet_world_edits_real_trajectories(tmp_path) -> None:
+    from learners.coactive.sim import ManipulationWorld
+
+    world = ManipulationWorld(0, n_candidates=4, cache_dir=tmp_path)
+    ctx = world.context("environment", "mug", 0, 3)
+    assert ctx.correct is not None
+    options = ctx.correct(0, 1, 0.5)
+    assert options and all(o.shape == (N_O + N_E,) for o in options)
+    assert not any(np.allclose(o, ctx.phi[0]) or np.allclose(o, ctx.phi[1]) for o in options)
+    # the features are the planner's of an edited trajectory, not an interpolation of phi
+    blend = ctx.phi[0] + 0.5 * (ctx.phi[1] - ctx.phi[0])
+    assert not any(np.allclose(o, blend) for o in options)
+    [user] = population(1, seed=0, task_specific=0.0)
+    gains = []
+    for s in range(4):
+        c = world.context("environment", "mug", 0, s)
+        fb = user.feedback(c, np.arange(c.n), "waypoint-correction")
+        if fb.phi is not None:
+            gains.append(user.regret_terms(c, 0, fb)[1])
+    assert all(g > 0 for g in gains)
+
+
+def test_a_context_cached_without_trajectories_is_resampled_for_a_correction(tmp_path) -> None:
+    from learners.coactive.sim import ManipulationWorld
+    from learners.publish import load_npz, npz_bytes
+
+    world = ManipulationWorld(0, n_candidates=3, cache_dir=tmp_path)
+    first = world.context("human", "knife", 1, 0)
+    [path] = list(tmp_path.glob("*.npz"))
+    old = {k: v for k, v in load_npz(path.read_bytes()).items() if k in ("phi", "length")}
+    path.write_bytes(npz_bytes(old))  # as caches written before the joints were kept
+    again = ManipulationWorld(0, n_candidates=3, cache_dir=tmp_path).context("human", "knife",
+                                                                             1, 0)
+    assert np.array_equal(again.phi, first.phi)
+    assert [o.tolist() for o in again.correct(0, 1, 0.4)] == [
+        o.tolist() for o in first.correct(0, 1, 0.4)]
+    assert "joints" in load_npz(path.read_bytes())  # kept from now on

@@ -198,3 +198,26 @@ def test_validity_checker_refuses_arm_self_collision(scene) -> None:
     scene_world = world_for(ctx)
     assert all(scene_world.self_collision() is None for c in cands for q in c
                if scene_world.is_valid(q))
+
+
+def test_waypoint_correction_is_a_joint_space_edit_checked_in_pybullet(scene) -> None:
+    from planners.manipulation.correction import CorrectionError, correct_waypoint
+
+    ctx, cands = scene
+    world = world_for(ctx)
+    top, other = cands[0], cands[2]
+    q = top[12] + 0.5 * (other[12] - top[12])
+    edited = correct_waypoint(world, top, 12, q)
+    assert edited.shape == top.shape and np.allclose(edited[12], q)
+    moved = np.abs(edited - top).max(axis=1) > 1e-12
+    assert moved[12] and not moved[:8].any() and not moved[17:].any()  # neighbours follow
+    assert all(world.is_valid(c) for c in edited)
+    assert not np.allclose(features(ctx, edited), features(ctx, top))  # re-featurized
+    into_table = np.clip(top[12] + np.array([0, 1.0, 0, 1.0, 0, 0, 0]), world.lower,
+                         world.upper)
+    with pytest.raises(CorrectionError, match="moving waypoint 12 there puts the arm"):
+        correct_waypoint(world, top, 12, into_table)
+    with pytest.raises(CorrectionError, match="waypoint index 0 cannot be moved: use 1..28"):
+        correct_waypoint(world, top, 0, q)
+    with pytest.raises(CorrectionError, match=r"q\[2\] = 9.000 rad is outside joint 2"):
+        correct_waypoint(world, top, 12, np.where(np.arange(7) == 2, 9.0, q))

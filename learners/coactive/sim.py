@@ -13,6 +13,7 @@ Sampling costs about half a second per context, so contexts can be cached as npz
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,10 @@ from learners.coactive.world import ATTRIBUTES, Context, ObjectSpec
 from learners.publish import load_npz, npz_bytes
 
 __all__ = ["ManipulationWorld"]
+
+#: Waypoints a simulated user tries to move in one correction (the one perceived best is
+#: given as feedback).
+CORRECTION_TRIES = 3
 
 
 class ManipulationWorld:
@@ -64,7 +69,8 @@ class ManipulationWorld:
         phi = arrays["phi"]
         return Context(key, task_class, by_name[name], env_name,
                        phi[:, :144].reshape(-1, 6, 6, 4).copy(), phi[:, 144:].copy(),
-                       arrays["length"])
+                       arrays["length"],
+                       correct=self._corrector(key, task_class, name, env, sample, arrays))
 
     def contexts(self, task_class: str, count: int, *, start: int = 0,
                  objects: list[str] | None = None, envs: list[int] | None = None
@@ -99,8 +105,58 @@ class ManipulationWorld:
             phi = np.array([features(ctx, c.joints) for c in cands])
             length = np.array([float(np.linalg.norm(np.diff(c.joints, axis=0), axis=1).sum())
                                for c in cands])
-            return {"phi": phi, "length": length}
+            return {"phi": phi, "length": length, "joints": np.array([c.joints for c in cands]),
+                    "context_seed": np.array([ctx.seed])}
         raise ValueError(f"no plannable layout for {held} ({task_class}, env {env}): {last}")
+
+    # -- waypoint corrections (zero-G) on the real trajectories --------------------------
+    def _corrector(self, key: str, task_class: str, held: str, env: int, sample: int,
+                   arrays: dict[str, np.ndarray]) -> Callable[[int, int, float],
+                                                              list[np.ndarray]]:
+        """``correct(top, target, step)`` for one context: up to ``CORRECTION_TRIES`` edits
+        of candidate ``top``, each moving one of the waypoints where it differs most from
+        ``target`` (joint space) ``step`` of the way there (half that if the arm would
+        collide), checked in pybullet and featurized; the edits that are valid."""
+        state: dict[str, np.ndarray] = {}
+
+        def correct(top: int, target: int, step: float) -> list[np.ndarray]:
+            from planners.manipulation import features, make_context, world_for
+            from planners.manipulation.correction import CorrectionError, correct_waypoint
+
+            if "joints" not in state:
+                full = arrays if "joints" in arrays else self._resample(
+                    key, task_class, held, env, sample)
+                if not np.allclose(full["phi"], arrays["phi"]):
+                    raise ValueError(f"cached context {key} no longer matches what the "
+                                     f"sampler plans; delete the cache {self.cache_dir}")
+                state.update(joints=full["joints"], seed=full["context_seed"])
+            pctx = make_context(task_class, int(state["seed"][0]), held=held)
+            world = world_for(pctx)
+            a, b = state["joints"][top], state["joints"][target]
+            gap = np.linalg.norm(b - a, axis=1)
+            gap[:2] = gap[-2:] = -1.0  # the grasp and the placing stay
+            out: list[np.ndarray] = []
+            for k in np.argsort(-gap)[:CORRECTION_TRIES]:
+                if gap[k] <= 1e-6:
+                    break
+                for frac in (step, step / 2):
+                    try:
+                        edited = correct_waypoint(world, a, int(k), a[k] + frac * (b[k] - a[k]))
+                    except CorrectionError:
+                        continue
+                    out.append(features(pctx, edited))
+                    break
+            return out
+
+        return correct
+
+    def _resample(self, key: str, task_class: str, held: str, env: int, sample: int
+                  ) -> dict[str, np.ndarray]:
+        """A context cached before trajectories were kept: sample it again (deterministic:
+        the same features) and keep the joints too."""
+        arrays = self._sample(task_class, held, env, sample)
+        self._store(key, arrays)
+        return arrays
 
     def _path(self, key: str) -> Path | None:
         if self.cache_dir is None:

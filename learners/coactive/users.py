@@ -160,8 +160,20 @@ class User:
                 return Feedback(kind, None)
             target = int(np.argmax(np.where(better, perceived, -np.inf)))
             step = float(np.clip(self._rng.normal(0.45, 0.15), 0.1, 0.9))
-            phi = ctx.phi[top] + step * (ctx.phi[target] - ctx.phi[top])
-            return Feedback(kind, None, phi)
+            if ctx.correct is None:  # no trajectories to edit: the edit in feature space
+                phi = ctx.phi[top] + step * (ctx.phi[target] - ctx.phi[top])
+                return Feedback(kind, None, phi)
+            # a real joint-space edit: of the waypoints tried, the one the user perceives
+            # best, if it truly improves on the top (else the user gives up: no feedback)
+            options = ctx.correct(top, target, step)
+            if not options:
+                return Feedback(kind, None)
+            s_opt = self._score(ctx, np.array(options))
+            seen = s_opt + self._rng.normal(0.0, self.noise * self._spread(ctx), len(options))
+            best = int(np.argmax(seen))
+            if s_opt[best] <= true[top]:
+                return Feedback(kind, None)
+            return Feedback(kind, None, np.asarray(options[best], dtype=float))
         raise ValueError(f"unknown feedback kind {kind!r}: use one of {', '.join(FEEDBACK_KINDS)}")
 
     def labels(self, ctx: Context) -> np.ndarray:

@@ -14,7 +14,8 @@ seed; the candidates of one context are diverse by construction (latents drawn a
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -80,6 +81,12 @@ class Context:
     phi_O: np.ndarray      # (n, M, M, 4)
     phi_E: np.ndarray      # (n, 75)
     length: np.ndarray     # (n,) path length, for the Geometric baseline
+    #: ``correct(top, target, step)``: the features of real corrections of candidate
+    #: ``top`` (one waypoint moved ``step`` of the way towards candidate ``target``'s, in
+    #: joint space, re-checked and re-featurized in pybullet); None where the world has no
+    #: trajectories to edit (the synthetic one: the correction is made in feature space).
+    correct: Callable[[int, int, float], list[np.ndarray]] | None = field(
+        default=None, compare=False, repr=False)
 
     @property
     def n(self) -> int:

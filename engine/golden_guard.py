@@ -273,6 +273,11 @@ class Guard:
     def close(self) -> None:
         self.holds.close()
 
+    def forget(self) -> None:
+        """Drop the cached golden queries and answers (the graph was reloaded or rebuilt)."""
+        self._order = -1
+        self._before = None
+
     def goldens(self) -> dict[str, Golden]:
         """The golden queries in force (cached while only this guard moves the KB position)."""
         now = self.kb.last_applied_order()

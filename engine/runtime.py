@@ -119,6 +119,7 @@ class Engine:
             return
         self.store.clear()
         self.builder.reset()
+        self.guard.forget()
         with gc_paused():
             self.loaded = self._load_memory()
 
@@ -171,6 +172,7 @@ class Engine:
             take_builder_role(self)
         self.store.clear()
         self.builder.reset()
+        self.guard.forget()
 
         def ops_by_doc():
             for doc in self.kb.applied(0):

@@ -375,3 +375,13 @@ def test_marking_refuses_a_cut_or_slow_golden_query(engine: Engine, tmp_path: Pa
                            expect=None, user="t")
     finally:
         lib.close()
+
+
+def test_a_reload_forgets_the_guards_cached_answers(engine: Engine) -> None:
+    submit_feeds(engine.kb, [fine_feed(1)])
+    engine.drain()
+    engine.guard.checked = 0
+    engine.reload()
+    submit_feeds(engine.kb, [fine_feed(2)])
+    engine.drain()
+    assert engine.guard.checked == 4  # before and after again: nothing cached past a reload

@@ -95,7 +95,8 @@ class OfflineClient:
         prelude, offset = library_prelude(self.subgraph.library, program)
         limits = self.limits
         if limit is not None:
-            limits = rql.limits_from({"limit": limit}, None)
+            limits = (limits.replace(limit=limit) if limits is not None
+                      else rql.limits_from({"limit": limit}, None))
         try:
             raw = rql.execute(self.store, prelude + program, params={**(params or {}), **kw},
                               limits=limits)

@@ -38,6 +38,7 @@ __all__ = ["AsOf", "AsOfError", "PastGraphs", "PastKB", "for_settings", "parse_a
            "trust_at"]
 
 ASOF_DIR = "asof"  # under the data dir: the interval snapshots
+MAX_TEXT = 64  # the longest as-of text read (an ISO 8601 time is at most 32 characters)
 EXAMPLE = "an integer KB position such as 1234, or an ISO 8601 time such as 2026-12-01T00:00Z"
 
 
@@ -74,6 +75,8 @@ def parse_as_of(value: int | str) -> int | float:
     """
     if isinstance(value, bool) or not isinstance(value, int | str):
         raise AsOfError(f"as_of {value!r} is not {EXAMPLE}")
+    if isinstance(value, str) and len(value) > MAX_TEXT:
+        raise AsOfError(f"as_of is {len(value)} characters long, not {EXAMPLE}")
     if isinstance(value, int):
         if value < 0:
             raise AsOfError(f"as_of position {value} is negative: give {EXAMPLE}")

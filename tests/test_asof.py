@@ -187,7 +187,7 @@ def test_time_maps_to_the_last_document_applied_by_then(engine: Engine) -> None:
 @pytest.mark.parametrize("bad,message", [
     ("yesterday", "not an integer KB position such as 1234, or an ISO 8601 time"),
     (-1, "negative"), (True, "not an integer"), (2.5, "not an integer"),
-    ("2026-13-01", "ISO 8601"),
+    ("2026-13-01", "ISO 8601"), ("2" * 10_000, "10000 characters long"),
 ])
 def test_bad_as_of_values_say_what_to_write(bad: Any, message: str) -> None:
     with pytest.raises(AsOfError, match=message):

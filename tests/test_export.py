@@ -99,6 +99,7 @@ def test_a_wordnet_slice_answers_offline_as_the_server_did(wordnet_engine: Engin
         got = rb.query(program)
         assert (got.value, got.truncated, got.reason) == _answer(want), program
         assert got.raw["as_of"]["position"] == 4
+    assert len(rb.query(WORDNET_PROGRAMS[0], limit=1).value) == 1
 
 
 def test_an_update_applied_equals_a_fresh_export_byte_for_byte(wordnet_engine: Engine,

@@ -16,7 +16,11 @@ lane (api/rql_lane.py: long programs run in a separate process, started on the f
 as a server that has been up a while has it; ``--no-lane`` runs the server without it
 (``ROBOBRAIN_RQL_SLOW_LANE=false``: long runs take turns in the server) for comparison.
 
+``--control`` adds a third run with the hostile client against a second server process on
+the same data: what the hostile client costs the robots through the machine's CPU alone.
+
     .venv/bin/python bench/hostile_bench.py [--requests 400] [--seconds 20] [--no-lane]
+                                            [--control]
 """
 
 from __future__ import annotations
@@ -76,10 +80,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(data_dir: Path, port: int, lane: bool = True) -> subprocess.Popen:
+def start_server(data_dir: Path, port: int, lane: bool = True, builder: bool = True
+                 ) -> subprocess.Popen:
     env = {**os.environ, "ROBOBRAIN_DATA_DIR": str(data_dir), "ROBOBRAIN_STARTER_KNOWLEDGE":
            "none", "ROBOBRAIN_API_KEYS": json.dumps(keys()), "ROBOBRAIN_ANONYMOUS_ROLE": "read",
-           "ROBOBRAIN_RQL_SLOW_LANE": "true" if lane else "false"}
+           "ROBOBRAIN_RQL_SLOW_LANE": "true" if lane else "false",
+           "ROBOBRAIN_BUILDER_MODE": "auto" if builder else "external"}
     cmd = [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')", "serve",
            "--port", str(port), "--workers", "1", "--log-level", "warning"]
     return subprocess.Popen(cmd, env=env, cwd=ROOT)
@@ -209,13 +215,14 @@ def pct(xs: list[float], p: float) -> float:
 
 
 def run(url: str, handles: list[str], n: int, seconds: float, hostile_conns: int,
-        kinds: tuple[str, ...] = KINDS) -> dict:
+        kinds: tuple[str, ...] = KINDS, hostile_url: str | None = None) -> dict:
     q: Any = mp.Queue()
     hq: Any = mp.Queue()
     hostile = None
     if hostile_conns:
         hostile = mp.Process(target=hostile_process,
-                             args=(url, hostile_conns, time.monotonic() + seconds, kinds, hq))
+                             args=(hostile_url or url, hostile_conns,
+                                   time.monotonic() + seconds, kinds, hq))
         hostile.start()
         time.sleep(1.0)  # let it get going: the robots start into a hostile server
     robots = mp.Process(target=robots_process, args=(url, handles, n, seconds, q))
@@ -242,6 +249,9 @@ def main() -> None:
     ap.add_argument("--hostile-conns", type=int, default=6)
     ap.add_argument("--no-lane", action="store_true",
                     help="serve without the RQL slow lane (long runs take turns in the server)")
+    ap.add_argument("--control", action="store_true",
+                    help="a third run: the hostile client against a second server process on "
+                    "the same data (what the machine's shared CPU alone costs the robots)")
     ap.add_argument("--kinds", default=",".join(KINDS),
                     help="what the hostile client sends, comma-separated: " + ", ".join(KINDS))
     args = ap.parse_args()
@@ -251,6 +261,7 @@ def main() -> None:
         port = free_port()
         url = f"http://127.0.0.1:{port}"
         proc = start_server(data, port, lane=not args.no_lane)
+        procs = [proc]
         try:
             wait_ready(url, proc)
             import httpx
@@ -260,16 +271,28 @@ def main() -> None:
             for h in handles[:20]:  # warm the caches the robots rely on
                 httpx.post(url + "/rql", json={**GOOD, "params": {"h": h}},
                            headers={"X-API-Key": "robot-0"})
+            other = None
+            if args.control:
+                other = f"http://127.0.0.1:{free_port()}"
+                procs.append(start_server(data, int(other.rsplit(":", 1)[1]),
+                                          lane=not args.no_lane, builder=False))
+                wait_ready(other, procs[-1])
+                if not args.no_lane:
+                    warm_lane(other)
             base = run(url, handles, args.requests, args.seconds, 0)
             kinds = tuple(k.strip() for k in args.kinds.split(","))
             hostile = run(url, handles, args.requests, args.seconds, args.hostile_conns, kinds)
+            control = None if other is None else run(
+                url, handles, args.requests, args.seconds, args.hostile_conns, kinds, other)
         finally:
-            proc.terminate()
-            try:
-                proc.wait(30)
-            except subprocess.TimeoutExpired:  # a server whose event loop is stuck
-                proc.kill()
-                proc.wait(30)
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                try:
+                    p.wait(30)
+                except subprocess.TimeoutExpired:  # a server whose event loop is stuck
+                    p.kill()
+                    p.wait(30)
     print(f"{ROBOTS} robots x <= {args.requests} one-hop queries, <= {args.seconds:g} s per "
           f"run; hostile client: {args.hostile_conns} connections; slow lane: "
           f"{'off' if args.no_lane else 'on'}; load average of the "
@@ -278,11 +301,18 @@ def main() -> None:
           f"{'hz p50':>8s} {'hz p99':>8s}   robots' status codes")
     report("robots alone", base)
     report("robots + hostile client", hostile)
+    if control is not None:
+        report("hostile on another server", control)
     ratio = pct(hostile["lat"], 0.99) / pct(base["lat"], 0.99)
     print(f"p99 with the hostile client / alone: {ratio:.2f}x; goal p99 < 50 ms: "
           f"{'met' if pct(hostile['lat'], 0.99) < 50 else 'NOT met'}")
     print("hostile client got:", ", ".join(f"{k} x{v}" for k, v in
                                           sorted(hostile.get("hostile", {}).items())))
+    if control is not None:
+        ratio = pct(control["lat"], 0.99) / pct(base["lat"], 0.99)
+        print(f"control, the hostile client on another server process: p99 / alone {ratio:.2f}x "
+              "(the machine's CPU, shared by every process, is all it has in common with the "
+              "robots' server)")
 
 
 if __name__ == "__main__":

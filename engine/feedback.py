@@ -73,7 +73,7 @@ def apply_edit(builder: GraphBuilder, doc: Document) -> list[Op]:
         for end in ends:
             if end not in found:
                 raise BuildError(f"add_edge: node '{end}' does not exist; add it first")
-        feed = {"nodes": [{"ref": h, "handle": h} for h in dict.fromkeys(ends)],
+        feed = {"nodes": [{"handle": h} for h in dict.fromkeys(ends)],
                 "edges": [{"src": edge["src"], "type": edge["type"], "dst": edge["dst"],
                            "props": edge.get("props") or {}}]}
         return builder.apply_feed(dataclasses.replace(doc, body=feed))

@@ -19,6 +19,7 @@ follows the KB as every API process does, never builds), then runs the program w
 budget counted from the first start, and answers with the JSON the server sends on:
 ``("answer", 200, body)``, ``("rejected", status, body)`` for a program that does not
 parse or analyze (the server caches it), ``("error", status, body)`` for other RQL errors.
+A ``check`` job (``/rql/explain`` of a large new text) only parses and analyzes.
 Answers from the lane say so: ``stats.lane`` is true.
 
 Large feed bodies (``POST /feeds`` over ``FEED_BYTES``) are parsed and stored in the KB by
@@ -300,6 +301,8 @@ class _Lane:
             return error("rejected", exc)
         except RecursionError:
             return error("rejected", rql.RQLLimitError(input_policy.NESTED_PROGRAM))
+        if job.get("kind") == "check":  # /rql/explain: it parses and analyzes; no run
+            return "answer", 200, b"", None
         self.graph.catch_up(job["position"])
         limit = job["limit"]
         limits = rql.limits_from({"limit": limit} if limit is not None else None,

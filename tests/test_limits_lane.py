@@ -98,6 +98,14 @@ def test_long_programs_run_in_the_lane_with_their_budget(tmp_path: Path) -> None
             again = post("# flood\n" + FLOOD)
             assert again.status_code == 422 and time.perf_counter() - t0 < 0.5
             assert again.json() == {"error": err}
+            # /rql/explain of a new large text: checked in the lane, rejection cached here
+            explained = h.post("/rql/explain", json={"program": "# explain\n" + FLOOD})
+            assert assert_envelope(explained, 422, "rql_analysis")["details"]["line"] == 7002
+            t0 = time.perf_counter()
+            assert post("# explain\n" + FLOOD).status_code == 422
+            assert time.perf_counter() - t0 < 0.5
+            ok = h.post("/rql/explain", json={"program": "# long\n" * 700 + "fetch (v)"})
+            assert ok.status_code == 200 and ok.json()["plan"]
             t0 = time.perf_counter()
             slow = assert_envelope(post(doubling(26)), 422, "rql_limit")
             took = time.perf_counter() - t0

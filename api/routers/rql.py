@@ -291,20 +291,23 @@ def _run_here(service: Service, prepared: _Prepared, program: str, params: dict[
 
 
 def _in_lane(service: Service, program: str, params: dict[str, Any], limit: int | None,
-             t0: float) -> bytes:
-    """Run the program in the slow lane (the budget counts from ``t0``); raises
-    :class:`Rejected` with the lane's error answer, caching a rejected program."""
+             t0: float, *, check: bool = False) -> bytes:
+    """Run the program in the slow lane (the budget counts from ``t0``; ``check``: only
+    parse and analyze it there); raises :class:`Rejected` with the lane's error answer,
+    caching a rejected program."""
     assert service.lane is not None
     prelude, offset = _prelude_for(service, program)
     key = _cache_key(service, program)
-    job = {"source": prelude + program, "offset": offset, "program": program,
-           "params": params, "limit": limit, "position": service.position, "t0": t0}
+    job = {"kind": "check" if check else "run", "source": prelude + program,
+           "offset": offset, "program": program, "params": params, "limit": limit,
+           "position": service.position, "t0": t0}
     settings = service.settings
     budget_s = settings.rql_time_budget_s
     reply = service.lane.run(job, max(t0 + budget_s - time.perf_counter(), 0.0)
                              + slack_s(budget_s))
     if reply.kind == "answer":
-        observe_gap_kind(service, program, params, reply.gap)
+        if not check:
+            observe_gap_kind(service, program, params, reply.gap)
         return reply.body
     entry = _Rejected(reply.status, reply.body)
     if reply.kind == "rejected":
@@ -357,6 +360,13 @@ async def explain(service: ServiceDep, _: Reader,
 
 def _explain(service: Service, request: RQLRequest) -> dict[str, Any]:
     rql = rql_module()
+    lane = service.lane
+    if lane is not None and lane.ready and len(request.program) > LONG_PROGRAM \
+            and _cache(service).get(_cache_key(service, request.program)) is None:
+        try:  # a large new text is checked in the lane first: a parse flood stays there
+            _in_lane(service, request.program, {}, None, time.perf_counter(), check=True)
+        except LaneUnavailable:
+            pass
     prepared = prepare(service, request.program)
     limits = rql.limits_from({"limit": request.limit} if request.limit else None,
                              service.settings)

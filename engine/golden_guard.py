@@ -269,6 +269,7 @@ class Guard:
         self._goldens: dict[str, Golden] = {}
         self._before: dict[str, _Verdict] | None = None
         self.checked = 0  # golden evaluations run (for tests and benchmarks)
+        self.pending = 0  # feeds of the batch being recorded that are applied but not recorded
 
     def close(self) -> None:
         self.holds.close()
@@ -323,7 +324,12 @@ class Guard:
                 yield docs[i], self._unguarded(builder, docs[i])
                 i += 1
                 continue
-            yield from self._feeds(builder, docs[i:j])
+            results = self._feeds(builder, docs[i:j])
+            for k, item in enumerate(results):
+                # applied to the graph, not recorded yet: a snapshot now would claim too little
+                self.pending = sum(1 for _, r in results[k + 1:] if isinstance(r, list))
+                yield item
+            self.pending = 0
             i = j
 
     def _guarded(self, doc: Document) -> bool:

@@ -151,7 +151,8 @@ class Engine:
 
         def applied(doc: Document, n_ops: int) -> None:
             self._ops_since_snapshot += n_ops
-            if self._ops_since_snapshot >= self.settings.snapshot_every_ops:
+            if (self._ops_since_snapshot >= self.settings.snapshot_every_ops
+                    and not self.guard.pending):  # (a checked batch is recorded in full first)
                 self.save_snapshot()  # bounds the replay after a crash
             if progress is not None:
                 progress(doc, n_ops)

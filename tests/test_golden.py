@@ -385,3 +385,29 @@ def test_a_reload_forgets_the_guards_cached_answers(engine: Engine) -> None:
     submit_feeds(engine.kb, [fine_feed(2)])
     engine.drain()
     assert engine.guard.checked == 4  # before and after again: nothing cached past a reload
+
+
+def test_a_snapshot_never_holds_feeds_the_kb_has_not_recorded(tmp_path: Path) -> None:
+    """A batch checked as one is applied before its feeds are recorded: a snapshot written
+    in between (snapshot_every_ops) must wait, or it would claim less than it holds."""
+    data = tmp_path / "data"
+    eng = open_engine(Settings(data_dir=data, starter_knowledge="none", snapshot_every_ops=1))
+    try:
+        submit_feeds(eng.kb, [SEED])
+        eng.drain()
+        mark(eng, "uses", USES, {"contains": "cup"}, params={"h": "human"})
+        late: list[str] = []
+
+        def check_snapshot(doc: object, n_ops: int) -> None:  # after each recorded feed
+            probe = MemoryStore()
+            order = int(probe.load_snapshot(data / "graph.snapshot")["applied_order"])
+            sources = {s for n in probe.iter_nodes() for s in n.sources}
+            sources |= {s for e in probe.iter_edges() for s in e.sources}
+            late.extend(s for s in sources if (eng.kb.get(s).applied_order or 0) > order
+                        or eng.kb.get(s).applied_order is None)
+
+        submit_feeds(eng.kb, [fine_feed(i) for i in range(4)])
+        assert eng.drain(progress=check_snapshot, snapshot_when_idle=False).applied == 4
+        assert late == []
+    finally:
+        eng.close()

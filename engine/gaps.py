@@ -183,6 +183,7 @@ class GapBook:
         return [Gap(k, p, orjson.loads(pa), a, w, f, la) for k, p, pa, a, w, f, la in rows]
 
     def count_open(self) -> int:
+        """How many questions are open (unanswered) now."""
         with self._lock:
             return self._db.execute("SELECT COUNT(*) FROM gaps WHERE answered_at IS NULL"
                                     ).fetchone()[0]

@@ -108,12 +108,14 @@ class HoldBook:
         self.kb.mark_held(doc_id, reason)
 
     def get(self, doc_id: str) -> Hold | None:
+        """Why ``doc_id`` was held (and how it was released), None if it never was."""
         with self._lock:
             row = self._db.execute("SELECT * FROM golden_holds WHERE doc_id=?",
                                    (doc_id,)).fetchone()
         return _hold(row) if row else None
 
     def list(self, *, open_only: bool = True, limit: int = 100) -> list[Hold]:
+        """The holds, oldest first: the ones still held, or (``open_only`` off) all."""
         where = "WHERE released IS NULL " if open_only else ""
         with self._lock:
             rows = self._db.execute(f"SELECT * FROM golden_holds {where}ORDER BY held_at, "
@@ -121,6 +123,7 @@ class HoldBook:
         return [_hold(r) for r in rows]
 
     def approved(self, doc_id: str) -> bool:
+        """Whether an admin released ``doc_id``: the guard then applies it unchecked."""
         with self._lock:
             row = self._db.execute("SELECT released FROM golden_holds WHERE doc_id=?",
                                    (doc_id,)).fetchone()

@@ -135,11 +135,15 @@ class KB:
         self._seal_key = self._load_seal_key()
 
     def _load_seal_key(self) -> bytes:
-        """This KB's secret, made once (of two processes opening a new KB, one writes it)."""
-        with self._lock, self._tx() as db:
-            db.execute("INSERT OR IGNORE INTO seal_key (id, key) VALUES (1, ?)",
-                       (secrets.token_bytes(32),))
-            return bytes(db.execute("SELECT key FROM seal_key").fetchone()[0])
+        """This KB's secret, made once (of two processes opening a new KB, one writes it);
+        an existing KB is only read, so opening it never waits for a writer."""
+        row = self._db.execute("SELECT key FROM seal_key").fetchone()
+        if row is None:
+            with self._lock, self._tx() as db:
+                db.execute("INSERT OR IGNORE INTO seal_key (id, key) VALUES (1, ?)",
+                           (secrets.token_bytes(32),))
+                row = db.execute("SELECT key FROM seal_key").fetchone()
+        return bytes(row[0])
 
     def close(self) -> None:
         with self._lock:

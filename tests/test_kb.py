@@ -477,3 +477,19 @@ def test_positions_by_time(kb):
     assert [kb.position_at(t) for t in times] == [1, 2, 3]
     assert kb.position_at((times[1] + times[2]) / 2) == 2
     assert kb.applied_at(4) is None and len(ids) == 3
+
+
+def test_opening_a_kb_does_not_wait_for_a_writer(tmp_path):
+    """The seal key of an existing KB is only read: a query process opens the KB while a
+    worker holds a long write transaction."""
+    KB(tmp_path / "kb.sqlite").close()
+    with closing(sqlite3.connect(tmp_path / "kb.sqlite", isolation_level=None)) as writer:
+        writer.execute("BEGIN IMMEDIATE")
+        writer.execute("INSERT INTO meta (key, value) VALUES ('busy', 'yes')")
+        t0 = time.monotonic()
+        reader = KB(tmp_path / "kb.sqlite")
+        try:
+            assert time.monotonic() - t0 < 5 and reader.get_meta("busy") is None
+        finally:
+            reader.close()
+            writer.execute("ROLLBACK")

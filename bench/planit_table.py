@@ -106,7 +106,25 @@ def _tables(cells: dict[tuple[str, str, str], dict[str, list[float]]],
                    for m in METHODS if m != "Ours" for k in KINDS) for s in rows}
     print(f"learned model best on misclassification and nDCG@1 / @3 in every room kind: {wins}",
           flush=True)
+    _margins(rows)
     return rows, wins
+
+
+def _margins(rows: dict[str, Any]) -> None:
+    """Per setting, room kind and metric: ours minus the best baseline, in standard errors of
+    the difference (test rooms taken as independent)."""
+    print("margin over the best baseline, in standard errors of the difference:")
+    for setting, table in rows.items():
+        for kind in KINDS:
+            parts = []
+            for metric, sign in (("miscls", -1), ("ndcg1", 1), ("ndcg3", 1)):
+                base = [(m, r[kind]) for m, r in table.items() if m != "Ours" and kind in r]
+                name, best = max(base, key=lambda mr: sign * mr[1][metric])
+                ours = table["Ours"][kind]
+                se = float(np.hypot(ours[f"{metric}_se"], best[f"{metric}_se"]))
+                parts.append(f"{metric} {sign * (ours[metric] - best[metric]) / se:+.1f} "
+                             f"(vs {name})")
+            print(f"  {setting:<6} {kind:<12} " + ", ".join(parts))
 
 
 
@@ -116,7 +134,12 @@ def main() -> None:
     ap.add_argument("--rooms", type=int, default=112)
     ap.add_argument("--per-room", type=int, default=22)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--margins-from", type=Path, help="only print the margins of a written "
+                    "planit_table.json")
     args = ap.parse_args()
+    if args.margins_from:
+        _margins(json.loads(args.margins_from.read_text())["table"])
+        return
     if args.quick:
         args.seeds, args.rooms, args.per_room = [0], 24, 10
     t0 = time.perf_counter()

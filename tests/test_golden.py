@@ -411,3 +411,34 @@ def test_a_snapshot_never_holds_feeds_the_kb_has_not_recorded(tmp_path: Path) ->
         assert late == []
     finally:
         eng.close()
+
+
+def test_on_the_bolt_store_a_held_feed_leaves_no_trace_and_approval_applies_it(
+        bolt_server, tmp_path: Path) -> None:
+    """The same guard on a real Bolt server (ArcadeDB): golden programs compiled to Cypher,
+    the journal's undo through the protocol; the graph equals the memory store's."""
+    graphs = []
+    for name, graph in (("memory", "memory"), ("bolt", bolt_server.fresh_database("golden"))):
+        eng = open_engine(Settings(data_dir=tmp_path / name, starter_knowledge="none",
+                                   graph=graph))
+        try:
+            submit_feeds(eng.kb, [SEED])
+            eng.drain()
+            mark(eng, "color", COLOR, {"equals": ["white"]})
+            before = graph_signature(eng.store)
+            bad, ok = submit_feeds(eng.kb, [REPAINT, SPOON])
+            assert eng.drain(max_docs=1).held == 1
+            assert graph_signature(eng.store) == before
+            eng.drain()
+            eng.guard.holds.approve(bad.id, user="admin")
+            eng.drain()
+            assert [eng.kb.get(d.id).status for d in (bad, ok)] == ["applied", "applied"]
+            assert rql.execute(eng.store, COLOR)["result"] == ["black"]
+            nodes, edges = graph_signature(eng.store)
+            graphs.append(([{k: v for k, v in n.items() if k not in ("created_at", "updated_at")}
+                            for n in nodes],
+                           [{k: v for k, v in e.items() if k not in ("created_at", "updated_at")}
+                            for e in edges]))
+        finally:
+            eng.close()
+    assert graphs[0][0] and graphs[0] == graphs[1]

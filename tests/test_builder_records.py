@@ -154,7 +154,7 @@ def test_reasons_name_what_is_wrong(kb, builder):
     assert kb.get(body_list).reason == "a 'feed' document's body must be a JSON object, got list"
     assert kb.get(kind).reason.startswith(
         "no handler for documents of kind 'gossip' in this GraphBuilder (it applies: edge_type, "
-        "edit, feed, feedback, trust")
+        "edit, feed, feedback, label, trust)")
     assert "nodes.0.type: node type 'not camel' must be CamelCase" in kb.get(camel).reason
     assert "unknown edge type 'CanUs'; did you mean 'CanUse'?" in kb.get(near).reason
     assert builder.store.count_nodes() == 0

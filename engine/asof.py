@@ -30,6 +30,7 @@ from engine.inference import InferenceBuilder
 from engine.kb import KB
 from engine.memory import MemoryStore
 from engine.perf import gc_paused
+from engine.runtime import SNAPSHOT_FILE
 from engine.settings import Settings
 
 log = logging.getLogger(__name__)
@@ -152,12 +153,16 @@ class PastKB:
 class PastGraphs:
     """Past graphs of one KB: interval snapshots on disk, an LRU of built graphs in memory.
 
-    ``every``: a snapshot every this many positions; ``cache_size``: graphs kept built.
-    Thread-safe (one graph is built at a time); the graphs it returns are shared: read them.
+    ``every``: a snapshot every this many positions; ``cache_size``: graphs kept built;
+    ``live_snapshot``: the data dir's own graph snapshot (engine.runtime), a starting point
+    for the positions at and after its own, so recent positions are cheap even before any
+    interval snapshot exists. Thread-safe (one graph is built at a time); the graphs it
+    returns are shared: read them.
     """
 
     def __init__(self, kb: KB, directory: Path, *, every: int = 500, cache_size: int = 2,
-                 default_trust: float = 0.6, wordnet_dir: Path | str | None = None) -> None:
+                 default_trust: float = 0.6, wordnet_dir: Path | str | None = None,
+                 live_snapshot: Path | None = None) -> None:
         if every < 1 or cache_size < 0:
             raise ValueError(f"every must be >= 1 and cache_size >= 0, got {every}, "
                              f"{cache_size}")
@@ -169,7 +174,10 @@ class PastGraphs:
         self.wordnet_dir = wordnet_dir
         self._lock = threading.Lock()
         self._cache: OrderedDict[int, MemoryStore] = OrderedDict()
-        self.stats = {"hits": 0, "built": 0, "replayed": 0, "snapshots_written": 0}
+        self.live_snapshot = Path(live_snapshot) if live_snapshot is not None else None
+        self._live_seen: tuple[int, int] | None = None  # (mtime_ns, position) of the last look
+        self.stats = {"hits": 0, "built": 0, "replayed": 0, "snapshots_written": 0,
+                      "from_live": 0}
 
     # -- snapshots on disk --------------------------------------------------------------------
     def _path(self, position: int) -> Path:
@@ -237,13 +245,42 @@ class PastGraphs:
                     self._cache.popitem(last=False)
             return store
 
+    def _from_live(self, store: MemoryStore, position: int, floor: int) -> int:
+        """Load the live graph snapshot into ``store`` if its position is in
+        ``(floor, position]`` (its position is remembered per file version, so a snapshot
+        of no use is not loaded again); returns that position, or 0."""
+        path = self.live_snapshot
+        if path is None:
+            return 0
+        try:
+            version = path.stat().st_mtime_ns
+        except OSError:
+            return 0
+        seen = self._live_seen
+        if seen is not None and seen[0] == version and not floor < seen[1] <= position:
+            return 0
+        try:
+            order = int(store.load_snapshot(path)["applied_order"])
+        except Exception as exc:  # only a cache: the interval snapshots and the KB remain
+            log.info("not starting from %s (%s)", path, exc)
+            store.clear()
+            return 0
+        self._live_seen = (version, order)
+        if floor < order <= position:
+            self.stats["from_live"] += 1
+            return order
+        store.clear()
+        return 0
+
     def _build(self, position: int) -> MemoryStore:
         store = MemoryStore()
-        start = 0
-        for s in reversed(self.snapshots()):
-            if s <= position and self._load(store, s):
-                start = s
-                break
+        below = [s for s in self.snapshots() if s <= position]
+        start = self._from_live(store, position, below[-1] if below else 0)
+        if not start:
+            for s in reversed(below):
+                if self._load(store, s):
+                    start = s
+                    break
         if start == position:
             return store
         builder = InferenceBuilder(PastKB(self.kb, trust_at(self.kb, start)), store,
@@ -279,4 +316,5 @@ def for_settings(kb: KB, settings: Settings) -> PastGraphs:
     return PastGraphs(kb, Path(settings.data_dir) / ASOF_DIR, every=settings.asof_snapshot_every,
                       cache_size=settings.asof_cache_size,
                       default_trust=settings.default_source_trust,
-                      wordnet_dir=settings.wordnet_dir)
+                      wordnet_dir=settings.wordnet_dir,
+                      live_snapshot=Path(settings.data_dir) / SNAPSHOT_FILE)

@@ -104,7 +104,8 @@ def test_as_of_equals_a_data_dir_rebuilt_from_the_kb_up_to_that_position(docs, d
         live = _live(root / "live", docs, drain_every)
         try:
             last = live.kb.last_applied_order()
-            past = PastGraphs(live.kb, root / "live" / "asof", every=every, cache_size=2)
+            past = PastGraphs(live.kb, root / "live" / "asof", every=every, cache_size=2,
+                              live_snapshot=live.snapshot_path)  # at the last drain
             positions = data.draw(st.lists(st.integers(0, last), min_size=1, max_size=3))
             for p in [*positions, last]:
                 ref = rebuilt_up_to(live.kb, p, root / f"ref{p}")
@@ -214,3 +215,20 @@ def test_trust_in_force_at_a_position_and_replays_never_write_the_kb(engine: Eng
     assert engine.kb.trust()["lab"] == 0.9  # the replay of the 0.2 document wrote nothing
     assert old == pytest.approx(0.2) and engine.store.get_nodes(["c0"])["c0"].belief == \
         pytest.approx(0.9)
+
+
+def test_recent_positions_start_from_the_data_dirs_own_snapshot(engine: Engine) -> None:
+    _chain(engine, 30)  # each drain ends with the graph snapshot: it is at position 30
+    for i in range(30, 35):
+        body = {"source": "lab", "nodes": [{"handle": f"c{i}", "name": f"c {i}"},
+                                           {"handle": f"c{i + 1}", "name": f"c {i + 1}"}],
+                "edges": [{"src": f"c{i}", "type": "IsTypeOf", "dst": f"c{i + 1}"}]}
+        engine.kb.submit("feed", body, source="lab", received_at=2_000.0 + i)
+        engine.drain(snapshot_when_idle=False)
+    past = PastGraphs(engine.kb, engine.data_dir / "asof", every=1000,
+                      live_snapshot=engine.snapshot_path)
+    assert graph_signature(past.graph(33)) == graph_signature(
+        PastGraphs(engine.kb, engine.data_dir / "other", every=1000).graph(33))
+    assert past.stats["from_live"] == 1 and past.stats["replayed"] == 3
+    past.graph(12)  # before the live snapshot: from the start (its position is remembered)
+    assert past.stats["from_live"] == 1 and past.stats["replayed"] == 3 + 12

@@ -7,7 +7,7 @@ the same run:
 3. POST /rql's gap count: ``api.gaps.observe`` per answer, beside the ``rql.execute`` it
    follows (an answered program and an empty one).
 
-    .venv/bin/python bench/golden_bench.py [--feeds 300] [--goldens 5,20]
+    .venv/bin/python bench/golden_bench.py [--feeds 600] [--goldens 5,20]
 """
 
 from __future__ import annotations
@@ -162,7 +162,7 @@ def gap_overhead(root: Path, n: int = 2000) -> dict[str, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--feeds", type=int, default=300)
+    ap.add_argument("--feeds", type=int, default=600)
     ap.add_argument("--goldens", default="5,20")
     args = ap.parse_args()
     feeds = new_feeds(args.feeds)

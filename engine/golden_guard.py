@@ -91,6 +91,7 @@ class HoldBook:
         self._lock = threading.Lock()
         self._db = sqlite3.connect(kb.path, check_same_thread=False, isolation_level=None,
                                    timeout=30.0)
+        self._db.execute("PRAGMA synchronous=NORMAL")  # as the KB's own connection (WAL)
         self._db.executescript(HOLDS_SCHEMA)
 
     def close(self) -> None:

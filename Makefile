@@ -4,9 +4,10 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 # Debian packages: what the service needs (the Dockerfile installs the same), and what only
-# the tests need (headless Chromium for the browser tests).
+# the tests need (headless Chromium for the browser tests; PostgreSQL's initdb + pg_ctl for the
+# throwaway cluster of the PostgreSQL KB tests).
 APT_PKGS := wordnet-base
-APT_TEST_PKGS := chromium
+APT_TEST_PKGS := chromium postgresql
 # The web visualizer: npm packages (ui/package-lock.json) bundled into api/static/vendor/.
 UI_DEPS   := ui/node_modules/.package-lock.json
 UI_BUNDLE := api/static/vendor/robobrain-ui.js

@@ -9,7 +9,10 @@ key, ``--hostile-conns`` connections) sends, round robin: slow programs salted w
 comment (each text new, so no cache knows it), the issue's hub-map program, and parse floods
 (96 KB programs that fail analysis, new and repeated). The bench prints the robots' p50 /
 p99 / max latency and /healthz latency for both runs, and what the hostile client got
-(answers, limit errors, 429s). Goal: robots' p99 under 50 ms with the hostile client.
+(answers, limit errors, 429s), and the robots' server's own garbage collections during
+each run (bench/gc_trace.py: passes, total and longest pause in ms, full ones): a collection
+stops every thread of the server, its event loop included. Goal: robots' p99 under 50 ms
+with the hostile client.
 
 Before measuring, the bench sends a few long programs until one is answered by the RQL slow
 lane (api/rql_lane.py: long programs run in a separate process, started on the first need),
@@ -86,7 +89,14 @@ def start_server(data_dir: Path, port: int, lane: bool = True, builder: bool = T
            "none", "ROBOBRAIN_API_KEYS": json.dumps(keys()), "ROBOBRAIN_ANONYMOUS_ROLE": "read",
            "ROBOBRAIN_RQL_SLOW_LANE": "true" if lane else "false",
            "ROBOBRAIN_BUILDER_MODE": "auto" if builder else "external"}
-    cmd = [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')", "serve",
+    if builder:  # the robots' server: its collector's passes are traced (bench/gc_trace.py)
+        env["ROBOBRAIN_BENCH_GC_OUT"] = str(data_dir.parent / "gc.json")
+    else:
+        env.pop("ROBOBRAIN_BENCH_GC_OUT", None)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT / "bench"), str(ROOT),
+                                                    env.get("PYTHONPATH")) if p)
+    cmd = [sys.executable, "-c", "import gc_trace; from api.cli import app; "
+           "app(prog_name='robobrain')", "serve",
            "--port", str(port), "--workers", "1", "--log-level", "warning"]
     return subprocess.Popen(cmd, env=env, cwd=ROOT)
 
@@ -226,8 +236,10 @@ def run(url: str, handles: list[str], n: int, seconds: float, hostile_conns: int
         hostile.start()
         time.sleep(1.0)  # let it get going: the robots start into a hostile server
     robots = mp.Process(target=robots_process, args=(url, handles, n, seconds, q))
+    t0 = time.perf_counter()
     robots.start()
     res = q.get()
+    res["window"] = (t0, time.perf_counter())
     robots.join()
     if hostile is not None:
         res["hostile"] = hq.get()
@@ -235,11 +247,21 @@ def run(url: str, handles: list[str], n: int, seconds: float, hostile_conns: int
     return res
 
 
-def report(name: str, res: dict) -> None:
+def gc_pauses(res: dict, events: list) -> str:
+    """The robots' server's collections during a run: passes, their total and the longest,
+    and the number of full (generation 2) ones."""
+    lo, hi = res["window"]
+    mine = [(d, g) for t, d, g in events if lo <= t <= hi]
+    full = sum(1 for _, g in mine if g == 2)
+    return (f"{len(mine):5d} {sum(d for d, _ in mine) * 1000:8.0f} "
+            f"{max([d for d, _ in mine] or [0]) * 1000:7.0f} {full:5d}")
+
+
+def report(name: str, res: dict, events: list) -> None:
     lat, health = res["lat"], res["health"]
     print(f"{name:26s} {len(lat):6d} {pct(lat, 0.5):8.2f} {pct(lat, 0.99):8.2f} "
-          f"{max(lat) * 1000:8.1f} {pct(health, 0.5):8.2f} {pct(health, 0.99):8.2f}   "
-          f"{res['codes']}")
+          f"{max(lat) * 1000:8.1f} {pct(health, 0.5):8.2f} {pct(health, 0.99):8.2f} "
+          f"{gc_pauses(res, events)}   {res['codes']}")
 
 
 def main() -> None:
@@ -293,16 +315,19 @@ def main() -> None:
                 except subprocess.TimeoutExpired:  # a server whose event loop is stuck
                     p.kill()
                     p.wait(30)
+        gc_file = Path(tmp) / "gc.json"
+        events = json.loads(gc_file.read_text()) if gc_file.exists() else []
     print(f"{ROBOTS} robots x <= {args.requests} one-hop queries, <= {args.seconds:g} s per "
           f"run; hostile client: {args.hostile_conns} connections; slow lane: "
           f"{'off' if args.no_lane else 'on'}; load average of the "
           f"machine at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'run':26s} {'reqs':>6s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s} "
-          f"{'hz p50':>8s} {'hz p99':>8s}   robots' status codes")
-    report("robots alone", base)
-    report("robots + hostile client", hostile)
+          f"{'hz p50':>8s} {'hz p99':>8s} {'gc n':>5s} {'gc ms':>8s} {'gc max':>7s} "
+          f"{'full':>5s}   robots' status codes")
+    report("robots alone", base, events)
+    report("robots + hostile client", hostile, events)
     if control is not None:
-        report("hostile on another server", control)
+        report("hostile on another server", control, events)
     ratio = pct(hostile["lat"], 0.99) / pct(base["lat"], 0.99)
     print(f"p99 with the hostile client / alone: {ratio:.2f}x; goal p99 < 50 ms: "
           f"{'met' if pct(hostile['lat'], 0.99) < 50 else 'NOT met'}")

@@ -5,6 +5,7 @@ strength 2 moved by feedback). The mutation run of engine/inference/ relies on i
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -135,3 +136,22 @@ def test_evidence_is_bounded(world):
                                 None, None) for i in range(MAX_EVIDENCE_DOCS + 1)])
     got: dict[str, Any] = evidence_of(eng.kb, [s.id for s in subs])
     assert list(got) == [s.id for s in subs[:MAX_EVIDENCE_DOCS]]
+
+
+def test_twenty_edge_operations_are_listed_by_default(world):
+    eng, _ = world
+    hub = {"source": "hub", "nodes": [{"handle": "hub"}, *({"handle": f"s{i}"} for i in range(21))],
+           "edges": [{"src": "hub", "type": "HasPart", "dst": f"s{i}"} for i in range(21)]}
+    submit_feeds(eng.kb, [hub])
+    eng.drain()
+    got = explain(eng.builder, "hub")
+    assert got["edge_ops"] == 21 and len(got["edges"]) == 20
+    assert sum(1 for h in got["history"] if h["op"] == "+e") == 20
+
+
+def test_a_source_document_the_kb_does_not_hold_shows_as_unknown(world):
+    eng, ids = world
+    [node] = eng.store.get_nodes(["fragile"]).values()
+    eng.store.put_nodes([replace(node, sources=[*node.sources, "f" * 32])])
+    got = explain(eng.builder, "fragile")
+    assert got["belief_model"]["sources"] == {"?": 0.6, "alpha": 0.6}

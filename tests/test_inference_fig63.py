@@ -107,7 +107,8 @@ def test_fig_6_3_split_and_merge(engine):
     # undo the merge, then the split: the graph is exactly (a) + the union of (b)
     from engine.inference.handlers import apply_undo  # noqa: F401  (registered handler)
 
-    undo(engine, split.id, expect_error="undo the later operations")
+    undo(engine, split.id, expect_error="undo the later operations on them first "
+                                        "(robobrain explain HANDLE lists them)")
     undo(engine, merge.id)
     undo(engine, split.id)
     after_undo = graph_signature(engine.store)
@@ -174,3 +175,27 @@ def test_restart_from_snapshot_takes_the_same_decisions(tmp_path):
     submit(two, MUG, 2.0)
     assert graph_signature(two.store) == expected
     two.close()
+
+
+def test_undone_decisions_stay_undone_for_later_feeds(tmp_path):
+    """An undo forbids its decision from then on: the same evidence again does not split Cup
+    (it is pinned) nor merge Mug' into Mug, in this process and after a restart from the
+    snapshot (the constraints come back from the undo documents, which are not replayed)."""
+    data = tmp_path / "data"
+    eng = Engine(Settings(data_dir=data, starter_knowledge="none"))
+    try:
+        submit(eng, CUP, 1.0)
+        submit(eng, CUP_IMAGES, 2.0)
+        split, merge = inference_ops(eng, submit(eng, MUG, 3.0))
+        undo(eng, merge.id)
+        undo(eng, split.id)
+        assert inference_ops(eng, submit(eng, {**MUG, "source": "another-lab"}, 5.0)) == []
+    finally:
+        eng.close()
+    eng = Engine(Settings(data_dir=data, starter_knowledge="none"))
+    try:
+        assert eng.loaded["from"] == "snapshot"
+        assert inference_ops(eng, submit(eng, {**MUG, "source": "third-lab"}, 6.0)) == []
+        assert "cup.concept" not in {n.handle for n in eng.store.iter_nodes()}
+    finally:
+        eng.close()

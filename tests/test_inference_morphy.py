@@ -18,7 +18,8 @@ FILES = {
                             "jean n 1 0 1 0 03594734\nblue_jean n 1 0 1 0 02767433\n"
                             "fly n 1 0 1 0 02190166\nwatch n 1 0 1 0 04555897\n"
                             "dish n 1 0 1 0 03206908\nbus n 1 0 1 0 02924116\n"
-                            "fez n 1 0 1 0 03325088\nfireman n 1 0 1 0 10091651\n\n",
+                            "fez n 1 0 1 0 03325088\nfireman n 1 0 1 0 10091651\n"
+                            "caf\xe9 n 1 0 1 0 02931294\n\n",  # Latin-1, as WordNet's files
     "noun.exc": "mice mouse\ngeese goose goose\nmice mouse mouse2\nlonely\n\n",
     "index.verb": LICENSE + "run v 1 0 1 0 01926311\nbake v 1 0 1 0 01664172\n"
                             "cry v 1 0 1 0 00064889\nwalk v 1 0 1 0 01904930\n"
@@ -42,7 +43,7 @@ def test_the_files_as_read(wn):
     assert m.exceptions == {"n": {"mice": ["mouse", "mouse2"], "geese": ["goose"]},
                             "v": {"ran": ["run"]}, "a": {}, "r": {}}
     assert m.lemmas["n"] == {"box", "glass", "man", "mouse", "jean", "blue_jean", "fly",
-                             "watch", "dish", "bus", "fez", "fireman"}  # no licence lines
+                             "watch", "dish", "bus", "fez", "fireman", "caf\xe9"}  # no licence
     assert m.lemmas["v"] == {"run", "bake", "cry", "walk", "hop"}
     assert m.lemmas["a"] == {"tall", "large"} and m.lemmas["r"] == set()
 

@@ -76,7 +76,7 @@ def explain(builder: GraphBuilder, handle: str, *, max_edge_ops: int = 20) -> di
     if node is None:
         return out
     doc_ids = list(node.sources)
-    sources = builder.kb.sources_of(doc_ids) if doc_ids else {}
+    sources = builder.kb.sources_of(doc_ids)
     distinct = sorted({sources.get(d, "?") for d in doc_ids})
     trust = {s: builder._trust.get(s, builder.default_trust) for s in distinct}
     prior = noisy_or(trust[s] for s in distinct)

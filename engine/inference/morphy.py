@@ -88,10 +88,10 @@ def _read_exc(path: Path) -> dict[str, list[str]]:
         text = path.read_text(encoding="latin-1")
     except OSError:
         return out
-    for line in text.splitlines():
-        t = line.split()
-        if len(t) >= 2:
-            out.setdefault(t[0], []).extend(b for b in t[1:] if b not in out.get(t[0], ()))
+    for words in map(str.split, text.splitlines()):
+        if len(words) >= 2:  # 'mice mouse': an inflected form, then its base forms
+            known = out.setdefault(words[0], [])
+            known.extend(b for b in dict.fromkeys(words[1:]) if b not in known)
     return out
 
 
@@ -100,7 +100,9 @@ def _read_index(path: Path) -> set[str]:
         text = path.read_text(encoding="latin-1")
     except OSError:
         return set()
-    return {line.split(" ", 1)[0] for line in text.splitlines() if line and line[0] != " "}
+    # Each lemma line starts with the lemma; the licence lines at the top start with spaces.
+    return {line.partition(" ")[0] for line in text.splitlines()
+            if line and not line.startswith(" ")}
 
 
 @lru_cache(maxsize=4)

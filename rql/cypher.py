@@ -174,8 +174,9 @@ class TemplateCypher:
         self.extra: list[str] = []  # correlated conditions (no parameter)
         for i, np in enumerate(t.nodes):
             v = self.node_var[i]
-            if i in self.same_node:
-                continue
+            # a node that is the enclosing query's element still has its own type and
+            # predicates (``map (λx → fetch (x {handle: 'cup'}) ...)``): only its binding is
+            # the correlation, and needs no condition
             if np.type is not None:
                 p = self.names.new()
                 self.conds.append(Cond(i, "type", ("type",), p, cond_text(v, "type", p)))
@@ -189,7 +190,8 @@ class TemplateCypher:
                     continue
                 p = self.names.new()
                 self.conds.append(Cond(i, pred.key, ("pred", k), p, cond_text(v, pred.key, p)))
-            if np.var is not None and np.var in self.bound and first.get(np.var, i) == i:
+            if i not in self.same_node and np.var is not None and np.var in self.bound \
+                    and first.get(np.var, i) == i:
                 p = self.names.new()
                 self.conds.append(Cond(i, "handle", ("bound", np.var), p,
                                        cond_text(v, "handle", p)))

@@ -112,6 +112,12 @@ CASES: list[tuple[str, str, dict[str, Any], dict[str, Any], int]] = [
     ("map: the definition itself as the function",
      "aff n := fetch (n) -[:HasAffordance {paramtype: 'pi'}]-> (v)\n"
      "map aff (fetch (x:Object))", {}, {}, 1),
+    ("map: the element with a predicate of its own (none agree)",
+     "map (λx → fetch (x {handle: 'cup'}) -[]-> (v)) (fetch ({handle: 'mug'}) -[]- (x))",
+     {}, {}, 1),
+    ("map: the element with a type of its own",
+     "map (λx → fetch (x:Object) <-[]- (v)) (fetch ({handle: 'human'}) -[]-> (x))",
+     {}, {}, 1),
     ("map: a variable-length inner fetch",
      "map (λx → fetch (x) <-[*1..2]- (y)) (fetch (x:Object))", {}, {}, 1),
     ("map: inner records and a cut of the inner answers",

@@ -141,7 +141,10 @@ def run_module(module: str, work_root: Path, max_children: int,
         return _run_in(result, prepare(module, tests, work_root / name), max_children, only)
     from engine.arcadedb import start_arcadedb
 
-    server = start_arcadedb(work_root / f"{name}-arcadedb")
+    root = work_root / f"{name}-arcadedb"
+    if root.exists():  # a server keeps its first root password: start from a fresh folder
+        shutil.rmtree(root)
+    server = start_arcadedb(root)
     try:
         work = prepare(module, tests, work_root / name, ("--bolt-url", server.url))
         return _run_in(result, work, 1, only)

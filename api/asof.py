@@ -22,8 +22,9 @@ def past_graphs(service: Service) -> PastGraphs:
     """This process's past graphs (made on first use)."""
     graphs = service.cache.get("asof")
     if graphs is None:
-        graphs = service.cache.setdefault("asof", for_settings(service.engine.kb,
-                                                               service.settings))
+        engine = service.engine
+        graphs = service.cache.setdefault("asof", for_settings(
+            engine.kb, service.settings, live_snapshot=engine.snapshot_path))
     return graphs
 
 

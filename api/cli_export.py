@@ -40,8 +40,8 @@ def _export(settings: Any, programs: list[str], params: dict[str, Any], *,
     try:
         if as_of is not None:
             at = resolve(engine.kb, as_of)
-            store, position, t = for_settings(engine.kb, settings).graph(at.position), \
-                at.position, at.time
+            past = for_settings(engine.kb, settings, live_snapshot=engine.snapshot_path)
+            store, position, t = past.graph(at.position), at.position, at.time
         else:
             store, position = engine.store, _live_position(engine)
             t = engine.kb.applied_at(position)

@@ -209,14 +209,15 @@ def _as_of(settings: Any, text: str, params: dict[str, Any], limits: Any,
     from api.cli_output import error
     from engine.asof import AsOfError, for_settings, resolve
     from engine.kb import KB
-    from engine.runtime import KB_FILE
+    from engine.runtime import KB_FILE, SNAPSHOT_FILE
 
     kb = KB(Path(settings.data_dir) / KB_FILE)
     try:
         try:
             at = resolve(kb, value)
             with err.status(f"rebuilding the graph as of KB position {at.position}"):
-                store = for_settings(kb, settings).graph(at.position)
+                store = for_settings(kb, settings, live_snapshot=Path(settings.data_dir)
+                                     / SNAPSHOT_FILE).graph(at.position)
         except AsOfError as exc:
             error(f"--as-of: {exc}")
             raise typer.Exit(EXIT_INVALID) from None

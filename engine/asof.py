@@ -30,7 +30,6 @@ from engine.inference import InferenceBuilder
 from engine.kb import KB
 from engine.memory import MemoryStore
 from engine.perf import gc_paused
-from engine.runtime import SNAPSHOT_FILE
 from engine.settings import Settings
 
 log = logging.getLogger(__name__)
@@ -310,11 +309,12 @@ class PastGraphs:
         return self.stats["snapshots_written"] - before
 
 
-def for_settings(kb: KB, settings: Settings) -> PastGraphs:
+def for_settings(kb: KB, settings: Settings, *, live_snapshot: Path | None = None
+                 ) -> PastGraphs:
     """The past graphs of a data dir, sized by its settings (``asof_snapshot_every``,
-    ``asof_cache_size``); snapshots in ``data_dir/asof``."""
+    ``asof_cache_size``); snapshots in ``data_dir/asof``; ``live_snapshot``: the data dir's
+    graph snapshot (``Engine.snapshot_path``)."""
     return PastGraphs(kb, Path(settings.data_dir) / ASOF_DIR, every=settings.asof_snapshot_every,
                       cache_size=settings.asof_cache_size,
                       default_trust=settings.default_source_trust,
-                      wordnet_dir=settings.wordnet_dir,
-                      live_snapshot=Path(settings.data_dir) / SNAPSHOT_FILE)
+                      wordnet_dir=settings.wordnet_dir, live_snapshot=live_snapshot)

@@ -104,13 +104,17 @@ def test_as_of_equals_a_data_dir_rebuilt_from_the_kb_up_to_that_position(docs, d
         live = _live(root / "live", docs, drain_every)
         try:
             last = live.kb.last_applied_order()
-            past = PastGraphs(live.kb, root / "live" / "asof", every=every, cache_size=2,
-                              live_snapshot=live.snapshot_path)  # at the last drain
+            past = PastGraphs(live.kb, root / "live" / "asof", every=every, cache_size=2)
+            # the data dir's own snapshot (at the last drain) as a starting point too
+            recent = PastGraphs(live.kb, root / "recent", every=every, cache_size=0,
+                                live_snapshot=live.snapshot_path)
             positions = data.draw(st.lists(st.integers(0, last), min_size=1, max_size=3))
             for p in [*positions, last]:
                 ref = rebuilt_up_to(live.kb, p, root / f"ref{p}")
                 try:
-                    assert graph_signature(past.graph(p)) == graph_signature(ref.store), p
+                    want = graph_signature(ref.store)
+                    assert graph_signature(past.graph(p)) == want, p
+                    assert graph_signature(recent.graph(p)) == want, p
                 finally:
                     ref.close()
             assert graph_signature(past.graph(last)) == graph_signature(live.store)

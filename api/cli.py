@@ -342,10 +342,10 @@ def feeds_list(
     """List feeds with their status (``feeds show ID`` for one)."""
     if ctx.invoked_subcommand:
         return
-    from engine.kb import KB
+    from engine.kb_protocol import open_kb
 
     settings = settings_of(ctx)
-    kb = KB(Path(settings.data_dir) / "kb.sqlite")
+    kb = open_kb(settings.kb, Path(settings.data_dir))
     try:
         docs = kb.list_documents(status=status, limit=limit)
     finally:
@@ -366,10 +366,10 @@ def feeds_list(
 def feeds_show(ctx: typer.Context, doc_id: str,
                as_json: Annotated[bool, typer.Option("--json")] = False) -> None:
     """One feed: status, rejection reason, metadata and body."""
-    from engine.kb import KB
+    from engine.kb_protocol import open_kb
 
     settings = settings_of(ctx)
-    kb = KB(Path(settings.data_dir) / "kb.sqlite")
+    kb = open_kb(settings.kb, Path(settings.data_dir))
     try:
         doc = kb.get(doc_id)
     finally:

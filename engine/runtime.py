@@ -21,7 +21,8 @@ from engine.golden import apply_golden
 from engine.golden_guard import Guard, Runner
 from engine.inference import InferenceBuilder
 from engine.input_policy import configure as configure_input_policy
-from engine.kb import KB, Document
+from engine.kb import Document
+from engine.kb_protocol import open_kb
 from engine.lease import loaded_position, take_builder_role
 from engine.memory import MemoryStore
 from engine.perf import gc_paused
@@ -68,7 +69,8 @@ class Engine:
         self.data_dir = Path(settings.data_dir)
         self.data_dir.mkdir(parents=True, exist_ok=True)
         configure_input_policy(max_depth=settings.input_max_depth)
-        self.kb = KB(self.data_dir / KB_FILE, lease_s=settings.builder_lease_s)
+        # 'sqlite' (data_dir/kb.sqlite) or a shared PostgreSQL database (ROBOBRAIN_KB)
+        self.kb = open_kb(settings.kb, self.data_dir, lease_s=settings.builder_lease_s)
         self.store = store if store is not None else open_store(settings)
         self.builder = InferenceBuilder(
             self.kb, self.store, default_trust=settings.default_source_trust,

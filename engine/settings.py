@@ -6,7 +6,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -14,6 +14,11 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="ROBOBRAIN_", env_file=None, extra="ignore")
 
     data_dir: Path = Field(Path("data"), description="KB, snapshot and local media live here")
+    kb: str = Field(
+        "sqlite", description="the KB: 'sqlite' (embedded, data_dir/kb.sqlite) or a "
+        "postgresql://user:pass@host:port/db URL that several API processes and workers on "
+        "several hosts share (docs/deploy.md)"
+    )
     graph: str = Field(
         "memory",
         description="graph store: 'memory' (embedded, in this process) or bolt://user:pass@host:port/db",
@@ -164,6 +169,14 @@ class Settings(BaseSettings):
         if self.environment == "development" and local and not self.api_keys:
             return "contribute"
         return "read"
+
+    @field_validator("kb")
+    @classmethod
+    def _known_kb(cls, value: str) -> str:
+        if value == "sqlite" or value.startswith(("postgresql://", "postgres://")):
+            return value
+        raise ValueError(f"ROBOBRAIN_KB '{value[:40]}' is not known: use 'sqlite' or "
+                         "postgresql://user:password@host:port/database")
 
     @model_validator(mode="after")
     def _safe_outside_development(self) -> Settings:

@@ -8,4 +8,5 @@ pytest_plugins = [
     "fixtures_s3",  # s3_server, s3_client, s3_prefix: moto_server on loopback (media store tests)
     "fixtures_bolt",  # bolt_server (ArcadeDB, once per run), bolt_store, store[memory|bolt]
     "fixtures_rql",  # rql_store[memory|memory-protocol]: the RQL conformance backends
+    "fixtures_postgres",  # postgres_server (initdb + pg_ctl, once per run), postgres_url
 ]

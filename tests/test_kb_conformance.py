@@ -1,0 +1,282 @@
+"""One KB suite, run against both implementations (the SQLite file and a real PostgreSQL
+server started by tests/fixtures_postgres.py): submit, idempotent resubmit, the outbox, status,
+the ops log, trust, meta, the builder lease and its fence, and the crash cases."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from engine.input_policy import InputRejected
+from engine.kb_protocol import KBProtocol, open_kb
+from engine.lease import BuilderBusy, LeaseLost
+from engine.oplog import EdgeOp, NodeOp
+from engine.settings import Settings
+
+ROOT = Path(__file__).resolve().parent.parent
+Opener = Callable[..., KBProtocol]
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def kb_url(request: pytest.FixtureRequest) -> str:
+    """The ROBOBRAIN_KB value of one backend (an empty database of its own)."""
+    if request.param == "sqlite":
+        return "sqlite"
+    return request.getfixturevalue("postgres_url")
+
+
+@pytest.fixture
+def open_one(kb_url: str, tmp_path: Path) -> Iterator[Opener]:
+    """Opens KB objects on one store (two objects: two would-be builders); closes them."""
+    opened: list[KBProtocol] = []
+
+    def opener(**kw: float) -> KBProtocol:
+        kb = open_kb(kb_url, tmp_path / "data", **kw)
+        opened.append(kb)
+        return kb
+
+    yield opener
+    for kb in opened:
+        kb.close()
+
+
+@pytest.fixture
+def kb(open_one: Opener) -> KBProtocol:
+    return open_one()
+
+
+def feed(i: int) -> dict:
+    return {"source": "t", "nodes": [{"handle": f"n{i}"}], "edges": []}
+
+
+def test_the_setting_selects_the_implementation(kb: KBProtocol, kb_url: str) -> None:
+    assert isinstance(kb, KBProtocol)
+    assert type(kb).__name__ == ("KB" if kb_url == "sqlite" else "PostgresKB")
+    assert Settings(kb=kb_url).kb == kb_url
+
+
+def test_an_unknown_kb_is_refused_with_what_to_write(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="postgresql://user:password@host:port/database"):
+        open_kb("mysql://x", tmp_path)
+    with pytest.raises(ValueError, match="ROBOBRAIN_KB 'mysql://x' is not known"):
+        Settings(kb="mysql://x")
+
+
+def test_an_unreachable_server_is_named_without_its_password(tmp_path: Path) -> None:
+    with pytest.raises(ConnectionError, match=r"postgresql://u:\*\*\*@127.0.0.1:1/db") as exc:
+        open_kb("postgresql://u:secret@127.0.0.1:1/db", tmp_path)
+    assert "secret" not in str(exc.value)
+
+
+def test_submit_is_idempotent_and_queues_once(kb: KBProtocol) -> None:
+    a = kb.submit("feed", feed(1), source="t", meta={"format": "native"}, original="{raw}")
+    b = kb.submit("feed", feed(1), source="other")
+    assert a.created and not b.created and a.id == b.id
+    assert kb.queue_length() == 1 and kb.counts() == {"queued": 1}
+    doc = kb.get(a.id)
+    assert (doc.kind, doc.source, doc.meta, doc.body, doc.status) == (
+        "feed", "t", {"format": "native"}, feed(1), "queued")
+    assert kb.get("nope") is None
+
+
+def test_submit_many_is_one_transaction(kb: KBProtocol) -> None:
+    bad = {"x": "\udcff"}  # a lone surrogate cannot be written
+    with pytest.raises(InputRejected):
+        kb.submit_many([("feed", feed(1), "t", None, None), ("feed", bad, "t", None, None)])
+    assert kb.counts() == {} and kb.queue_length() == 0  # nothing of the batch is kept
+    out = kb.submit_many([("feed", feed(i), "t", None, None) for i in range(3)])
+    assert [s.created for s in out] == [True] * 3 and kb.queue_length() == 3
+
+
+def test_the_queue_is_fifo_and_applied_orders_are_consecutive(kb: KBProtocol) -> None:
+    ids = [kb.submit("feed", feed(i), source="t").id for i in range(5)]
+    assert [d.id for d in kb.queued(3)] == ids[:3]
+    kb.mark_applied(ids[1], [NodeOp("+n", "n1")])
+    kb.mark_applied(ids[0], [])
+    kb.mark_rejected(ids[2], "bad edge type")
+    assert [d.id for d in kb.queued(10)] == ids[3:]
+    assert [(d.id, d.applied_order) for d in kb.applied()] == [(ids[1], 1), (ids[0], 2)]
+    assert [d.id for d in kb.applied(1)] == [ids[0]]
+    assert kb.last_applied_order() == 2
+    assert kb.get(ids[2]).reason == "bad edge type"
+    assert kb.counts() == {"applied": 2, "rejected": 1, "queued": 2}
+    with pytest.raises(ValueError, match="not queued"):
+        kb.mark_applied(ids[1], [])
+    assert kb.last_applied_order() == 2  # the refused write changed nothing
+
+
+def test_applied_pages_through_batches(kb: KBProtocol) -> None:
+    ids = [kb.submit("feed", feed(i), source="t").id for i in range(7)]
+    for i in ids:
+        kb.mark_applied(i, [])
+    assert [d.id for d in kb.applied(0, batch=2)] == ids
+    assert [d.applied_order for d in kb.applied(4, batch=3)] == [5, 6, 7]
+
+
+def test_held_documents_leave_the_queue_and_come_back_at_its_end(kb: KBProtocol) -> None:
+    a, b = (kb.submit("feed", feed(i), source="t").id for i in range(2))
+    kb.mark_held(a, "golden query q1 would change")
+    assert [d.id for d in kb.queued(5)] == [b] and kb.get(a).status == "held"
+    assert kb.requeue_held(a) and not kb.requeue_held(a) and not kb.requeue_held(b)
+    assert [d.id for d in kb.queued(5)] == [b, a]
+    with pytest.raises(ValueError, match="cannot be held"):
+        kb.mark_held("nope", "x")
+
+
+def test_listing_sources_trust_and_meta(kb: KBProtocol) -> None:
+    ids = [kb.submit("feed" if i % 2 else "feedback", feed(i), source=f"s{i}").id
+           for i in range(6)]
+    kb.mark_applied(ids[0], [])
+    assert [d.id for d in kb.list_documents(kind="feed")] == ids[1::2]
+    assert [d.id for d in kb.list_documents(limit=2, offset=1)] == ids[1:3]
+    assert [d.id for d in kb.list_documents(status="applied")] == [ids[0]]
+    assert kb.sources_of(ids[:3] + ["nope"]) == {ids[i]: f"s{i}" for i in range(3)}
+    kb.set_trust("s1", 0.9)
+    kb.set_trust("s1", 0.2)
+    with pytest.raises(ValueError, match=r"must be in \[0, 1\]"):
+        kb.set_trust("s2", 1.5)
+    assert kb.trust() == {"s1": 0.2}
+    assert kb.get_meta("k") is None
+    kb.set_meta("k", "1")
+    kb.set_meta("k", "2")
+    assert kb.get_meta("k") == "2"
+
+
+def test_the_ops_log_by_document_after_a_seq_and_rewritten(kb: KBProtocol) -> None:
+    a, b = (kb.submit("feed", feed(i), source="t").id for i in range(2))
+    kb.mark_applied(a, [NodeOp("+n", "x"), EdgeOp("+e", "x", "IsTypeOf", "y")])
+    kb.mark_applied(b, [NodeOp("~n", "y")])
+    rows = list(kb.ops())
+    assert [(did, ops) for _, did, ops in rows] == [
+        (a, [NodeOp("+n", "x"), EdgeOp("+e", "x", "IsTypeOf", "y")]), (b, [NodeOp("~n", "y")])]
+    assert [did for _, did, _ in kb.ops(after_seq=rows[0][0])] == [b]
+    assert [did for _, did, _ in kb.ops(doc_id=a)] == [a]
+    assert kb.rewrite_ops(iter([(b, [NodeOp("-n", "y")]), (a, [])])) == 1
+    assert [(did, ops) for _, did, ops in kb.ops()] == [(b, [NodeOp("-n", "y")])]
+
+
+def test_positions_by_time(kb: KBProtocol) -> None:
+    ids = [kb.submit("feed", feed(i), source="t").id for i in range(2)]
+    kb.mark_applied(ids[0], [])
+    t = time.time()
+    time.sleep(0.02)
+    kb.mark_applied(ids[1], [])
+    assert kb.position_at(0) == 0 and kb.position_at(t) == 1 and kb.position_at(t + 60) == 2
+    assert kb.applied_at(1) <= t < kb.applied_at(2) and kb.applied_at(3) is None
+
+
+def test_seals_verify_only_their_own_body_and_kb(open_one: Opener) -> None:
+    kb = open_one()
+    doc = kb.get(kb.submit("feed", feed(1), source="t", seal=True).id)
+    assert kb.sealed(doc)
+    assert not kb.sealed(kb.get(kb.submit("feed", feed(2), source="t").id))
+    forged = type(doc)(**{**{f: getattr(doc, f) for f in doc.__slots__}, "body": feed(3)})
+    assert not kb.sealed(forged)
+    assert open_one().sealed(doc)  # one KB, one key: a second object verifies it too
+
+
+def test_everything_survives_a_reopen(open_one: Opener) -> None:
+    kb = open_one()
+    a = kb.submit("feed", feed(1), source="t").id
+    kb.mark_applied(a, [NodeOp("+n", "n1")])
+    kb.set_trust("t", 0.7)
+    kb.set_meta("k", "v")
+    kb.close()
+    again = open_one()
+    assert again.get(a).applied_order == 1 and again.trust() == {"t": 0.7}
+    assert again.get_meta("k") == "v" and [d for _, d, _ in again.ops()] == [a]
+
+
+def test_concurrent_submitters_lose_nothing_and_store_each_once(open_one: Opener) -> None:
+    kbs = [open_one() for _ in range(4)]
+
+    def client(k: int) -> None:
+        for i in range(25):
+            kbs[k].submit("feed", feed(i % 40 + 10 * k), source=f"c{k}")
+
+    threads = [threading.Thread(target=client, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    distinct = {i % 40 + 10 * k for k in range(4) for i in range(25)}
+    assert kbs[0].queue_length() == len(distinct) == kbs[0].counts()["queued"]
+
+
+def test_one_of_two_kb_objects_holds_the_builder_lease(open_one: Opener) -> None:
+    a, b = open_one(), open_one()
+    doc = a.submit("feed", feed(1), source="t").id
+    assert a.acquire_builder().mine and a.holds_builder
+    lease = b.acquire_builder()
+    assert not lease.mine and lease.holder == a.holder and not b.holds_builder
+    assert b.builder_lease().holder == a.holder
+    with pytest.raises(BuilderBusy, match="only one process may apply the queue"):
+        b.mark_applied(doc, [])
+    assert b.queue_length() == 1  # the fenced-out write changed nothing
+    a.release_builder()
+    assert b.builder_lease() is None and b.acquire_builder().mine
+    b.mark_applied(doc, [])
+    assert a.last_applied_order() == 1
+
+
+def test_the_first_write_takes_a_free_lease_and_close_gives_it_back(open_one: Opener) -> None:
+    a, b = open_one(), open_one()
+    a.mark_applied(a.submit("feed", feed(1), source="t").id, [])
+    assert a.holds_builder and b.builder_lease().holder == a.holder
+    a.close()
+    assert b.builder_lease() is None and b.acquire_builder().mine
+
+
+def test_a_lost_lease_is_seen_by_the_fence(open_one: Opener) -> None:
+    a, b = open_one(lease_s=1.0), open_one(lease_s=1.0)
+    doc = a.submit("feed", feed(1), source="t").id
+    assert a.acquire_builder().mine
+    a._heartbeat.stop()  # a frozen holder: no more renewals  # noqa: SLF001
+    time.sleep(1.1)
+    assert b.acquire_builder().mine  # expired: taken over
+    with pytest.raises(LeaseLost, match="lost the builder lease"):
+        a.mark_applied(doc, [])
+    assert not a.holds_builder and b.queue_length() == 1
+    b.mark_applied(doc, [])
+
+
+def test_the_heartbeat_keeps_a_live_lease_past_its_ttl(open_one: Opener) -> None:
+    a, b = open_one(lease_s=1.0), open_one(lease_s=1.0)
+    assert a.acquire_builder().mine
+    time.sleep(1.5)
+    assert not b.acquire_builder().mine and a.holds_builder
+
+
+HOLDER = """
+import sys, time
+from pathlib import Path
+from engine.kb_protocol import open_kb
+kb = open_kb(sys.argv[1], Path(sys.argv[2]), lease_s=600)
+assert kb.acquire_builder().mine
+print("holding", flush=True)
+time.sleep(600)
+"""
+
+
+def test_a_killed_holder_frees_the_lease_at_once(kb_url: str, tmp_path: Path,
+                                                 open_one: Opener) -> None:
+    proc = subprocess.Popen([sys.executable, "-c", HOLDER, kb_url, str(tmp_path / "data")],
+                            cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "holding"
+        kb = open_one()
+        assert not kb.acquire_builder().mine  # a live holder on this host keeps it
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        assert kb.acquire_builder().mine  # its pid is gone: free now, not after 600 s
+    finally:
+        proc.kill()
+        proc.wait()

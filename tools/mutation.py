@@ -48,7 +48,10 @@ MODULES: dict[str, tuple[str, ...]] = {
                           "refs_of_one_feed_never_share_a_node"),
     "rql/analyzer.py": ("tests/test_rql_types.py", "tests/test_rql_conformance.py",
                         "tests/test_rql_runtime.py", *MEMORY_ONLY),
-    "rql/matcher.py": ("tests/test_rql_conformance.py", *MEMORY_ONLY),
+    # the matcher on both of its backends: the memory store natively and any store through
+    # the protocol (ProtocolAccess); the Bolt cases run the Cypher generator instead
+    "rql/matcher.py": ("tests/test_rql_conformance.py", "tests/test_rql_matcher.py",
+                       "-k", "not bolt"),
     "rql/cypher.py": ("tests/test_cypher.py", "tests/test_cypher_results.py"),
     "ingest/legacy.py": ("tests/test_legacy.py",),
 }

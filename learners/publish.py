@@ -254,7 +254,7 @@ def publish(publication: Publication, sink: Sink) -> Published:
 
 
 def _filename(mime: str) -> str:
-    return "image.png" if mime == "image/png" else "parameters.npz"
+    return {"image/png": "image.png", "image/gif": "image.gif"}.get(mime, "parameters.npz")
 
 
 def now() -> float:

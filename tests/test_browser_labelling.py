@@ -51,6 +51,13 @@ def test_a_contributor_labels_a_trajectory_and_the_label_is_stored(served: dict[
             pg.wait_for_function(
                 "() => { const i = document.getElementById('label-image');"
                 " return i && i.complete && i.naturalWidth > 100; }")
+            # the short animation: a robot moving along the trajectory (a GIF), and back
+            pg.click("#label-play")
+            pg.wait_for_function(
+                "() => { const i = document.getElementById('label-image');"
+                " return i.dataset.shows === 'animation' && i.complete && i.naturalWidth > 100; }")
+            assert pg.locator("#label-play").text_content() == "Still"
+            pg.click("#label-play")
             segments = pg.locator("#label-segments .seg").count()
             assert segments == 5
             send = pg.locator("#label-submit")

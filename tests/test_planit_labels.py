@@ -142,9 +142,32 @@ def test_cli_publishes_labelling_tasks_into_the_kb(tmp_path: Any) -> None:
         media = open_media(engine.settings)
         for n in nodes.values():
             assert media.stat(n.props["image"]).mime == "image/png"
+            assert media.stat(n.props["animation"]).mime == "image/gif"
+            with media.open(n.props["animation"]) as f:
+                assert f.read(6) == b"GIF89a"
             assert len(n.props["segments"]) == 5 and n.props["scene"]["name"]
     finally:
         engine.close()
     run = CliRunner().invoke(app, ["--data-dir", str(data), "plan", "labelling", "--per-room",
                                    "0"])
     assert run.exit_code == 2 and "per_scene >= 1" in run.output
+
+
+def test_trajectory_pictures_are_deterministic_and_refuse_bad_waypoints() -> None:
+    import io
+
+    from PIL import Image
+
+    from learners.planit.crowd import sample_trajectories
+    from learners.planit.labelling import segments_of
+    from learners.planit.render import trajectory_gif, trajectory_images
+
+    scene = make_dataset(2, seed=5)[0]
+    pts = sample_trajectories(scene, 1, 5)[0].points
+    png, gif = trajectory_images(scene, pts, segments_of(len(pts)), frames=6)
+    assert png[:4] == b"\x89PNG" and Image.open(io.BytesIO(gif)).n_frames == 6
+    assert trajectory_gif(scene, pts, segments_of(len(pts)), frames=6) == gif  # same key
+    with pytest.raises(ValueError, match=r"shape \(n >= 2, 2\)"):
+        trajectory_images(scene, pts[:1], [(0, 1)])
+    with pytest.raises(ValueError, match="frames >= 2"):
+        trajectory_gif(scene, pts, [(0, len(pts))], frames=1)

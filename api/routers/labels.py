@@ -82,7 +82,8 @@ def tasks(service: ServiceDep, principal: Reader,
         out.append({"trajectory": node.handle, "name": node.name,
                     "scene": scene.get("name"), "kind": scene.get("kind"),
                     "segments": len(props.get("segments") or []),
-                    "image": props.get("image") or (node.media[0] if node.media else None)})
+                    "image": props.get("image") or (node.media[0] if node.media else None),
+                    "animation": props.get("animation")})
     return {"tasks": out, "labels": list(LABELS)}
 
 

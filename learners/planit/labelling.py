@@ -5,7 +5,8 @@ back as ``label`` KB documents (``POST /labels``), and the EM learner reads them
     planit.labelling -HasTrajectory-> planit.trajectory.<room>.<i>@<hash>   (Trajectory)
 
 A Trajectory node's props hold the scene file, the waypoints and the segment ranges; its
-media, the PNG of :func:`learners.planit.render.trajectory_png`.
+media, the PNG of :func:`learners.planit.render.trajectory_png` and a short GIF of a robot
+moving along it (``trajectory_gif``).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from ingest.labels import KIND, LABELS, TrajectoryLabel
 from learners.planit.crowd import Labelled, Trajectory, sample_trajectories
-from learners.planit.render import PNG_MIME, trajectory_png
+from learners.planit.render import GIF_MIME, PNG_MIME, trajectory_images
 from learners.publish import Publication
 from planners.navigation.scene import Scene, SceneError
 
@@ -51,6 +52,7 @@ def labelling_publication(scenes: Sequence[Scene], per_scene: int = 3, *, seed: 
                                     "name": "PlanIt labelling tasks"}]
     edges: list[dict[str, Any]] = []
     media: dict[str, bytes] = {}
+    mime: dict[str, str] = {}
     handles: list[str] = []
     for scene in scenes:
         for traj in sample_trajectories(scene, per_scene, seed):
@@ -60,20 +62,21 @@ def labelling_publication(scenes: Sequence[Scene], per_scene: int = 3, *, seed: 
                      "task": "planit-labelling", "labels": list(LABELS)}
             digest = hashlib.sha256(json.dumps(props, sort_keys=True).encode()).hexdigest()
             handle = f"planit.trajectory.{scene.name}.{traj.index}@{digest[:12]}"
-            png = trajectory_png(scene, np.asarray(pts), segs)
-            key = hashlib.sha256(png).hexdigest()
-            media[key] = png
+            png, gif = trajectory_images(scene, np.asarray(pts), segs)
+            key, anim = hashlib.sha256(png).hexdigest(), hashlib.sha256(gif).hexdigest()
+            media[key], media[anim] = png, gif
+            mime[key], mime[anim] = PNG_MIME, GIF_MIME
             nodes.append({"ref": handle, "handle": handle, "type": "Trajectory",
                           "name": f"{scene.name} trajectory {traj.index}",
-                          "props": {**props, "image": key},
-                          "media": [{"key": key, "mime": PNG_MIME, "show": True}]})
+                          "props": {**props, "image": key, "animation": anim},
+                          "media": [{"key": key, "mime": PNG_MIME, "show": True},
+                                    {"key": anim, "mime": GIF_MIME, "show": False}]})
             edges.append({"src": TASKS, "type": "HasTrajectory", "dst": handle})
             handles.append(handle)
     feed = {"source": SOURCE, "source_version": "1", "feed_type": "Labelling Tasks",
             "source_url": "robobrain://learners/planit/labelling", "nodes": nodes,
             "edges": edges}
-    return Publication(SOURCE, 0.9, feed, media, tuple(handles),
-                       {k: PNG_MIME for k in media})
+    return Publication(SOURCE, 0.9, feed, media, tuple(handles), mime)
 
 
 class ContributedLabels:

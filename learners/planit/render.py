@@ -17,9 +17,11 @@ from learners.planit.model import Affordance
 from planners.navigation.planner import draw_room
 from planners.navigation.scene import ACTIVITY_OBJECT, Scene
 
-__all__ = ["PNG_MIME", "SEGMENT_COLOURS", "heatmap_png", "trajectory_png"]
+__all__ = ["GIF_MIME", "PNG_MIME", "SEGMENT_COLOURS", "heatmap_png", "trajectory_gif",
+           "trajectory_images", "trajectory_png"]
 
 PNG_MIME = "image/png"
+GIF_MIME = "image/gif"
 #: Colours of the numbered segments in a labelling image (cycled past five).
 SEGMENT_COLOURS = ("#e41a1c", "#377eb8", "#4daf4a", "#984ea3", "#ff7f00")
 
@@ -65,14 +67,56 @@ def heatmap_png(aff: Affordance, heat: np.ndarray, extent_m: float = 2.0) -> byt
     return _png(fig)
 
 
+def _checked(points: np.ndarray, who: str) -> np.ndarray:
+    pts = np.asarray(points, float)
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
+        raise ValueError(f"{who}: need waypoints of shape (n >= 2, 2), got {pts.shape}")
+    return pts
+
+
 def trajectory_png(scene: Scene, points: np.ndarray,
                    segments: Sequence[tuple[int, int]]) -> bytes:
     """The room and one trajectory, each segment in its own colour and numbered from 1, as
     a contributor sees it before marking segments bad / neutral / good."""
-    pts = np.asarray(points, float)
-    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
-        raise ValueError(f"trajectory_png: need waypoints of shape (n >= 2, 2), got "
-                         f"{pts.shape}")
+    fig, _ = _trajectory_figure(scene, _checked(points, "trajectory_png"), segments)
+    return _png(fig)
+
+
+def trajectory_gif(scene: Scene, points: np.ndarray, segments: Sequence[tuple[int, int]],
+                   frames: int = 16, frame_ms: int = 150) -> bytes:
+    """A short animation of the same picture: a robot (a white disc) moving along the
+    trajectory, so a contributor sees which way and how close it passes each human."""
+    return trajectory_images(scene, points, segments, frames=frames, frame_ms=frame_ms)[1]
+
+
+def trajectory_images(scene: Scene, points: np.ndarray, segments: Sequence[tuple[int, int]],
+                      *, frames: int = 16, frame_ms: int = 150) -> tuple[bytes, bytes]:
+    """(:func:`trajectory_png`, :func:`trajectory_gif`) from one drawing of the room."""
+    from PIL import Image, ImageDraw
+
+    pts = _checked(points, "trajectory_gif")
+    if frames < 2:
+        raise ValueError(f"trajectory_gif: need frames >= 2, got {frames}")
+    fig, ax = _trajectory_figure(scene, pts, segments)
+    fig.canvas.draw()  # the room once; each frame only adds the robot on a copy
+    room = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy())
+    where = ax.transData.transform(pts)  # display pixels, origin at the bottom left
+    png = _png(fig)
+    images = []
+    for i in np.linspace(0, len(pts) - 1, frames).round().astype(int):
+        x, y = float(where[i, 0]), room.height - float(where[i, 1])
+        frame = room.copy()
+        ImageDraw.Draw(frame).ellipse((x - 6, y - 6, x + 6, y + 6), fill="white",
+                                      outline="black", width=2)
+        images.append(frame.quantize(colors=64, dither=Image.Dither.NONE))
+    buf = io.BytesIO()
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:],
+                   duration=frame_ms, loop=0)
+    return png, buf.getvalue()
+
+
+def _trajectory_figure(scene: Scene, pts: np.ndarray,
+                       segments: Sequence[tuple[int, int]]) -> tuple[Any, Any]:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 5 * scene.height / scene.width))
     ax.set_facecolor("#333333")
@@ -93,4 +137,4 @@ def trajectory_png(scene: Scene, points: np.ndarray,
     ax.set_xticks([])
     ax.set_yticks([])
     fig.tight_layout()
-    return _png(fig)
+    return fig, ax

@@ -110,10 +110,18 @@ export class LabellingPage {
         ...this.words.map((w) => h("button", { type: "button", "aria-pressed": "false",
           dataset: { segment: String(i), label: w }, onclick: (ev) => this.choose(i, w, ev.currentTarget) }, w))));
     }
+    const img = task.image ? h("img", { id: "label-image", alt: `trajectory in ${task.scene}`,
+      src: api.mediaUrl(task.image), dataset: { shows: "still" } }) : null;
+    const play = img && task.animation ? h("button", { type: "button", id: "label-play",
+      title: "Watch a robot move along the trajectory", onclick: () => {
+        const still = img.dataset.shows === "still";
+        img.src = api.mediaUrl(still ? task.animation : task.image);
+        img.dataset.shows = still ? "animation" : "still";
+        play.textContent = still ? "Still" : "Play";
+      } }, "Play") : "";
     this.work.replaceChildren(
       h("div.mono.muted", { id: "label-trajectory", text: task.trajectory }),
-      task.image ? h("img", { id: "label-image", alt: `trajectory in ${task.scene}`,
-        src: api.mediaUrl(task.image) }) : "",
+      img || "", h("div", {}, play),
       h("div", { id: "label-segments" }, rows),
       this.send, this.msg);
     this._renderList();

@@ -33,7 +33,8 @@ GRAPH: dict[str, Any] = {
         {"handle": "drinking", "name": "drinking", "type": "Activity", "belief": 0.9},
         {"handle": "pouring", "name": "pouring", "type": "Activity", "belief": 0.4,
          "props": {"n": False}},
-        {"handle": "gadget", "name": "gadget", "type": "odd-type", "belief": 0.5},
+        {"handle": "gadget", "name": "gadget", "type": "odd-type", "belief": 0.5,
+         "props": {"odd key": 1}},
         {"handle": "loopy", "name": "loopy", "type": "Concept", "belief": 0.5},
     ],
     "edges": [
@@ -144,6 +145,14 @@ CASES: list[tuple[str, str, dict[str, Any], dict[str, Any], int]] = [
      "filter (λx → x.name != 'mug') (fetch ({name: 'human'}) -[]-> (x))",
      {}, {"max_limit": 2, "limit": 2}, 1),
     ("not expressible: a null prop, the matcher runs it", "fetch (v {color: null})", {}, {}, 0),
+    ("not expressible: a prop key that is no identifier", "fetch (v {'odd key': 1})", {}, {}, 0),
+    ("anchored on the right, segments walked back to the anchor",
+     "fetch (v) -[s*1..2]-> ({handle: 'cup'})", {}, {}, 1),
+    ("a filter that does not fuse: its fetch, then the lambda",
+     "filter (λv → v.props.color == 'red') (fetch (v:Object))", {}, {}, 1),
+    ("a map that does not fuse: one query per element",
+     "map (λx → fetch ({name: 'human'}) -[]-> (v {name: x.name})) (fetch (x:Object))",
+     {}, {}, 4),
 ]
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -34,8 +35,8 @@ from engine.settings import Settings
 
 log = logging.getLogger(__name__)
 
-__all__ = ["AsOf", "AsOfError", "PastGraphs", "PastKB", "for_settings", "parse_as_of", "resolve",
-           "trust_at"]
+__all__ = ["AsOf", "AsOfError", "PastGraphs", "PastKB", "for_settings", "interval_snapshots",
+           "keep_interval_snapshot", "parse_as_of", "resolve", "trust_at"]
 
 ASOF_DIR = "asof"  # under the data dir: the interval snapshots
 MAX_TEXT = 64  # the longest as-of text read (an ISO 8601 time is at most 32 characters)
@@ -184,13 +185,7 @@ class PastGraphs:
 
     def snapshots(self) -> list[int]:
         """Positions that have an interval snapshot, ascending."""
-        if not self.directory.is_dir():
-            return []
-        out = []
-        for p in self.directory.glob("*.snapshot"):
-            if p.stem.isdigit():
-                out.append(int(p.stem))
-        return sorted(out)
+        return interval_snapshots(self.directory)
 
     def _doc_at(self, position: int) -> str | None:
         for doc in self.kb.applied(position - 1, batch=1):
@@ -307,6 +302,28 @@ class PastGraphs:
             with self._lock, gc_paused():
                 self._build(top)
         return self.stats["snapshots_written"] - before
+
+
+def interval_snapshots(directory: Path) -> list[int]:
+    """Positions that have an interval snapshot in ``directory``, ascending."""
+    if not directory.is_dir():
+        return []
+    return sorted(int(p.stem) for p in directory.glob("*.snapshot") if p.stem.isdigit())
+
+
+def keep_interval_snapshot(snapshot: Path, directory: Path, position: int) -> None:
+    """Keep the live graph's snapshot (just written at ``position``, naming its document)
+    as the interval snapshot of ``position``. Why: the builder passes every position once, so
+    it can leave the as-of snapshots behind as it goes and no question about the past ever
+    replays more than an interval. A hard link costs nothing; a copy where links fail."""
+    directory.mkdir(parents=True, exist_ok=True)
+    target = directory / f"{position:012d}.snapshot"
+    part = target.with_name(f"{position:012d}.{os.getpid()}-{threading.get_ident()}.part")
+    try:
+        os.link(snapshot, part)
+    except OSError:
+        shutil.copyfile(snapshot, part)
+    part.replace(target)
 
 
 def for_settings(kb: KB, settings: Settings, *, live_snapshot: Path | None = None

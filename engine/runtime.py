@@ -15,6 +15,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from engine.asof import ASOF_DIR, interval_snapshots, keep_interval_snapshot
 from engine.builder import BuildReport, Validator
 from engine.golden import KIND as GOLDEN_KIND
 from engine.golden import apply_golden
@@ -81,6 +82,10 @@ class Engine:
         self.guard = Guard(self.kb, golden_runner)
         self.builder.guard = self.guard
         self._ops_since_snapshot = 0
+        # The newest as-of interval snapshot (engine/asof.py): the builder keeps one every
+        # asof_snapshot_every positions as it applies, so no past position is far from one.
+        found = interval_snapshots(self.data_dir / ASOF_DIR)
+        self._asof_top = found[-1] if found else 0
         self.loaded: dict[str, Any] = {}
         if isinstance(self.store, MemoryStore):
             with gc_paused():
@@ -136,10 +141,21 @@ class Engine:
             # it loaded (a snapshot claiming more would skip documents on the next load).
             order = (self.kb.last_applied_order() if self.kb.holds_builder
                      else loaded_position(self))
+            meta: dict[str, Any] = {"applied_order": order}
+            if order:  # names the document it was written after (as-of checks it)
+                meta["doc_id"] = next((d.id for d in self.kb.applied(order - 1, batch=1)), None)
             with gc_paused():
-                self.store.save_snapshot(mine, {"applied_order": order})
+                self.store.save_snapshot(mine, meta)
             mine.replace(self.snapshot_path)
             self._ops_since_snapshot = 0
+            if self.kb.holds_builder and self._asof_due(order):
+                keep_interval_snapshot(self.snapshot_path, self.data_dir / ASOF_DIR, order)
+                self._asof_top = order
+
+    def _asof_due(self, order: int) -> bool:
+        """Whether the graph at ``order`` starts a new as-of interval (docs/asof.md)."""
+        every = self.settings.asof_snapshot_every
+        return order > 0 and order // every > self._asof_top // every
 
     # -- building -------------------------------------------------------------------------
     def drain(self, *, max_docs: int | None = None, progress: Progress | None = None,
@@ -151,11 +167,17 @@ class Engine:
         if not self.kb.holds_builder:
             take_builder_role(self)
 
+        position = self.kb.last_applied_order()  # the builder's own: it holds the lease
+
         def applied(doc: Document, n_ops: int) -> None:
+            nonlocal position
+            position += 1
             self._ops_since_snapshot += n_ops
-            if (self._ops_since_snapshot >= self.settings.snapshot_every_ops
-                    and not self.guard.pending):  # (a checked batch is recorded in full first)
-                self.save_snapshot()  # bounds the replay after a crash
+            due = (self._ops_since_snapshot >= self.settings.snapshot_every_ops  # crash replay
+                   or (isinstance(self.store, MemoryStore)  # as-of replays (docs/asof.md)
+                       and self._asof_due(position)))
+            if due and not self.guard.pending:  # (a checked batch is recorded in full first)
+                self.save_snapshot()
             if progress is not None:
                 progress(doc, n_ops)
 

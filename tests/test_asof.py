@@ -236,3 +236,32 @@ def test_recent_positions_start_from_the_data_dirs_own_snapshot(engine: Engine) 
     assert past.stats["from_live"] == 1 and past.stats["replayed"] == 3
     past.graph(12)  # before the live snapshot: from the start (its position is remembered)
     assert past.stats["from_live"] == 1 and past.stats["replayed"] == 3 + 12
+
+
+def test_the_live_builder_leaves_interval_snapshots_so_no_past_position_is_far(
+        tmp_path: Path) -> None:
+    """The first question about an old stretch replays at most one interval: the builder
+    kept a snapshot every ``asof_snapshot_every`` positions as it applied them (one drain of
+    a long queue included), and each equals the data dir rebuilt up to its position."""
+    eng = Engine(Settings(data_dir=tmp_path / "live", starter_knowledge="none",
+                          asof_snapshot_every=5))
+    try:
+        for i in range(23):  # queued, then applied in one drain
+            body = {"source": "lab", "nodes": [{"handle": f"c{i}", "name": f"c {i}"},
+                                               {"handle": f"c{i + 1}", "name": f"c {i + 1}"}],
+                    "edges": [{"src": f"c{i}", "type": "IsTypeOf", "dst": f"c{i + 1}"}]}
+            eng.kb.submit("feed", body, source="lab", received_at=1_000.0 + i)
+        eng.drain()
+        past = PastGraphs(eng.kb, eng.data_dir / "asof", every=5, cache_size=0)
+        assert past.snapshots() == [5, 10, 15, 20]
+        for p in (4, 9, 19, 23):
+            ref = rebuilt_up_to(eng.kb, p, tmp_path / f"ref{p}")
+            try:
+                past.stats["replayed"] = 0
+                assert graph_signature(past.graph(p)) == graph_signature(ref.store), p
+                assert past.stats["replayed"] == p % 5, p
+            finally:
+                ref.close()
+        assert past.stats["snapshots_written"] == 0  # all were the builder's
+    finally:
+        eng.close()

@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 from learners.coactive import experiments as ex  # noqa: E402
 
 OUT = ROOT / "bench" / "results"
+PARTS = ("fig2_10", "fig2_11", "fig2_12", "regret")
 
 
 def _plot(ax, curves: dict, names: list[str] | None = None, styles: dict | None = None) -> None:
@@ -52,6 +53,9 @@ def main() -> None:
                     choices=["planners.manipulation", "synthetic"])
     ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache")
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--only", nargs="*", default=None, choices=list(PARTS), metavar="PART",
+                    help=f"only these parts ({', '.join(PARTS)}); the JSON keeps the others'"
+                    " numbers from the last run")
     args = ap.parse_args()
     import matplotlib
 
@@ -69,6 +73,29 @@ def main() -> None:
     t0 = time.perf_counter()
     times: dict[str, float] = {}
 
+    store = args.out / f"coactive_figures{sfx}.json"
+    saved = json.loads(store.read_text()) if store.exists() and args.only else {}
+    results: dict = {k: v for k, v in saved.items() if k in (*PARTS, "mmp_c")}
+
+    def want(part: str) -> bool:
+        return args.only is None or part in args.only
+
+    if want("fig2_10"):
+        _fig2_10(cfg, args.out, sfx, plt, times, results)
+    if want("fig2_11"):
+        _fig2_11(cfg, args.out, sfx, plt, times, results)
+    if want("fig2_12"):
+        _fig2_12(cfg, args.out, sfx, plt, times, results)
+    if want("regret"):
+        _regret(cfg, args.out, sfx, plt, times, results)
+    wall = time.perf_counter() - t0
+    print("wall time " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items())
+          + f"; total {wall:.1f} s")
+    store.write_text(json.dumps({"config": cfg.__dict__, **results, "wall_s": wall,
+                                 "times_s": times}, default=list))
+
+
+def _fig2_10(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     t = time.perf_counter()
     mmp_c = ex.select_mmp_c(cfg)
     gen = ex.generalization(cfg, mmp_c=mmp_c)
@@ -83,14 +110,17 @@ def main() -> None:
     axes[0].legend(fontsize=8)
     fig.suptitle("Fig. 2.10 analogue: generalization to new tasks (simulated users)")
     fig.tight_layout()
-    fig.savefig(args.out / f"coactive_fig2_10{sfx}.png", dpi=110)
+    fig.savefig(out / f"coactive_fig2_10{sfx}.png", dpi=110)
     plt.close(fig)
     print("Fig. 2.10 (nDCG@3 at feedback 1 / mean over 20):")
     for setting in ex.SETTINGS:
         cells = ", ".join(f"{n} {gen[setting][n]['mean'][0]:.2f}/{np.mean(gen[setting][n]['mean']):.2f}"
                           for n in styles)
         print(f"  {setting}: {cells}")
+    results.update(fig2_10=gen, mmp_c=mmp_c)
 
+
+def _fig2_11(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     t = time.perf_counter()
     fb = ex.feedback_types(cfg)
     times["fig 2.11"] = time.perf_counter() - t
@@ -100,13 +130,16 @@ def main() -> None:
     ax.set_title("Fig. 2.11 analogue: feedback types, untrained TPP")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(args.out / f"coactive_fig2_11{sfx}.png", dpi=110)
+    fig.savefig(out / f"coactive_fig2_11{sfx}.png", dpi=110)
     plt.close(fig)
     print("Fig. 2.11 (untrained TPP, nDCG@1 mean over 20 feedbacks, measured alpha, mean slack):")
     for kind, c in fb.items():
         print(f"  {kind:<26} {np.mean(c['mean']):.3f}  alpha {c['alpha']:.3f}  "
               f"slack {c['slack']:.3f}")
+    results.update(fig2_11=fb)
 
+
+def _fig2_12(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     t = time.perf_counter()
     oracle = ex.oracle_crossover(cfg)
     times["fig 2.12"] = time.perf_counter() - t
@@ -116,13 +149,16 @@ def main() -> None:
     ax.set_title("Fig. 2.12 analogue: TPP vs Oracle-SVM on new tasks")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(args.out / f"coactive_fig2_12{sfx}.png", dpi=110)
+    fig.savefig(out / f"coactive_fig2_12{sfx}.png", dpi=110)
     plt.close(fig)
     print(f"Fig. 2.12: Oracle-SVM nDCG@1 {np.mean(oracle['Oracle-SVM']['mean']):.3f} (flat); "
           f"crossover (3-feedback moving average stays above it): TPP untrained at "
           f"{oracle['TPP untrained']['crossover']}, pre-trained at "
           f"{oracle['TPP pre-trained']['crossover']} (paper: about 5)")
+    results.update(fig2_12=oracle)
 
+
+def _regret(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     t = time.perf_counter()
     reg = ex.regret(cfg, T=60)
     times["regret"] = time.perf_counter() - t
@@ -138,19 +174,13 @@ def main() -> None:
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(args.out / f"coactive_regret{sfx}.png", dpi=110)
+    fig.savefig(out / f"coactive_regret{sfx}.png", dpi=110)
     plt.close(fig)
     print("Regret (T = 10 / 60) and eq. A.2 bound:")
     for kind, r in reg.items():
         print(f"  {kind:<26} REG {r['regret'][9]:.2f} / {r['regret'][-1]:.2f}   "
               f"bound {r['bound'][9]:.1f} / {r['bound'][-1]:.1f}")
-
-    wall = time.perf_counter() - t0
-    print("wall time " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items())
-          + f"; total {wall:.1f} s")
-    (args.out / f"coactive_figures{sfx}.json").write_text(json.dumps(
-        {"config": cfg.__dict__, "mmp_c": mmp_c, "fig2_10": gen, "fig2_11": fb,
-         "fig2_12": oracle, "regret": reg, "wall_s": wall}, default=list))
+    results.update(regret=reg)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,177 @@
+"""Why MMP-online and TPP rank as they do: diagnostics on the *training* world (seed 100).
+
+Nothing here is reported as a result or used to choose a setting of the reported worlds; it
+measures, on the world MMP-online's C is chosen on, the two things section 2.6.2 says
+decide the comparison:
+
+1. How far from optimal the feedback is. MMP-online takes every feedback ybar as an
+   optimal demonstration, i.e. as "ybar beats every candidate of its context"; the share of
+   those constraints that are true under the user's s* is printed per feedback kind, with
+   the mean rank of ybar among the candidates (0 = the user's best) and how often ybar is
+   the best. TPP only needs s*(ybar) > s*(y_top), which every re-rank click and correction
+   satisfies here.
+2. Feature units. Raw pybullet features span 1e-4 (spectral powers) to ~3 (angles); both
+   learners with raw features and with features standardized by their spread on training
+   contexts (``experiments.learner_scale``), MMP-online at each C of the grid.
+3. Candidates per context (``--part candidates``, on the synthetic world's training seed,
+   which samples in milliseconds): with more candidates, the first one better than the top
+   is further from the best, and MMP's "optimal demonstration" is wrong more often.
+
+    .venv/bin/python bench/coactive_why.py            # 4 users x 3 classes x 2 tasks
+    .venv/bin/python bench/coactive_why.py --part candidates
+    .venv/bin/python bench/coactive_why.py --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from learners.coactive import experiments as ex  # noqa: E402
+from learners.coactive.algorithms import TPP, MMPOnline, ranking  # noqa: E402
+from learners.coactive.session import run_online  # noqa: E402
+from learners.coactive.users import Feedback, User  # noqa: E402
+from learners.coactive.world import TASK_CLASSES, Context  # noqa: E402
+
+KINDS = ("click-one-to-replace-top", "click-one-from-5", "waypoint-correction",
+         "approximate-argmax")
+
+
+def true_scores(user: User, ctx: Context) -> np.ndarray:
+    """s* of every candidate up to a constant, through the regret terms only."""
+    return -np.array([user.regret_terms(ctx, j, Feedback("none", None))[0]
+                      for j in range(ctx.n)])
+
+
+def demonstration_quality(user: User, stream: list[Context], kind: str,
+                          scale: np.ndarray) -> dict[str, list[float]]:
+    """Per feedback of a TPP session: the share of MMP's constraints that hold, ybar's rank."""
+    tpp = TPP(scale=scale)
+    out: dict[str, list[float]] = {"holds": [], "rank": [], "best": []}
+    for ctx in stream:
+        order = ranking(tpp, ctx)
+        top = int(order[0])
+        fb = user.feedback(ctx, order, kind)
+        s = true_scores(user, ctx)
+        if fb.index is not None or fb.phi is not None:
+            _, gain, _ = user.regret_terms(ctx, top, fb)
+            s_bar = s[top] + gain
+            others = [j for j in range(ctx.n) if j != fb.index]
+            out["holds"].append(float(np.mean([s_bar >= s[j] - 1e-12 for j in others])))
+            out["rank"].append(float(np.sum(s > s_bar + 1e-12)))
+            out["best"].append(float(s_bar >= s.max() - 1e-12))
+        tpp.update(ctx, top, fb)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="2 users x 1 task per class")
+    ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache")
+    ap.add_argument("--part", nargs="*", default=["feedback", "units"],
+                    choices=["feedback", "units", "candidates"],
+                    help="which diagnostics (default: feedback and units, on the pybullet "
+                    "world)")
+    ap.add_argument("--json", type=Path, default=None, help="default: bench/results/"
+                    "coactive_why.json (coactive_why_candidates.json for that part alone)")
+    args = ap.parse_args()
+    if args.json is None:
+        alone = args.part == ["candidates"]
+        args.json = ROOT / "bench" / "results" / (
+            "coactive_why_candidates.json" if alone else "coactive_why.json")
+    if "candidates" in args.part:
+        candidates(args)
+    if {"feedback", "units"} & set(args.part):
+        pybullet(args)
+
+
+def candidates(args: argparse.Namespace) -> None:
+    """TPP vs MMP-online (C from the grid, best on this training world) on the synthetic
+    world's training seed at 15 / 30 / 60 candidates, with how often ybar is the best."""
+    users_n, tasks = (2, 1) if args.quick else (4, 2)
+    out: dict = {}
+    print("3. candidates per context (synthetic training world 100, click-one-to-replace-top;"
+          " nDCG@1 mean over 20 feedbacks):")
+    print(f"  {'n':>3} {'TPP':>6} {'MMP-online (best C)':>20} {'MMP constraints true':>21} "
+          f"{'ybar is the best':>17}")
+    for n in (15, 30, 60):
+        cfg = ex.Config(seeds=(100,), users=users_n, candidates=n, tasks_per_class=tasks,
+                        train_seeds=(100,))
+        scale = ex.learner_scale(cfg)
+        runs = list(ex._runs(cfg, cfg.seeds))
+        streams = [ex._task_stream(runs[0][1], cls, t, cfg.iterations, 50_000 + 10_000 * t)
+                   for cls in TASK_CLASSES for t in range(tasks)]
+        tpp = np.mean([run_online(TPP(scale=scale), u, st, ex.REPLACE_TOP).mean()["ndcg@1"]
+                       for _, _, u in runs for st in streams])
+        mmp = {c: np.mean([run_online(MMPOnline(C=c, scale=scale), u, st,
+                                      ex.REPLACE_TOP).mean()["ndcg@1"]
+                           for _, _, u in runs for st in streams]) for c in ex.C_GRID}
+        c_best = max(mmp, key=mmp.get)
+        q: dict[str, list[float]] = {"holds": [], "best": []}
+        for _, _, u in runs:
+            for st in streams:
+                d = demonstration_quality(u, st, ex.REPLACE_TOP, scale)
+                q["holds"] += d["holds"]
+                q["best"] += d["best"]
+        out[n] = {"TPP": float(tpp), "MMP-online": float(mmp[c_best]), "mmp_c": c_best,
+                  "holds": float(np.mean(q["holds"])), "best": float(np.mean(q["best"]))}
+        print(f"  {n:>3} {tpp:>6.3f} {mmp[c_best]:>14.3f} C={c_best:<4g} "
+              f"{out[n]['holds']:>21.3f} {out[n]['best']:>17.3f}")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    path = args.json if args.part == ["candidates"] else args.json.with_name(
+        args.json.stem + "_candidates.json")
+    path.write_text(json.dumps(out, indent=1))
+
+
+def pybullet(args: argparse.Namespace) -> None:
+    """Parts 1 and 2 on the pybullet training world."""
+    users_n, tasks = (2, 1) if args.quick else (4, 2)
+    cfg = ex.Config(world=ex.ManipulationWorld.name, cache_dir=str(args.cache), seeds=(100,),
+                    users=users_n, candidates=15, tasks_per_class=tasks, train_seeds=(100,))
+    t0 = time.perf_counter()
+    scale = ex.learner_scale(cfg)
+    runs = list(ex._runs(cfg, cfg.seeds))
+    streams = [ex._task_stream(runs[0][1], cls, t, cfg.iterations, 50_000 + 10_000 * t)
+               for cls in TASK_CLASSES for t in range(tasks)]
+    result: dict = {"config": cfg.__dict__, "demonstrations": {}, "units": {}}
+    print(f"training world 100, {users_n} users x {len(streams)} tasks x {cfg.iterations} "
+          f"feedbacks, {cfg.candidates} candidates")
+    print("\n1. feedback as MMP's 'optimal demonstration' (TPP's session):")
+    print(f"  {'kind':<26} {'MMP constraints true':>21} {'rank of ybar':>13} "
+          f"{'ybar is the best':>17}")
+    for kind in KINDS:
+        agg: dict[str, list[float]] = {"holds": [], "rank": [], "best": []}
+        for _, _, user in runs:
+            for stream in streams:
+                for k, v in demonstration_quality(user, stream, kind, scale).items():
+                    agg[k].extend(v)
+        row = {k: float(np.mean(v)) if v else float("nan") for k, v in agg.items()}
+        row["n"] = len(agg["holds"])
+        result["demonstrations"][kind] = row
+        print(f"  {kind:<26} {row['holds']:>21.3f} {row['rank']:>13.2f} {row['best']:>17.3f}")
+    print("\n2. feature units (nDCG@1 mean over 20 click-one-to-replace-top feedbacks):")
+    makers = {"TPP raw": lambda: TPP(), "TPP standardized": lambda: TPP(scale=scale)}
+    for c in ex.C_GRID:
+        makers[f"MMP-online C={c:g} raw"] = lambda c=c: MMPOnline(C=c)
+        makers[f"MMP-online C={c:g} standardized"] = lambda c=c: MMPOnline(C=c, scale=scale)
+    for name, make in makers.items():
+        vals = [run_online(make(), user, stream, ex.REPLACE_TOP).mean()["ndcg@1"]
+                for _, _, user in runs for stream in streams]
+        result["units"][name] = float(np.mean(vals))
+        print(f"  {name:<32} {np.mean(vals):.3f}")
+    result["wall_s"] = time.perf_counter() - t0
+    print(f"\nwall time {result['wall_s']:.1f} s")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=1, default=list))
+
+
+if __name__ == "__main__":
+    main()

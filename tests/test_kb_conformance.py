@@ -280,3 +280,10 @@ def test_a_killed_holder_frees_the_lease_at_once(kb_url: str, tmp_path: Path,
     finally:
         proc.kill()
         proc.wait()
+
+
+def test_missing_postgresql_binaries_say_how_to_install_them() -> None:
+    from engine.pg_local import PostgresError, pg_bin
+
+    with pytest.raises(PostgresError, match="install the Debian package 'postgresql'"):
+        pg_bin("initdb-of-no-such-version")

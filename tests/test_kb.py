@@ -22,7 +22,7 @@ import pytest
 from engine.builder import GraphBuilder
 from engine.input_policy import InputRejected
 from engine.kb import KB, Document, canonical_json, document_id
-from engine.lease import BuilderBusy, LeaseLost
+from engine.lease import BuilderBusy, Lease, LeaseLost, is_free
 from engine.memory import MemoryStore
 
 
@@ -320,6 +320,9 @@ def test_release_hands_the_lease_over(tmp_path, pair):
     assert a.holds_builder is False and a.builder_lease() is None
     assert lease_row(tmp_path / "kb.sqlite") is None
     assert len(lease_threads()) == threads  # the heartbeat stopped
+    a.acquire_builder()  # taken again: a new heartbeat
+    assert len(lease_threads()) == threads + 1
+    a.release_builder()
     assert b.acquire_builder().mine
     with pytest.raises(BuilderBusy):
         a.mark_applied(doc_id, [])
@@ -340,10 +343,12 @@ def test_a_lost_lease_is_seen_by_the_fence(tmp_path, pair):
     assert lease_row(tmp_path / "kb.sqlite")[0] == b.holder
 
 
-def test_the_heartbeat_notices_a_lost_lease(tmp_path):
+def test_the_heartbeat_renews_and_notices_a_lost_lease(tmp_path):
     a = KB(tmp_path / "kb.sqlite", lease_s=0.3)  # renewed every 0.1 s
     try:
-        a.acquire_builder()
+        first = a.acquire_builder().expires_at
+        time.sleep(0.5)
+        assert a.holds_builder is True and lease_row(tmp_path / "kb.sqlite")[2] > first
         with closing(sqlite3.connect(tmp_path / "kb.sqlite", isolation_level=None)) as db:
             db.execute("UPDATE builder_lease SET holder = 'someone else'")
         deadline = time.monotonic() + 5
@@ -359,7 +364,10 @@ def test_close_gives_the_lease_back(tmp_path):
     try:
         threads = len(lease_threads())
         a.acquire_builder()
+        held_by_a = Lease(a.holder, socket.gethostname(), os.getpid(), 0.0, 0.0, time.time() + 60)
+        assert not is_free(held_by_a, time.time())  # a live holder of this process
         a.close()
+        assert is_free(held_by_a, time.time())  # closed: gone from this process's holders
         assert lease_row(tmp_path / "kb.sqlite") is None
         assert len(lease_threads()) == threads
         assert b.builder_lease() is None and b.acquire_builder().mine
@@ -392,8 +400,9 @@ def test_canonical_json_names_the_field_it_cannot_write(kb):
     assert [i.path for i in err.value.issues] == ["nodes.1.handle"]
     with pytest.raises(InputRejected, match="props.n: integer out of range"):
         canonical_json({"props": {"n": 2**64}})
-    with pytest.raises(InputRejected, match="not JSON serializable: Day"):
+    with pytest.raises(InputRejected, match="not JSON serializable: Day") as err:
         canonical_json({"at": Day(2026, 1, 1)})  # orjson refuses what the policy lets by
+    assert [i.path for i in err.value.issues] == [""]  # the whole body: no field to name
     with pytest.raises(InputRejected, match="props.n"):
         kb.submit("feed", {"source": "s", "props": {"n": -(2**63) - 1}}, source="s")
     assert kb.list_documents() == [] and kb.queue_length() == 0
@@ -433,6 +442,8 @@ def test_a_seal_verifies_only_its_own_kind_body_and_kb(tmp_path, kb):
 
 def test_the_seal_key_is_made_once_and_kept(tmp_path):
     a = KB(tmp_path / "kb.sqlite")
+    with closing(sqlite3.connect(tmp_path / "kb.sqlite")) as db:
+        assert db.execute("SELECT length(key) FROM seal_key").fetchall() == [(32,)]  # 256 bits
     doc_id = a.submit_many([("feed", feed(1), "s", None, None)], seal=True)[0].id
     b = KB(tmp_path / "kb.sqlite")  # a second opener shares the first one's secret
     try:

@@ -87,13 +87,16 @@ def open_engine(ctx: typer.Context) -> Engine:
 @app.command()
 def ingest(
     ctx: typer.Context,
-    what: Annotated[str, typer.Argument(help="'wordnet', or a feed file (.json / .jsonl)")],
+    what: Annotated[str, typer.Argument(help="'wordnet', 'pybullet' (pybullet_data's object "
+                                        "and robot models), or a feed file (.json / .jsonl)")],
     names_only: Annotated[bool, typer.Option("--names-only", help="WordNet: name nodes by "
                                              "lemma only (ambiguous), for the inference")] = False,
     apply: Annotated[bool, typer.Option(help="apply to the graph now (else only queue)")] = True,
     limit: Annotated[int | None, typer.Option(help="WordNet: only the first N synsets")] = None,
     media_dir: Annotated[Path | None, typer.Option(help="upload the media files the feeds "
                                                    "name from this directory")] = None,
+    model: Annotated[list[str] | None, typer.Option(help="pybullet: only this model of "
+                                                    "ingest/data/pybullet_synsets.toml (repeat)")] = None,
 ) -> None:
     """Submit feeds to the KB (queued atomically) and apply them to the graph."""
     from ingest.errors import FeedError
@@ -104,6 +107,8 @@ def ingest(
     try:
         if what == "wordnet":
             submitted = _submit_wordnet(engine, settings, names_only=names_only, limit=limit)
+        elif what == "pybullet":
+            submitted = _submit_pybullet(engine, settings, model)
         else:
             path = Path(what)
             if not path.exists():
@@ -126,7 +131,7 @@ def ingest(
                       f"{engine.store.count_edges():,} edges")
             for doc_id, reason in report.rejections[:10]:
                 err.print(f"  rejected {doc_id}: {reason}", markup=False)
-        if what != "wordnet" and len(submitted) == 1:
+        if what not in ("wordnet", "pybullet") and len(submitted) == 1:
             out.print(submitted[0].id)
     finally:
         engine.close()
@@ -141,6 +146,24 @@ def _with_media(settings: Settings, feeds: list[Any], media_dir: Path | None) ->
 
     store = open_media(settings)
     return [attach_media(p, store, media_dir=media_dir) for p in feeds]
+
+
+def _submit_pybullet(engine: Engine, settings: Settings, names: list[str] | None) -> list[Any]:
+    """Render and measure the mapped pybullet_data models (ingest/pybullet_objects.py)."""
+    from engine.kb import Submitted
+    from engine.media import open_media
+    from ingest.pybullet_objects import MappingError, ingest_pybullet, load_mapping
+
+    try:
+        total = len(names) if names else len(load_mapping())
+        with progress_bar() as bar:
+            task = bar.add_task("rendering pybullet_data models", total=total, info="")
+            pub = ingest_pybullet(engine, open_media(settings), names=names, progress=lambda e:
+                                  bar.update(task, advance=1, info=e.name))
+    except MappingError as exc:
+        error(exc)
+        raise typer.Exit(EXIT_INVALID) from None
+    return [Submitted(pub.feed_id, pub.created)]
 
 
 def _submit_wordnet(engine: Engine, settings: Settings, *, names_only: bool,

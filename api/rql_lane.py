@@ -84,6 +84,7 @@ class SlowLane:
         self._proc: Any = None
         self._pending: dict[int, Future] = {}
         self._next = 0
+        self._send_lock = threading.Lock()  # a large job's send must not hold up replies
         self.pid: int | None = None
 
     @property
@@ -158,16 +159,19 @@ class SlowLane:
         :class:`LaneUnavailable` when the lane is not up or goes away meanwhile."""
         fut: Future = Future()
         with self._lock:
-            if self._state != "ready" or self._conn is None:
+            conn = self._conn
+            if self._state != "ready" or conn is None:
                 raise LaneUnavailable("the slow lane is not running")
             job_id = self._next
             self._next += 1
             self._pending[job_id] = fut
-            try:
-                self._conn.send((job_id, job))
-            except (OSError, ValueError) as exc:
-                del self._pending[job_id]
-                raise LaneUnavailable(f"the slow lane is gone: {exc}") from None
+        try:
+            with self._send_lock:
+                conn.send((job_id, job))
+        except (OSError, ValueError) as exc:
+            with self._lock:
+                self._pending.pop(job_id, None)
+            raise LaneUnavailable(f"the slow lane is gone: {exc}") from None
         try:
             return fut.result(wait_s + REPLY_MARGIN_S)
         except FutureTimeout:
@@ -181,7 +185,8 @@ class SlowLane:
             conn, proc, self._state = self._conn, self._proc, "closed"
         if conn is not None:
             try:
-                conn.send(None)
+                with self._send_lock:
+                    conn.send(None)
             except (OSError, ValueError):
                 pass
         if proc is not None:

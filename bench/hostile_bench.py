@@ -11,8 +11,9 @@ comment (each text new, so no cache knows it), the issue's hub-map program, and 
 p99 / max latency and /healthz latency for both runs, and what the hostile client got
 (answers, limit errors, 429s), and the robots' server's own garbage collections during
 each run (bench/gc_trace.py: passes, total and longest pause in ms, full ones): a collection
-stops every thread of the server, its event loop included. Goal: robots' p99 under 50 ms
-with the hostile client.
+stops every thread of the server, its event loop included; and the server's CPU ms and
+context switches per robot request (/proc; with the hostile client they include its
+requests). Goal: robots' p99 under 50 ms with the hostile client.
 
 Before measuring, the bench sends a few long programs until one is answered by the RQL slow
 lane (api/rql_lane.py: long programs run in a separate process, started on the first need),
@@ -247,6 +248,27 @@ def run(url: str, handles: list[str], n: int, seconds: float, hostile_conns: int
     return res
 
 
+def server_usage(pid: int) -> tuple[float, int]:
+    """CPU seconds and context switches of a process so far (Linux /proc; zeros elsewhere)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        status = Path(f"/proc/{pid}/status").read_text().splitlines()
+    except OSError:
+        return 0.0, 0
+    cpu = (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
+    switches = sum(int(line.split()[1]) for line in status if "ctxt_switches" in line)
+    return cpu, switches
+
+
+def measured(pid: int, *args: Any) -> dict:
+    """``run(*args)`` with the robots' server's CPU time and context switches during it."""
+    cpu0, sw0 = server_usage(pid)
+    res = run(*args)
+    cpu1, sw1 = server_usage(pid)
+    res["server"] = (cpu1 - cpu0, sw1 - sw0)
+    return res
+
+
 def gc_pauses(res: dict, events: list) -> str:
     """The robots' server's collections during a run: passes, their total and the longest,
     and the number of full (generation 2) ones."""
@@ -261,7 +283,8 @@ def report(name: str, res: dict, events: list) -> None:
     lat, health = res["lat"], res["health"]
     print(f"{name:26s} {len(lat):6d} {pct(lat, 0.5):8.2f} {pct(lat, 0.99):8.2f} "
           f"{max(lat) * 1000:8.1f} {pct(health, 0.5):8.2f} {pct(health, 0.99):8.2f} "
-          f"{gc_pauses(res, events)}   {res['codes']}")
+          f"{gc_pauses(res, events)} {res['server'][0] * 1000 / max(len(lat), 1):7.2f} "
+          f"{res['server'][1] / max(len(lat), 1):6.1f}   {res['codes']}")
 
 
 def main() -> None:
@@ -301,11 +324,13 @@ def main() -> None:
                 wait_ready(other, procs[-1])
                 if not args.no_lane:
                     warm_lane(other)
-            base = run(url, handles, args.requests, args.seconds, 0)
+            base = measured(proc.pid, url, handles, args.requests, args.seconds, 0)
             kinds = tuple(k.strip() for k in args.kinds.split(","))
-            hostile = run(url, handles, args.requests, args.seconds, args.hostile_conns, kinds)
-            control = None if other is None else run(
-                url, handles, args.requests, args.seconds, args.hostile_conns, kinds, other)
+            hostile = measured(proc.pid, url, handles, args.requests, args.seconds,
+                               args.hostile_conns, kinds)
+            control = None if other is None else measured(
+                proc.pid, url, handles, args.requests, args.seconds, args.hostile_conns, kinds,
+                other)
         finally:
             for p in procs:
                 p.terminate()
@@ -323,7 +348,7 @@ def main() -> None:
           f"machine at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'run':26s} {'reqs':>6s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s} "
           f"{'hz p50':>8s} {'hz p99':>8s} {'gc n':>5s} {'gc ms':>8s} {'gc max':>7s} "
-          f"{'full':>5s}   robots' status codes")
+          f"{'full':>5s} {'cpu/rq':>7s} {'cs/rq':>6s}   robots' status codes")
     report("robots alone", base, events)
     report("robots + hostile client", hostile, events)
     if control is not None:

@@ -20,7 +20,7 @@ import threading
 import time
 import weakref
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +61,12 @@ INSERT INTO builder_lease VALUES ('builder', '', '', 0, 0, 0, 0) ON CONFLICT DO 
 # creation runs under this transaction-scoped advisory lock.
 _SCHEMA_LOCK = 0x524F424F  # 'ROBO'
 LOCAL_FILE = "kb.local.sqlite"
+_SUBMIT = (
+    "WITH d AS (INSERT INTO documents (id, kind, source, received_at, meta, body, original) "
+    "VALUES (%s, %s, %s, %s, %s, %s, %s) ON CONFLICT (id) DO NOTHING RETURNING id), "
+    "s AS (INSERT INTO status (id, status, updated_at) SELECT id, 'queued', %s FROM d), "
+    "o AS (INSERT INTO outbox (id) SELECT id FROM d) SELECT COUNT(*) FROM d"
+)
 
 
 def _connect(url: str) -> psycopg.Connection:
@@ -227,17 +233,12 @@ class PostgresKB:
             rows.append((_digest(kind, text), kind, source, canonical_json(meta or {}), text,
                          original))
         out: list[Submitted] = []
-        with self._lock, self._db.transaction():
+        # One statement per document (its status and outbox rows in the same one): a single
+        # document is one round trip, its own transaction; several share one transaction.
+        with self._lock, (self._db.transaction() if len(rows) > 1 else nullcontext()):
             for doc_id, kind, source, meta_text, text, original in rows:
-                cur = self._db.execute(
-                    "INSERT INTO documents (id, kind, source, received_at, meta, body, original) "
-                    "VALUES (%s, %s, %s, %s, %s, %s, %s) ON CONFLICT (id) DO NOTHING",
-                    (doc_id, kind, source, now, meta_text, text, original))
-                created = cur.rowcount == 1
-                if created:
-                    self._db.execute("INSERT INTO status (id, status, updated_at) VALUES "
-                                     "(%s, 'queued', %s)", (doc_id, now))
-                    self._db.execute("INSERT INTO outbox (id) VALUES (%s)", (doc_id,))
+                created = self._db.execute(_SUBMIT, (doc_id, kind, source, now, meta_text, text,
+                                                     original, now)).fetchone()[0] == 1
                 out.append(Submitted(doc_id, created))
         return out
 

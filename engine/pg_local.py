@@ -6,7 +6,7 @@ the Bolt store: no Docker, only Debian's ``postgresql`` package.
         kb = open_kb(server.new_database(), data_dir)
 
 PostgreSQL refuses to run as root: under root the cluster runs as the 'postgres' user (or
-'nobody'), as Debian's own scripts do. Durability is off (``fsync=off``): the cluster is a
+'nobody'), as Debian's own scripts do. Unless ``durable``, fsync is off: the cluster is a
 scratch one, thrown away at ``stop``.
 """
 
@@ -93,8 +93,11 @@ class LocalPostgres:
         self.stop()
 
 
-def start_postgres(parent: Path | None = None, *, max_connections: int = 200) -> LocalPostgres:
-    """initdb a cluster in a new temporary directory and start it on a free loopback port."""
+def start_postgres(parent: Path | None = None, *, max_connections: int = 200,
+                   durable: bool = False) -> LocalPostgres:
+    """initdb a cluster in a new temporary directory and start it on a free loopback port.
+    ``durable``: fsync on and every commit flushed, as a production server (benchmarks);
+    else a scratch cluster without either (tests)."""
     initdb, pg_ctl = pg_bin("initdb"), pg_bin("pg_ctl")
     root = Path(tempfile.mkdtemp(prefix="robobrain-pg-", dir=parent))
     root.chmod(0o755)
@@ -110,10 +113,11 @@ def start_postgres(parent: Path | None = None, *, max_connections: int = 200) ->
     log = sock / "server.log"
     try:
         subprocess.run([*prefix, initdb, "-D", str(data), "-A", "trust", "-U", USER,
-                        "-E", "UTF8", "--no-sync"], check=True, capture_output=True, text=True,
+                        "-E", "UTF8", *([] if durable else ["--no-sync"])], check=True, capture_output=True, text=True,
                        cwd=root)
-        opts = (f"-p {port} -k {sock} -c listen_addresses=127.0.0.1 -c fsync=off "
-                f"-c max_connections={max_connections} -c synchronous_commit=off")
+        sync = "" if durable else " -c fsync=off -c synchronous_commit=off"
+        opts = (f"-p {port} -k {sock} -c listen_addresses=127.0.0.1 "
+                f"-c max_connections={max_connections}{sync}")
         subprocess.run([*prefix, pg_ctl, "-D", str(data), "-o", opts, "-l", str(log), "-w",
                         "-t", "60", "start"], check=True, capture_output=True, text=True,
                        cwd=root)

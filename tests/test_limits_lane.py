@@ -67,8 +67,9 @@ def test_handover_is_on_cpu_time_and_run_from_keeps_the_first_start() -> None:
 def test_long_programs_run_in_the_lane_with_their_budget(tmp_path: Path) -> None:
     """Against a real server: a long program is answered by the lane (the same answer), a
     new text that runs long is handed over mid-run, a 96 KB program that fails analysis is
-    rejected there with the caller's line numbers and then answered from the cache, and a
-    program past its budget stops within budget plus slack."""
+    rejected there with the caller's line numbers and then answered from the cache, a
+    program past its budget stops within budget plus slack, and programs that make millions
+    of values leave the event loop answering probes."""
     data = tmp_path / "lane"
     eng = Engine(Settings(data_dir=data, starter_knowledge="none"))
     seed(eng)
@@ -109,8 +110,25 @@ def test_long_programs_run_in_the_lane_with_their_budget(tmp_path: Path) -> None
             t0 = time.perf_counter()
             slow = assert_envelope(post(doubling(26)), 422, "rql_limit")
             took = time.perf_counter() - t0
+            # programs that make millions of lists: in the server, the collector's passes
+            # over them stopped the event loop (probes of 204 and 264 ms, against 30 ms)
+            lists = "t f x := f (f x)\n" + "t (" * 22 + "\\y -> [y, y]" + ")" * 22 + " 0"
+            answers: list[int] = []
+            runner = threading.Thread(target=lambda: answers.extend(
+                httpx.post(url + "/rql", json={"program": f"# {i}\n{lists}"},
+                           timeout=60).status_code for i in range(3)))
+            probes = []
+            runner.start()
+            while runner.is_alive():
+                t1 = time.perf_counter()
+                assert h.get("/healthz").status_code == 200
+                probes.append(time.perf_counter() - t1)
+                time.sleep(0.01)
+            runner.join()
     finally:
         stop_server(proc)
+    assert answers == [422, 422, 422]
+    assert len(probes) >= 20 and max(probes) < 0.15, sorted(probes)[-5:]
     assert "rql_time_budget_s" in slow["message"]
     assert took < 3.0 + 0.3 + 1.5, took  # budget, slack, and a margin for a loaded machine
 

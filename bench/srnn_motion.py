@@ -1,0 +1,62 @@
+"""Table 5.1 analogue: motion forecasting angle error on held-out DeepMimic clips.
+
+    .venv/bin/python bench/srnn_motion.py            # the reduced sizes (docs/srnn.md)
+    .venv/bin/python bench/srnn_motion.py --quick    # a tiny run (seconds)
+    .venv/bin/python bench/srnn_motion.py --iterations 300 --seed 1 --json out.json
+
+Prints, per model, the angle error at 80 / 160 / 320 / 560 / 1000 ms after 50 seed frames
+(100 forecast), the training wall time and the parameter count, next to the chapter's
+walking rows (H3.6m; a different data set: about 34 s of motion here, split by clip).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from learners.srnn.experiment import PAPER_TABLE_51, motion_config, run_motion  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="tiny sizes and 3 iterations")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--json", type=Path, default=None, help="write the table as JSON here")
+    args = ap.parse_args(argv)
+    config = motion_config(quick=args.quick, seed=args.seed)
+    if args.iterations is not None:
+        config["iterations"] = args.iterations
+    started = time.perf_counter()
+    out = run_motion(config, progress=lambda stage, done, total: print(
+        f"  {stage}: {done}/{total}", file=sys.stderr, flush=True))
+    total = time.perf_counter() - started
+    d = out["data"]
+    print(f"S-RNN motion forecasting (Table 5.1 protocol), seed {config['seed']}: "
+          f"{d['clips']} DeepMimic clips, {d['seconds_of_motion']} s of motion at {d['fps']} "
+          f"fps; train {len(d['train_clips'])} clips, test {', '.join(d['test_clips'])} "
+          f"({d['test_sequences']} seed sequences)")
+    print(f"sizes {config['sizes']}; {config['iterations']} iterations, batch "
+          f"{config['batch']}, bptt {config['bptt']}, residual {config['residual']}")
+    head = " ".join(f"{ms:>7}ms" for ms in out["horizons_ms"])
+    print(f"{'model':<15}{head}  {'train s':>8} {'params':>8}   paper (walking, H3.6m)")
+    for name, row in out["rows"].items():
+        errs = " ".join(f"{e:>9.3f}" for e in row["error"])
+        paper = PAPER_TABLE_51.get(name)
+        ptxt = " ".join(f"{p:.2f}" for p in paper) if paper else "-"
+        print(f"{name:<15}{errs}  {row['wall_s']:>8.1f} {row['parameters']:>8}   {ptxt}")
+    print(f"wall time {total:.1f} s")
+    if args.json is not None:
+        args.json.write_text(json.dumps({"config": config, "rows": out["rows"], "data": d,
+                                         "horizons_ms": out["horizons_ms"],
+                                         "wall_s": round(total, 1)}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

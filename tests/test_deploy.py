@@ -31,6 +31,7 @@ SECRETS = {
     "NEO4J_PASSWORD": "neo4j-test-pw",
     "MINIO_ROOT_PASSWORD": "minio-test-pw",
     "API_KEYS": '{"test-admin-key": "admin"}',
+    "POSTGRES_PASSWORD": "pg-test-pw",
 }
 APP_SERVICES = ("api", "worker")
 _VAR = re.compile(r"\$\$|\$\{(?P<name>[A-Za-z_][A-Za-z0-9_]*)(?:(?P<op>:?[-?])(?P<arg>[^}]*))?\}")
@@ -152,7 +153,9 @@ def test_secrets_are_required_not_defaulted() -> None:
 
 def test_services_present(compose: dict[str, Any]) -> None:
     services = compose["services"]
-    assert set(services) >= {"neo4j", "minio", "minio-init", *APP_SERVICES}
+    assert set(services) >= {"postgres", "neo4j", "minio", "minio-init", "proxy", *APP_SERVICES}
+    assert services["postgres"]["image"].startswith("postgres:")
+    assert services["proxy"]["image"].startswith("nginx:")
     assert services["neo4j"]["image"].startswith("neo4j:5")
     assert services["minio"]["image"].startswith("minio/minio:")
     assert services["minio-init"]["image"].startswith("minio/mc:")
@@ -187,7 +190,9 @@ def test_app_services(compose: dict[str, Any]) -> None:
     services = compose["services"]
     api, worker = services["api"], services["worker"]
     assert api["command"] == ["robobrain", "serve", "--host", "0.0.0.0"]
-    assert worker["command"] == ["robobrain", "worker", "--forever"]
+    assert worker["command"] == ["robobrain", "worker", "--forever", "--wait"]
+    for svc in (api, worker):  # two of each: compose's own scaling, no home-made balancer
+        assert svc["deploy"]["replicas"] == 2
     for svc in (api, worker):
         assert svc["build"] == "." and (ROOT / "Dockerfile").is_file()
         assert svc["image"] == api["image"]
@@ -197,10 +202,39 @@ def test_app_services(compose: dict[str, Any]) -> None:
     data = {v for v, t in named_volumes(api).items() if t == str(robobrain_settings(api).data_dir)}
     assert data == {
         v for v, t in named_volumes(worker).items() if t == str(robobrain_settings(worker).data_dir)
-    }, "API and worker share the KB"
-    api_only = {"ROBOBRAIN_HOST": "", "ROBOBRAIN_PORT": ""}
+    }, "API and worker share the per-host books (definitions, golden holds)"
+    api_only = {"ROBOBRAIN_HOST": "", "ROBOBRAIN_PORT": "", "FORWARDED_ALLOW_IPS": ""}
     assert env_of(api) | api_only == env_of(worker) | api_only
     assert robobrain_settings(api).host == "0.0.0.0"
+
+
+def test_kb_points_at_postgres(compose: dict[str, Any]) -> None:
+    """Every replica and worker shares one PostgreSQL KB, with the server's own credentials."""
+    services = compose["services"]
+    postgres = env_of(services["postgres"])
+    assert postgres["POSTGRES_PASSWORD"] == SECRETS["POSTGRES_PASSWORD"]
+    assert "ports" not in services["postgres"], "the KB is reached on the compose network only"
+    for name in APP_SERVICES:
+        url = urlsplit(robobrain_settings(services[name]).kb)
+        assert url.scheme == "postgresql" and (url.hostname, url.port) == ("postgres", 5432)
+        assert (url.username, url.password) == (postgres["POSTGRES_USER"],
+                                                postgres["POSTGRES_PASSWORD"])
+        assert url.path.strip("/") == postgres["POSTGRES_DB"]
+        assert services[name]["depends_on"]["postgres"]["condition"] == "service_healthy"
+
+
+def test_the_proxy_spreads_requests_over_the_api_replicas(compose: dict[str, Any]) -> None:
+    services = compose["services"]
+    proxy, api = services["proxy"], services["api"]
+    port = robobrain_settings(api).port
+    (mount,) = [v for v in proxy["volumes"] if str(v).startswith("./")]
+    source, target = mount.split(":")[:2]
+    conf = (ROOT / source).read_text()
+    assert target == "/etc/nginx/conf.d/default.conf"
+    assert f"listen {port};" in conf and f"http://api:{port}" in conf
+    assert "resolver 127.0.0.11" in conf, "re-resolve api: every replica, and restarted ones"
+    assert proxy["depends_on"]["api"]["condition"] == "service_healthy"
+    assert host_ports(proxy) == [("0.0.0.0", port)]
 
 
 def test_graph_points_at_neo4j(compose: dict[str, Any]) -> None:
@@ -255,7 +289,7 @@ def test_ports_consistent(compose: dict[str, Any]) -> None:
     services = compose["services"]
     api = services["api"]
     port = robobrain_settings(api).port
-    assert container_ports(api) == {port}
+    assert "ports" not in api and api["expose"] == [str(port)], "replicas: the proxy publishes"
     assert f"127.0.0.1:{port}/" in " ".join(api["healthcheck"]["test"])
     published = [hp for svc in services.values() for hp in host_ports(svc)]
     assert len({p for _, p in published}) == len(published), "a host port is published twice"
@@ -273,7 +307,7 @@ def test_volumes_declared_and_used(compose: dict[str, Any]) -> None:
 
 def test_start_order_and_healthchecks(compose: dict[str, Any]) -> None:
     services = compose["services"]
-    for name in ("neo4j", "minio", "api"):
+    for name in ("postgres", "neo4j", "minio", "api", "proxy"):
         check = services[name].get("healthcheck")
         assert check and check["test"][0] in ("CMD", "CMD-SHELL"), f"{name}: no healthcheck"
     assert SECRETS["NEO4J_PASSWORD"] in services["neo4j"]["healthcheck"]["test"]

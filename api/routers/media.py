@@ -10,10 +10,11 @@ attachment.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path as Path_
 from typing import Annotated
 
-from fastapi import APIRouter, File, Form, Path, UploadFile
-from fastapi.responses import StreamingResponse
+from fastapi import APIRouter, File, Form, Path, Query, UploadFile
+from fastapi.responses import Response, StreamingResponse
 
 from api.deps import Contributor, Reader, ServiceDep
 from api.errors import error_responses
@@ -60,6 +61,24 @@ def download(service: ServiceDep, _: Reader, key: KEY) -> StreamingResponse:
         "Content-Length": str(obj.size), "ETag": f'"{obj.key}"',
         "Cache-Control": "public, max-age=31536000, immutable",
         **media_safety_headers(obj.key, obj.mime, service.settings.media_inline_types)})
+
+
+@router.get("/media/{key}/thumbnail", summary="A small PNG of an image media object",
+            response_class=Response,
+            description="The longest side is `size` pixels (aspect kept). Made once per key and "
+            "size, then served from data_dir/thumbnails (media never change: the key is their "
+            "sha256). Media that are not images: 415; bytes that do not decode: 422.",
+            responses=error_responses(400, 401, 404, 415, 422, 502)
+            | {200: {"content": {"image/png": {}}, "description": "the thumbnail PNG"}})
+def thumbnail(service: ServiceDep, _: Reader, key: KEY,
+              size: Annotated[int, Query(ge=16, le=512, description="longest side, pixels")] = 128
+              ) -> Response:
+    from api.thumbnails import thumbnail as make
+
+    png = make(service.media, key, size, Path_(service.settings.data_dir) / "thumbnails")
+    return Response(png, media_type="image/png", headers={
+        "ETag": f'"{key}-{size}"', "Cache-Control": "public, max-age=31536000, immutable",
+        **media_safety_headers(key, "image/png", service.settings.media_inline_types)})
 
 
 MEDIA_CSP = "default-src 'none'; img-src 'self' data:; style-src 'unsafe-inline'; sandbox"

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -287,3 +288,37 @@ def test_missing_postgresql_binaries_say_how_to_install_them() -> None:
 
     with pytest.raises(PostgresError, match="install the Debian package 'postgresql'"):
         pg_bin("initdb-of-no-such-version")
+
+
+SUBMITTER = """
+import sys
+from pathlib import Path
+from engine.kb_protocol import open_kb
+kb = open_kb(sys.argv[1], Path(sys.argv[2]))
+print("open", flush=True)
+for b in range(10_000):
+    kb.submit_many([("feed", {"source": "t", "batch": b, "i": i}, "t", None, None)
+                    for i in range(50)])
+"""
+
+
+def test_a_submitter_killed_mid_batch_leaves_whole_batches_only(kb_url: str, tmp_path: Path,
+                                                                open_one: Opener) -> None:
+    proc = subprocess.Popen([sys.executable, "-c", SUBMITTER, kb_url, str(tmp_path / "data")],
+                            cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "open"
+        kb = open_one()
+        deadline = time.time() + 60
+        while kb.queue_length() < 200 and time.time() < deadline:
+            time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    finally:
+        proc.kill()
+        proc.wait()
+    docs = kb.list_documents(limit=1_000_000)
+    batches = Counter(d.body["batch"] for d in docs)
+    assert batches and set(batches.values()) == {50}, "a batch was kept in part"
+    assert kb.queue_length() == len(docs) == kb.counts()["queued"]  # each with its outbox row
+    assert [d.id for d in kb.queued(len(docs))] == [d.id for d in docs]

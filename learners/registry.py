@@ -70,10 +70,17 @@ def _frnn_el() -> Producer:
     return FRNNELProducer()
 
 
+def _srnn() -> Producer:
+    from learners.srnn.producer import SRNNProducer
+
+    return SRNNProducer()
+
+
 _BUILTIN: dict[str, Callable[[], Producer]] = {
     "tpp": _tpp,
     "planit": _planit,
     "frnn_el": _frnn_el,
+    "srnn": _srnn,
 }
 
 

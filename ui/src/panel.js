@@ -4,6 +4,16 @@
 import * as api from "./api.js";
 import { beliefBar, debounce, fmtBelief, h } from "./dom.js";
 
+// Panel thumbnails come from GET /media/{key}/thumbnail (a small PNG, cached by content key):
+// a node with a dozen renders or camera JPEGs then costs kilobytes, not megabytes.
+const THUMB_PX = 96;
+
+function thumbnailUrl(ref, url) {
+  const key = typeof ref === "string" ? ref : ref.key;
+  if (!key || (typeof ref === "object" && ref.url)) return url;
+  return `/media/${encodeURIComponent(key)}/thumbnail?size=${THUMB_PX}`;
+}
+
 export class NodePanel {
   constructor(root, app) {
     this.root = root;
@@ -75,7 +85,7 @@ export class NodePanel {
       out.push(h("div.thumbs", {}, media.map((m) => {
         const url = api.mediaUrl(m);
         return h("a", { href: url, target: "_blank", rel: "noopener", title: String(m.key || m) },
-          h("img", { src: url, alt: "media", loading: "lazy",
+          h("img", { src: thumbnailUrl(m, url), alt: "media", loading: "lazy",
             onerror: (ev) => { ev.target.replaceWith(h("span.muted.mono", { text: "file" })); } }));
       })));
     }

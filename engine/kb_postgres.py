@@ -105,7 +105,8 @@ class PostgresKB:
         self._holding = False
         self._heartbeat: _Heartbeat | None = None
         self._lock = threading.RLock()
-        self._db = _connect(url)
+        self._connection = _connect(url)
+        self._closed = False
         _lease.register(self.holder)
         weakref.finalize(self, _lease.forget, self.holder)
         with self._db.transaction():
@@ -126,7 +127,22 @@ class PostgresKB:
                 except psycopg.Error:  # closing anyway: the lease expires by itself
                     pass
             _lease.forget(self.holder)
-            self._db.close()
+            self._closed = True
+            self._connection.close()
+
+    @property
+    def _db(self) -> psycopg.Connection:
+        """The connection, opened again when the server dropped it (a restart, a fail-over
+        of the database): a replica goes on serving instead of failing every request."""
+        if self._connection.broken and not self._closed:
+            self._connection = _connect(self.url)
+        return self._connection
+
+    def _again(self, exc: psycopg.OperationalError) -> None:
+        """Whether a failed statement may run once more on a new connection: only when the
+        connection broke (callers retry only what is safe to repeat: reads, submits)."""
+        if not self._connection.broken or self._closed:
+            raise exc
 
     # -- the builder lease ----------------------------------------------------------------
     def _read_lease(self, db: psycopg.Connection, *, lock: bool = False) -> Lease | None:
@@ -232,13 +248,22 @@ class PostgresKB:
                 meta = {**(meta or {}), SEAL: self._seal(kind, text)}
             rows.append((_digest(kind, text), kind, source, canonical_json(meta or {}), text,
                          original))
-        out: list[Submitted] = []
         # One statement per document (its status and outbox rows in the same one): a single
         # document is one round trip, its own transaction; several share one transaction.
-        with self._lock, (self._db.transaction() if len(rows) > 1 else nullcontext()):
+        with self._lock:
+            try:
+                return self._submit_rows(rows, now)
+            except psycopg.OperationalError as exc:  # content-addressed: safe to repeat
+                self._again(exc)
+                return self._submit_rows(rows, now)
+
+    def _submit_rows(self, rows: list[tuple], now: float) -> list[Submitted]:
+        out: list[Submitted] = []
+        db = self._db
+        with db.transaction() if len(rows) > 1 else nullcontext():
             for doc_id, kind, source, meta_text, text, original in rows:
-                created = self._db.execute(_SUBMIT, (doc_id, kind, source, now, meta_text, text,
-                                                     original, now)).fetchone()[0] == 1
+                created = db.execute(_SUBMIT, (doc_id, kind, source, now, meta_text, text,
+                                               original, now)).fetchone()[0] == 1
                 out.append(Submitted(doc_id, created))
         return out
 
@@ -331,7 +356,11 @@ class PostgresKB:
 
     def _rows(self, sql: str, args: tuple | list = ()) -> list[tuple]:
         with self._lock:
-            return self._db.execute(sql, args).fetchall()
+            try:
+                return self._db.execute(sql, args).fetchall()
+            except psycopg.OperationalError as exc:  # a read: safe to repeat
+                self._again(exc)
+                return self._db.execute(sql, args).fetchall()
 
     def _one(self, sql: str, args: tuple | list = ()) -> Any:
         rows = self._rows(sql, args)

@@ -322,3 +322,29 @@ def test_a_submitter_killed_mid_batch_leaves_whole_batches_only(kb_url: str, tmp
     assert batches and set(batches.values()) == {50}, "a batch was kept in part"
     assert kb.queue_length() == len(docs) == kb.counts()["queued"]  # each with its outbox row
     assert [d.id for d in kb.queued(len(docs))] == [d.id for d in docs]
+
+
+def test_a_replica_survives_the_database_dropping_its_connections(postgres_url: str,
+                                                                  tmp_path: Path) -> None:
+    """A PostgreSQL restart or fail-over drops every session: the KB reconnects, repeats
+    what is safe to repeat (reads, content-addressed submits) and goes on."""
+    import psycopg
+
+    kb = open_kb(postgres_url, tmp_path)
+    try:
+        first = kb.submit("feed", feed(1), source="t").id
+
+        def drop_sessions() -> None:
+            with psycopg.connect(postgres_url, autocommit=True) as admin:
+                admin.execute("SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
+                              "WHERE datname = current_database() AND pid <> pg_backend_pid()")
+
+        drop_sessions()
+        assert kb.get(first).status == "queued"  # a read, on a new connection
+        drop_sessions()
+        second = kb.submit("feed", feed(2), source="t")
+        assert second.id != first and kb.queue_length() == 2
+        drop_sessions()
+        assert not kb.submit("feed", feed(2), source="t").created
+    finally:
+        kb.close()

@@ -155,3 +155,29 @@ def test_a_source_document_the_kb_does_not_hold_shows_as_unknown(world):
     eng.store.put_nodes([replace(node, sources=[*node.sources, "f" * 32])])
     got = explain(eng.builder, "fragile")
     assert got["belief_model"]["sources"] == {"?": 0.6, "alpha": 0.6}
+
+
+def test_incoming_edges_rounding_and_unknown_mention_sources(world):
+    eng, ids = world
+    got = explain(eng.builder, "fragile")
+    assert [(e["src"], e["dst"]) for e in got["edges"]] == [("egg", "fragile")]  # incoming
+    eng.kb.submit("trust", {"source": "odd", "trust": 0.1234567}, source="admin")
+    submit_feeds(eng.kb, [{"source": "odd", "nodes": [{"handle": "odd"}]}])
+    eng.drain()
+    assert explain(eng.builder, "odd")["belief_model"]["prior_noisy_or"] == 0.123457
+    [egg] = eng.store.get_nodes(["egg"]).values()
+    eng.store.put_nodes([replace(egg, mentions=[*egg.mentions, ["e" * 32, "x", ["y"]]])])
+    mentions = explain(eng.builder, "egg")["mentions"]
+    assert mentions[-1] == {"doc": "e" * 32, "source": "?", "ref": "x", "context": ["y"]}
+
+
+def test_evidence_prefers_the_body_and_reads_a_body_that_is_not_an_object(world):
+    eng, _ = world
+    both = eng.kb.submit("feed", {"source": "b", "source_url": "http://body.example",
+                                  "nodes": [{"handle": "b"}]}, source="b",
+                         meta={"source_url": "http://meta.example"}).id
+    listed = eng.kb.submit("feed", ["not", "an", "object"], source="l",  # type: ignore[arg-type]
+                           meta={"source_url": "http://meta.example"}).id
+    got = evidence_of(eng.kb, [both, listed])
+    assert got[both]["source_url"] == "http://body.example"
+    assert got[listed]["source_url"] == "http://meta.example" and got[listed]["keywords"] == []

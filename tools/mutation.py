@@ -40,7 +40,8 @@ MODULES: dict[str, tuple[str, ...]] = {
     "engine/feedback.py": ("tests/test_feedback_edits.py", "tests/test_beliefs.py",
                            "tests/test_documents.py", "tests/test_builder.py"),
     "engine/inference/": ("tests/test_inference.py", "tests/test_inference_explain.py",
-                          "tests/test_inference_morphy.py", "tests/test_inference_fig63.py",
+                          "tests/test_inference_morphy.py", "tests/test_inference_undo.py",
+                          "tests/test_inference_fig63.py",
                           "tests/test_inference_same_feed.py", "tests/test_handlers.py",
                           "tests/test_beliefs.py", "tests/test_documents.py",
                           # the 50-example property test of same-feed refs (7 s) is left out

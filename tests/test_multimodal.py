@@ -173,3 +173,24 @@ def test_every_mapping_entry_names_a_canonical_wordnet_synset() -> None:
     for e in entries:
         assert wn.handle(wn.lookup(e.synset)) == e.synset, e
         assert (data_path() / e.urdf).is_file(), e
+
+
+def test_cli_ingest_pybullet_with_progress_and_bad_model(tmp_path: Path) -> None:
+    import json
+
+    from typer.testing import CliRunner
+
+    from api.cli import EXIT_INVALID, app
+
+    data = ["--data-dir", str(tmp_path / "data")]
+    runner = CliRunner()
+    bad = runner.invoke(app, [*data, "ingest", "pybullet", "--model", "mugg"])
+    assert bad.exit_code == EXIT_INVALID and "unknown model(s) mugg" in bad.output
+    ok = runner.invoke(app, [*data, "ingest", "pybullet", "--model", "lego"],
+                       catch_exceptions=False)
+    assert ok.exit_code == 0, ok.output
+    assert "rendering pybullet_data models" in ok.output and "1/1" in ok.output
+    stats = json.loads(runner.invoke(app, [*data, "stats", "--json"]).stdout)
+    assert stats["nodes_by_type"] == {"Attribute": 1, "Concept": 1, "Image": 4, "Object": 1,
+                                      "PointCloud": 1}
+    assert stats["nodes_by_source"] == {"pybullet_data": 8}

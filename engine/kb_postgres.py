@@ -19,7 +19,7 @@ import secrets
 import threading
 import time
 import weakref
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
@@ -170,22 +170,36 @@ class PostgresKB:
     def acquire_builder(self) -> Lease:
         """Try to become this KB's one builder (or renew); ``.mine`` says whether it worked."""
         with self._lock:
-            with self._db.transaction():
-                lease = self._acquire(self._db)
+            lease = self._repeatable(self._take)
             self._hold() if lease.mine else self._unhold()
             return lease
+
+    def _take(self) -> Lease:
+        db = self._db
+        with db.transaction():
+            return self._acquire(db)
+
+    def _repeatable(self, fn: Callable[[], Any]) -> Any:
+        """``fn`` once more on a new connection if the first broke (``fn`` must be safe to
+        repeat: taking or renewing the lease is)."""
+        try:
+            return fn()
+        except psycopg.OperationalError as exc:
+            self._again(exc)
+            return fn()
 
     def release_builder(self) -> None:
         """Give the builder lease back (a waiting worker or server takes it at once)."""
         with self._lock:
-            self._db.execute("UPDATE builder_lease SET holder='', expires_at=0 "
-                             "WHERE name='builder' AND holder=%s", (self.holder,))
+            self._repeatable(lambda: self._db.execute(
+                "UPDATE builder_lease SET holder='', expires_at=0 WHERE name='builder' AND "
+                "holder=%s", (self.holder,)))
             self._unhold()
 
     def builder_lease(self) -> Lease | None:
         """Who holds the builder lease now (None: nobody, or a lease free to take)."""
         with self._lock:
-            lease = self._read_lease(self._db)
+            lease = self._repeatable(lambda: self._read_lease(self._db))
         if lease is None or (not lease.mine and _lease.is_free(lease, time.time())):
             return None
         return lease
@@ -453,23 +467,24 @@ class _Heartbeat:
         self._thread.start()
 
     def _run(self) -> None:
-        try:
-            db = psycopg.connect(self.url, autocommit=True, connect_timeout=10)
-        except psycopg.Error:  # the server went away: the fence decides
-            return
+        db: psycopg.Connection | None = None
         try:
             while not self._stop.wait(self.ttl_s / 3):
                 now = time.time()
-                cur = db.execute("UPDATE builder_lease SET heartbeat_at=%s, expires_at=%s "
-                                 "WHERE name='builder' AND holder=%s",
-                                 (now, now + self.ttl_s, self.holder))
+                try:
+                    if db is None or db.broken:  # (re)connect: the server may have restarted
+                        db = psycopg.connect(self.url, autocommit=True, connect_timeout=10)
+                    cur = db.execute("UPDATE builder_lease SET heartbeat_at=%s, expires_at=%s "
+                                     "WHERE name='builder' AND holder=%s",
+                                     (now, now + self.ttl_s, self.holder))
+                except psycopg.Error:  # unreachable for now: try again; the fence decides
+                    continue
                 if cur.rowcount == 0:
                     self.lost = True
                     return
-        except psycopg.Error:
-            return
         finally:
-            db.close()
+            if db is not None:
+                db.close()
 
     def stop(self, *, wait: bool = True) -> None:
         self._stop.set()

@@ -348,3 +348,22 @@ def test_a_replica_survives_the_database_dropping_its_connections(postgres_url: 
         assert not kb.submit("feed", feed(2), source="t").created
     finally:
         kb.close()
+
+
+def test_the_heartbeat_reconnects_after_the_database_drops_it(postgres_url: str,
+                                                              tmp_path: Path) -> None:
+    import psycopg
+
+    a, b = (open_kb(postgres_url, tmp_path, lease_s=1.0) for _ in range(2))
+    try:
+        assert a.acquire_builder().mine
+        for _ in range(3):  # every third of a second the heartbeat's session is dropped
+            time.sleep(0.4)
+            with psycopg.connect(postgres_url, autocommit=True) as admin:
+                admin.execute("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE "
+                              "datname = current_database() AND pid <> pg_backend_pid()")
+        time.sleep(0.8)
+        assert not b.acquire_builder().mine and a.holds_builder  # renewed all along
+    finally:
+        a.close()
+        b.close()

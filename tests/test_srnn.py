@@ -17,7 +17,7 @@ from engine.runtime import Engine
 from engine.settings import Settings
 from learners import KBSink, publish
 from learners.srnn.forecast import load_forecaster
-from learners.srnn.model import SRNN, hybrid, n_parameters
+from learners.srnn.model import SRNN, Normalized, hybrid, load_arrays, n_parameters
 from learners.srnn.motion import clip_names, euler_error, frame_layout, load_clips
 from learners.srnn.producer import SRNNProducer
 from learners.srnn.stgraph import (
@@ -181,8 +181,9 @@ def test_published_model_loads_by_rql_and_forecasts(engine: Engine) -> None:
     trained = SRNN(motion_graph(), **{k: model.config["sizes"][k] for k in
                                       ("edge_fc", "edge_hidden", "node_hidden", "node_fc")},
                    residual=True)
-    from learners.srnn.model import load_arrays
-    load_arrays(trained, model.parameters[0].arrays)
+    trained = Normalized(trained, np.zeros(28), np.ones(28))
+    load_arrays(trained, model.parameters[0].arrays)  # the training clips' mean / std too
+    assert not np.allclose(trained.std.numpy(), 1.0)
     assert np.allclose(out, forecast(trained, seed[None], 10)[0])
     with pytest.raises(STGraphError, match="seed frames must be"):
         fc.forecast(np.zeros((50, 27)))

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from learners.srnn.model import n_parameters
+from learners.srnn.model import Normalized, n_parameters
 from learners.srnn.motion import (
     FPS,
     HORIZONS_MS,
@@ -47,7 +47,8 @@ def motion_config(*, quick: bool = False, seed: int = 0) -> dict[str, Any]:
                       "erd_fc": 8 if quick else 64,         # paper FC(500)-FC(500)
                       "erd_hidden": 8 if quick else 64},    # paper LSTM(1000) x 2
             "iterations": 3 if quick else 600, "batch": 4 if quick else 32,
-            "bptt": 20 if quick else 40, "lr": 1e-3, "residual": True, "noise_scale": 1.0}
+            "bptt": 20 if quick else 40, "lr": 1e-3, "residual": True, "normalize": True,
+            "noise_scale": 1.0}
 
 
 def run_motion(config: Mapping[str, Any], *, graph: STGraph | None = None,
@@ -75,6 +76,8 @@ def _run(config: Mapping[str, Any], graph: STGraph, models: tuple[str, ...],
     if missing or not train:
         raise ValueError(f"test clips {missing} are not among the clips, or no clip is left "
                          "to train on")
+    stacked = np.concatenate([c.frames for c in train])
+    mean, std = stacked.mean(0), stacked.std(0)  # training clips only
     s, h = int(config["seed_frames"]), int(config["horizon"])
     windows = np.concatenate([seed_windows(c, int(config["seeds_per_clip"]), s, h,
                                            period_frames=int(round(c.seconds * FPS)))
@@ -92,6 +95,8 @@ def _run(config: Mapping[str, Any], graph: STGraph, models: tuple[str, ...],
     rows["zero_velocity"] = row(zero_velocity(seeds, h), 0.0, 0)
     for kind in models:
         net = build(kind, graph, config["sizes"], bool(config["residual"]))
+        if config.get("normalize", True):
+            net = Normalized(net, mean, std)
 
         def report(done: int, total: int, kind: str = kind) -> None:
             if progress is not None:

@@ -51,7 +51,7 @@ def load_forecaster(store: Any, fetch_media: Callable[[str], bytes], name: str =
     """The S-RNN published for st-graph ``name``; ``pick``: ``newest`` or ``best`` (rank)."""
     import rql
     from learners.publish import load_npz
-    from learners.srnn.model import SRNN, load_arrays
+    from learners.srnn.model import SRNN, Normalized, load_arrays
 
     if pick not in ("newest", "best"):
         raise ValueError(f"pick must be 'newest' or 'best', got {pick!r}")
@@ -67,5 +67,7 @@ def load_forecaster(store: Any, fetch_media: Callable[[str], bytes], name: str =
     net = SRNN(graph, edge_fc=int(sizes["edge_fc"]), edge_hidden=int(sizes["edge_hidden"]),
                node_hidden=int(sizes["node_hidden"]), node_fc=int(sizes["node_fc"]),
                residual=bool(props.get("residual", False)))
+    if props.get("normalize"):  # the training clips' mean and std travel with the weights
+        net = Normalized(net, np.zeros(net.dims), np.ones(net.dims))
     load_arrays(net, load_npz(fetch_media(str(props["media_key"]))))
     return Forecaster(str(node["handle"]), graph, net, props)

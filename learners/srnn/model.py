@@ -22,7 +22,7 @@ from torch import nn
 
 from learners.srnn.stgraph import STGraph, STGraphError
 
-__all__ = ["ERD", "LSTM3LR", "SRNN", "arrays_of", "hybrid", "load_arrays", "n_parameters"]
+__all__ = ["ERD", "LSTM3LR", "SRNN", "Normalized", "arrays_of", "hybrid", "load_arrays", "n_parameters"]
 
 State = dict[str, Any]
 
@@ -235,3 +235,29 @@ def hybrid(base: SRNN, donor: SRNN, node_type: str) -> SRNN:
     out = copy.deepcopy(base)
     out.node_rnns[node_type].load_state_dict(donor.node_rnns[node_type].state_dict())
     return out
+
+
+class Normalized(nn.Module):
+    """``net`` on standardized frames (the training clips' per-feature mean and std, as the
+    chapter's pipeline [67] does): frames in, frames out, in the data's own units. The noise
+    curriculum and the loss work in standardized units (``noise_unit``, ``normalize``), so
+    a 0.7 noise step means 0.7 of each feature's spread, not 0.7 rad on every joint."""
+
+    def __init__(self, net: nn.Module, mean: np.ndarray, std: np.ndarray) -> None:
+        super().__init__()
+        self.net = net
+        self.register_buffer("mean", torch.as_tensor(np.asarray(mean), dtype=torch.float32))
+        self.register_buffer("std", torch.as_tensor(np.maximum(np.asarray(std), 1e-3),
+                                                    dtype=torch.float32))
+        self.dims = int(self.mean.numel())
+
+    @property
+    def noise_unit(self) -> torch.Tensor:
+        return self.std
+
+    def normalize(self, frames: torch.Tensor) -> torch.Tensor:
+        return (frames - self.mean) / self.std
+
+    def forward(self, frames: torch.Tensor, state: Any = None) -> tuple[torch.Tensor, Any]:
+        y, state = self.net(self.normalize(frames), state)
+        return y * self.std + self.mean, state

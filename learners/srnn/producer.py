@@ -69,7 +69,8 @@ class SRNNProducer:
             raise ProducerError(f"srnn: {exc}") from None
         net = out["nets"]["srnn"]
         props = {"stgraph": graph.name, "spec": graph.to_json(), "sizes": dict(config["sizes"]),
-                 "residual": bool(config["residual"]), "fps": out["data"]["fps"],
+                 "residual": bool(config["residual"]),
+                 "normalize": bool(config.get("normalize", True)), "fps": out["data"]["fps"],
                  "frame": [[n, j, d] for n, j, d in out["layout"]],
                  "protocol": PROTOCOL}
         params = (ParameterSet(concept=graph_handle(graph.name), edge="HasParameters",

@@ -78,10 +78,13 @@ def fit(net: nn.Module, sequences: Sequence[np.ndarray], *, iterations: int, bat
         x, y = w[:, :-1], w[:, 1:]
         std = noise_at(it, iterations, noise_scale)
         if std:
-            x = x + std * torch.randn(x.shape, generator=torch.Generator().manual_seed(
+            unit = getattr(net, "noise_unit", 1.0)  # Normalized nets: in units of each spread
+            x = x + std * unit * torch.randn(x.shape, generator=torch.Generator().manual_seed(
                 seed * 100003 + it))
         out, _ = net(x)
-        loss = nn.functional.mse_loss(out, y)
+        norm = getattr(net, "normalize", None)
+        loss = nn.functional.mse_loss(norm(out), norm(y)) if norm else \
+            nn.functional.mse_loss(out, y)
         opt.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(net.parameters(), 25.0)

@@ -367,3 +367,37 @@ def test_the_heartbeat_reconnects_after_the_database_drops_it(postgres_url: str,
     finally:
         a.close()
         b.close()
+
+
+def test_the_cli_works_on_the_kb_the_setting_names(kb_url: str, tmp_path: Path) -> None:
+    """``robobrain ingest / feeds / feeds show / stats`` open the KB through the factory: with
+    ROBOBRAIN_KB=postgresql://... they read and write the server's KB, not a local file."""
+    import json
+
+    from fixtures_core import chain_feed
+    from typer.testing import CliRunner
+
+    from api.cli import app
+
+    path = tmp_path / "feed.json"
+    path.write_text(json.dumps(chain_feed("cli", 0)))
+    env = {"ROBOBRAIN_KB": kb_url, "ROBOBRAIN_STARTER_KNOWLEDGE": "none"}
+    data = tmp_path / "data"
+
+    def run(*args: str) -> str:
+        result = CliRunner().invoke(app, ["--data-dir", str(data), *args], env=env,
+                                    catch_exceptions=False)
+        assert result.exit_code == 0, result.output
+        return result.stdout
+
+    run("ingest", str(path))
+    (row,) = json.loads(run("feeds", "--json"))
+    assert row["status"] == "applied" and row["source"] == "cli"
+    shown = json.loads(run("feeds", "show", row["id"], "--json"))
+    assert shown["id"] == row["id"] and shown["body"]["source"] == "cli"
+    kb = open_kb(kb_url, data)
+    try:
+        assert kb.counts() == {"applied": 1}
+    finally:
+        kb.close()
+    assert (data / "kb.sqlite").exists() == (kb_url == "sqlite")

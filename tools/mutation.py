@@ -53,12 +53,15 @@ MODULES: dict[str, tuple[str, ...]] = {
     # the protocol (ProtocolAccess); the Bolt cases run the Cypher generator instead
     "rql/matcher.py": ("tests/test_rql_conformance.py", "tests/test_rql_matcher.py",
                        "-k", "not bolt"),
-    "rql/cypher.py": ("tests/test_cypher.py", "tests/test_cypher_results.py"),
+    # the Bolt tests here only read the graph once it is loaded, so two test processes can
+    # share the server; the one test that writes (hostile values) runs in make test only
+    "rql/cypher.py": ("tests/test_cypher.py", "tests/test_cypher_results.py",
+                      "-k", "not on_a_real_server"),
     "ingest/legacy.py": ("tests/test_legacy.py",),
 }
 # modules whose tests need a real Bolt server: one ArcadeDB for the module's whole run
 # (started here, given to pytest as --bolt-url; a JVM start per mutant would take longer
-# than the tests), and one test process at a time, since the tests clear its database.
+# than the tests). Their test selection must only read the server's graph after loading it.
 BOLT_MODULES = frozenset({"rql/cypher.py"})
 PACKAGES = ["engine", "rql", "ingest", "api", "learners", "planners"]
 STATUSES = ("killed", "survived", "timeout", "no_tests", "suspicious", "skipped", "segfault")
@@ -151,7 +154,7 @@ def run_module(module: str, work_root: Path, max_children: int,
     server = start_arcadedb(root)
     try:
         work = prepare(module, tests, work_root / name, ("--bolt-url", server.url))
-        return _run_in(result, work, 1, only)
+        return _run_in(result, work, max_children, only)
     finally:
         server.stop()
 

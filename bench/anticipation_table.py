@@ -54,7 +54,8 @@ PUBLISHED = {
                  "iohmm": (77.6, 75.9, 4.42), "aio_hmm": (80.8, 75.2, 4.16),
                  "simple_rnn": (75.2, 75.3, 3.68),
                  "frnn_ul": (81.2, 78.6, 3.94), "frnn_el": (83.8, 79.9, 3.78)},
-    "all-16": {"aio_hmm": (77.4, 71.2, 3.53), "frnn_el": (90.5, 87.4, 3.16)},
+    # Table 4.3 has F-RNN-EL only (its AIO-HMM 77.4 / 71.2 is on the 13-dim features)
+    "all-16": {"frnn_el": (90.5, 87.4, 3.16)},
 }
 OUT = ROOT / "bench" / "results"
 

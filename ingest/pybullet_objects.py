@@ -86,6 +86,7 @@ class ModelFacts:
     attributes: tuple[str, ...]
     views: tuple[bytes, ...]
     cloud: np.ndarray
+    features: tuple[np.ndarray, ...] = ()
 
 
 def load_mapping(path: Path | str = MAPPING_FILE) -> list[ModelEntry]:
@@ -227,11 +228,14 @@ def _matrix(m: Sequence[float]) -> np.ndarray:
 
 
 def render_model(urdf: Path, *, size: int = 128, views: int = 4
-                 ) -> tuple[list[bytes], np.ndarray, list[float]]:
+                 ) -> tuple[list[bytes], np.ndarray, list[float], list[np.ndarray]]:
     """PNG renders from ``views`` yaw angles, the point cloud their depth buffers give (world
-    frame, object pixels only, at most MAX_CLOUD_POINTS) and the model's AABB extents (m)."""
+    frame, object pixels only, at most MAX_CLOUD_POINTS), the model's AABB extents (m) and
+    each view's appearance descriptor (ingest/image_features.py)."""
     import pybullet as p
     from PIL import Image
+
+    from ingest.image_features import describe
 
     cid = p.connect(p.DIRECT)
     try:
@@ -249,6 +253,7 @@ def render_model(urdf: Path, *, size: int = 128, views: int = 4
         proj = p.computeProjectionMatrixFOV(50, 1.0, dist / 20, dist * 4)
         pngs: list[bytes] = []
         points: list[np.ndarray] = []
+        features: list[np.ndarray] = []
         for k in range(views):
             view = p.computeViewMatrixFromYawPitchRoll(center.tolist(), dist, 45 + 360 * k / views,
                                                        -25, 0, 2)
@@ -256,18 +261,19 @@ def render_model(urdf: Path, *, size: int = 128, views: int = 4
                                                      renderer=p.ER_TINY_RENDERER,
                                                      physicsClientId=cid)
             rgb = np.asarray(rgb, dtype=np.uint8).reshape(size, size, 4)[:, :, :3]
+            mask = np.asarray(seg).reshape(size, size) >= 0
+            features.append(describe(rgb, mask))
             buf = io.BytesIO()
             Image.fromarray(rgb, "RGB").save(buf, format="PNG", optimize=False)
             pngs.append(buf.getvalue())
             points.append(_unproject(np.asarray(depth, np.float64).reshape(size, size),
-                                     np.asarray(seg).reshape(size, size) >= 0,
-                                     _matrix(proj) @ _matrix(view)))
+                                     mask, _matrix(proj) @ _matrix(view)))
     finally:
         p.disconnect(cid)
     cloud = np.concatenate(points) if points else np.zeros((0, 3))
     if len(cloud) > MAX_CLOUD_POINTS:  # even stride: the same cloud every run
         cloud = cloud[np.linspace(0, len(cloud) - 1, MAX_CLOUD_POINTS).astype(int)]
-    return pngs, cloud.astype(np.float32), [round(float(e), 4) for e in extent]
+    return pngs, cloud.astype(np.float32), [round(float(e), 4) for e in extent], features
 
 
 def _unproject(depth: np.ndarray, mask: np.ndarray, proj_view: np.ndarray) -> np.ndarray:
@@ -292,7 +298,7 @@ def measure_model(entry: ModelEntry, *, root: Path | None = None, size: int = 12
                            f"{MAPPING_FILE.name})")
     phys = urdf_physics(urdf)
     volume, method = mesh_volume(urdf, phys.pop("_geoms"))
-    pngs, cloud, bbox = render_model(urdf, size=size, views=views)
+    pngs, cloud, bbox, features = render_model(urdf, size=size, views=views)
     attributes = []
     if phys["movable_joints"] > 0:
         attributes.append("articulated")
@@ -306,7 +312,7 @@ def measure_model(entry: ModelEntry, *, root: Path | None = None, size: int = 12
     props = {"model": entry.urdf, "kind": entry.kind, **phys, "bbox_m": bbox,
              "volume_m3": round(volume, 8), "volume_method": method,
              "views": len(pngs), "cloud_points": int(len(cloud))}
-    return ModelFacts(entry, props, tuple(attributes), tuple(pngs), cloud)
+    return ModelFacts(entry, props, tuple(attributes), tuple(pngs), cloud, tuple(features))
 
 
 def _key(blob: bytes) -> str:
@@ -340,6 +346,8 @@ def build_publication(facts: Iterable[ModelFacts]) -> Publication:
             for ref in (obj, synset):
                 ref["media"].append({"key": key, "mime": PNG_MIME})
             edges += [{"src": src, "type": "HasAppearance", "dst": h} for src in (e.synset, e.handle)]
+            if i < len(f.features):
+                _add_feature(nodes, edges, media, mime, e, h, i, f.features[i])
         blob = npz_bytes({"points": f.cloud})
         key = _key(blob)
         media[key], mime[key] = blob, CLOUD_MIME
@@ -361,6 +369,24 @@ def build_publication(facts: Iterable[ModelFacts]) -> Publication:
             "nodes": list(nodes.values()), "edges": edges,
             "props": {"models": len(handles), "mapping": MAPPING_FILE.name}}
     return Publication(SOURCE, TRUST_PRIOR, feed, media, tuple(handles), mime)
+
+
+def _add_feature(nodes: dict[str, dict[str, Any]], edges: list[dict[str, Any]],
+                 media: dict[str, bytes], mime: dict[str, str], e: ModelEntry, image: str,
+                 view: int, vector: np.ndarray) -> None:
+    """A view's descriptor as a DeepFeature node (npz media ``vector``): image UsesFeature it."""
+    from ingest.image_features import DESCRIPTOR
+
+    blob = npz_bytes({"vector": vector})
+    key = _key(blob)
+    media[key], mime[key] = blob, CLOUD_MIME
+    h = f"{e.handle}.view{view}.feature@{key[:HASH_CHARS]}"
+    nodes[h] = {"ref": h, "handle": h, "type": "DeepFeature",
+                "name": f"{e.name} view {view} appearance",
+                "props": {"descriptor": DESCRIPTOR, "dims": int(vector.size), "view": view,
+                          "model": e.urdf, "media_key": key},
+                "media": [{"key": key, "mime": CLOUD_MIME, "show": False}]}
+    edges.append({"src": image, "type": "UsesFeature", "dst": h})
 
 
 def ingest_pybullet(engine: Engine, media: MediaStore, *, names: Sequence[str] | None = None,

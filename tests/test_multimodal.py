@@ -191,6 +191,6 @@ def test_cli_ingest_pybullet_with_progress_and_bad_model(tmp_path: Path) -> None
     assert ok.exit_code == 0, ok.output
     assert "rendering pybullet_data models" in ok.output and "1/1" in ok.output
     stats = json.loads(runner.invoke(app, [*data, "stats", "--json"]).stdout)
-    assert stats["nodes_by_type"] == {"Attribute": 1, "Concept": 1, "Image": 4, "Object": 1,
-                                      "PointCloud": 1}
-    assert stats["nodes_by_source"] == {"pybullet_data": 8}
+    assert stats["nodes_by_type"] == {"Attribute": 1, "Concept": 1, "DeepFeature": 4,
+                                      "Image": 4, "Object": 1, "PointCloud": 1}
+    assert stats["nodes_by_source"] == {"pybullet_data": 12}

@@ -61,6 +61,7 @@ INSERT INTO builder_lease VALUES ('builder', '', '', 0, 0, 0, 0) ON CONFLICT DO 
 # creation runs under this transaction-scoped advisory lock.
 _SCHEMA_LOCK = 0x524F424F  # 'ROBO'
 LOCAL_FILE = "kb.local.sqlite"
+_NOW = "extract(epoch FROM clock_timestamp())::float8"  # the server's clock (epoch seconds)
 _SUBMIT = (
     "WITH d AS (INSERT INTO documents (id, kind, source, received_at, meta, body, original) "
     "VALUES (%s, %s, %s, %s, %s, %s, %s) ON CONFLICT (id) DO NOTHING RETURNING id), "
@@ -146,18 +147,24 @@ class PostgresKB:
 
     # -- the builder lease ----------------------------------------------------------------
     def _read_lease(self, db: psycopg.Connection, *, lock: bool = False) -> Lease | None:
+        return self._lease_and_now(db, lock=lock)[0]
+
+    def _lease_and_now(self, db: psycopg.Connection, *, lock: bool = False
+                       ) -> tuple[Lease | None, float]:
+        """The lease row and the database server's clock. Why the server's: hosts' clocks
+        differ, and a host whose clock runs ahead would see a live builder's lease expired."""
         row = db.execute(
-            "SELECT holder, host, pid, acquired_at, heartbeat_at, expires_at FROM builder_lease "
-            "WHERE name = 'builder'" + (" FOR UPDATE" if lock else "")).fetchone()
-        if row is None or row[0] == "":
-            return None
-        return Lease(*row, mine=row[0] == self.holder)
+            f"SELECT holder, host, pid, acquired_at, heartbeat_at, expires_at, {_NOW} FROM "
+            "builder_lease WHERE name = 'builder'" + (" FOR UPDATE" if lock else "")).fetchone()
+        now = row[6]
+        if row[0] == "":
+            return None, now
+        return Lease(*row[:6], mine=row[0] == self.holder), now
 
     def _acquire(self, db: psycopg.Connection) -> Lease:
         """Take or renew the lease in the caller's transaction (the row locked first, so of
         two processes that try at once, one gets it)."""
-        now = time.time()
-        current = self._read_lease(db, lock=True)
+        current, now = self._lease_and_now(db, lock=True)
         if current is not None and not current.mine and not _lease.is_free(current, now):
             return current
         since = current.acquired_at if current is not None and current.mine else now
@@ -199,8 +206,8 @@ class PostgresKB:
     def builder_lease(self) -> Lease | None:
         """Who holds the builder lease now (None: nobody, or a lease free to take)."""
         with self._lock:
-            lease = self._repeatable(lambda: self._read_lease(self._db))
-        if lease is None or (not lease.mine and _lease.is_free(lease, time.time())):
+            lease, now = self._repeatable(lambda: self._lease_and_now(self._db))
+        if lease is None or (not lease.mine and _lease.is_free(lease, now)):
             return None
         return lease
 
@@ -470,13 +477,12 @@ class _Heartbeat:
         db: psycopg.Connection | None = None
         try:
             while not self._stop.wait(self.ttl_s / 3):
-                now = time.time()
                 try:
                     if db is None or db.broken:  # (re)connect: the server may have restarted
                         db = psycopg.connect(self.url, autocommit=True, connect_timeout=10)
-                    cur = db.execute("UPDATE builder_lease SET heartbeat_at=%s, expires_at=%s "
-                                     "WHERE name='builder' AND holder=%s",
-                                     (now, now + self.ttl_s, self.holder))
+                    cur = db.execute(f"UPDATE builder_lease SET heartbeat_at={_NOW}, "
+                                     f"expires_at={_NOW} + %s WHERE name='builder' AND "
+                                     "holder=%s", (self.ttl_s, self.holder))
                 except psycopg.Error:  # unreachable for now: try again; the fence decides
                     continue
                 if cur.rowcount == 0:

@@ -401,3 +401,20 @@ def test_the_cli_works_on_the_kb_the_setting_names(kb_url: str, tmp_path: Path) 
     finally:
         kb.close()
     assert (data / "kb.sqlite").exists() == (kb_url == "sqlite")
+
+
+def test_lease_times_are_the_database_servers_on_postgresql(
+        postgres_url: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Hosts' clocks differ: a standby whose clock runs an hour ahead must not see a live
+    builder's lease expired (on PostgreSQL the lease is timed by the server's clock)."""
+    a, b = (open_kb(postgres_url, tmp_path, lease_s=30) for _ in range(2))
+    try:
+        assert a.acquire_builder().mine
+        real = time.time
+        monkeypatch.setattr(time, "time", lambda: real() + 3600)  # b's host: an hour ahead
+        assert b.builder_lease().holder == a.holder
+        assert not b.acquire_builder().mine
+    finally:
+        monkeypatch.undo()
+        a.close()
+        b.close()

@@ -201,3 +201,50 @@ def test_hybrid_takes_the_donors_leg_node_rnn() -> None:
         assert torch.equal(value, want), key
     with pytest.raises(STGraphError, match="no nodeRNN of type 'tail'"):
         hybrid(a, b, "tail")
+
+
+def test_activity_episodes_have_consistent_ground_truth() -> None:
+    from learners.srnn.activity import generate
+
+    episodes = generate(30, seed=4)
+    assert generate(30, seed=4)[0].frames.tolist() == episodes[0].frames.tolist()
+    assert {e.affordance.shape[1] for e in episodes} <= {1, 2, 3, 4, 5}
+    for e in episodes:
+        k = e.affordance.shape[1]
+        assert e.frames.shape == (12, 6 + 5 * k)
+        for a, aff in zip(e.activity, e.affordance, strict=True):
+            # the object worked on takes the sub-activity's affordance, the others stay put
+            assert sorted(aff.tolist()) == sorted([0] * (k - 1) + [int(a)]) or a == 0
+            assert a != 0 or not aff.any()
+
+
+def test_one_srnn_serves_every_object_count() -> None:
+    from learners.srnn.model import shared
+
+    base = SRNN(activity_graph(5), outputs={"human": 6, "object": 6}, edge_fc=0,
+                edge_hidden=4, node_hidden=4, node_fc=0)
+    ids = {id(p) for p in base.parameters()}
+    for k in (1, 2, 4):
+        net = shared(base, activity_graph(k))
+        assert {id(p) for p in net.parameters()} <= ids  # the very same tensors
+        y, _ = net(torch.zeros(2, 3, net.dims))
+        assert y.shape == (2, 3, 6 * (k + 1))
+
+
+def test_activity_table_runs_on_a_tiny_config() -> None:
+    from learners.srnn.activity import activity_config, run_activity
+
+    config = {**activity_config(quick=True), "train": 12, "test": 6, "epochs": 1}
+    out = run_activity(config)
+    assert set(out["rows"]) == {"srnn_no_edges", "srnn", "srnn_multitask"}
+    assert all(0.0 <= v <= 100.0 for row in out["rows"].values() for v in row)
+
+
+def test_skeleton_poses_come_from_pybullets_humanoid() -> None:
+    from learners.srnn.render import poses
+
+    graph = motion_graph()
+    [walk] = load_clips(graph, ["walk"])
+    pts, bones = poses(walk.frames[:2], frame_layout(graph))
+    assert pts.shape == (2, 15, 3) and len(bones) == 14
+    assert not np.allclose(pts[0], pts[1])  # the pose moves between frames

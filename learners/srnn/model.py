@@ -22,7 +22,8 @@ from torch import nn
 
 from learners.srnn.stgraph import STGraph, STGraphError
 
-__all__ = ["ERD", "LSTM3LR", "SRNN", "Normalized", "arrays_of", "hybrid", "load_arrays", "n_parameters"]
+__all__ = ["ERD", "LSTM3LR", "SRNN", "Normalized", "arrays_of", "hybrid", "load_arrays", "n_parameters",
+           "shared"]
 
 State = dict[str, Any]
 
@@ -66,7 +67,8 @@ class SRNN(nn.Module):
 
     def __init__(self, graph: STGraph, *, outputs: Mapping[str, int] | None = None,
                  edge_fc: int = 32, edge_hidden: int = 32, node_hidden: int = 64,
-                 node_fc: int = 32, residual: bool = False, edges: bool = True) -> None:
+                 node_fc: int = 32, residual: bool = False, edges: bool = True,
+                 incident: Mapping[str, list[str]] | None = None) -> None:
         super().__init__()
         self.graph = graph.check()
         types = graph.node_types()
@@ -107,6 +109,13 @@ class SRNN(nn.Module):
                 t = graph.node(node).type
                 if et not in self.incident[t]:
                     self.incident[t].append(et)
+        if incident is not None:  # a template's order (``shared``): a node type's inputs
+            for t, ets in self.incident.items():  # stay the same when this graph lacks some
+                extra = sorted(set(ets) - set(incident.get(t, [])))
+                if extra:
+                    raise STGraphError(f"node type {t!r} has edge types {extra} that the "
+                                       "template S-RNN lacks")
+            self.incident = {t: list(incident.get(t, [])) for t in types}
         self.edge_rnns = nn.ModuleDict()
         if edges:
             for et, ends in self.end_types.items():
@@ -261,3 +270,21 @@ class Normalized(nn.Module):
     def forward(self, frames: torch.Tensor, state: Any = None) -> tuple[torch.Tensor, Any]:
         y, state = self.net(self.normalize(frames), state)
         return y * self.std + self.mean, state
+
+
+def shared(base: SRNN, graph: STGraph) -> SRNN:
+    """The S-RNN of ``graph`` (e.g. another number of objects) built on ``base``'s very
+    nodeRNNs and edgeRNNs: one set of parameters for st-graphs of any size (section 5.3.2)."""
+    sizes = base.sizes
+    net = SRNN(graph, outputs={t: o for t, o in base.outputs.items() if t in
+                               graph.node_types()},
+               edge_fc=sizes["edge_fc"], edge_hidden=sizes["edge_hidden"],
+               node_hidden=sizes["node_hidden"], node_fc=sizes["node_fc"],
+               residual=base.residual, edges=base.use_edges, incident=base.incident)
+    for et in list(net.edge_rnns):
+        if et not in base.edge_rnns:
+            raise STGraphError(f"shared: the template S-RNN has no edgeRNN {et!r}")
+        net.edge_rnns[et] = base.edge_rnns[et]
+    for t in list(net.node_rnns):
+        net.node_rnns[t] = base.node_rnns[t]
+    return net

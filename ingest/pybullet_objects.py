@@ -227,11 +227,13 @@ def _matrix(m: Sequence[float]) -> np.ndarray:
     return np.asarray(m, dtype=np.float64).reshape(4, 4).T  # pybullet is column-major
 
 
-def render_model(urdf: Path, *, size: int = 128, views: int = 4
+def render_model(urdf: Path, *, size: int = 128, views: int = 4,
+                 angles: Sequence[tuple[float, float]] | None = None
                  ) -> tuple[list[bytes], np.ndarray, list[float], list[np.ndarray]]:
-    """PNG renders from ``views`` yaw angles, the point cloud their depth buffers give (world
-    frame, object pixels only, at most MAX_CLOUD_POINTS), the model's AABB extents (m) and
-    each view's appearance descriptor (ingest/image_features.py)."""
+    """PNG renders from ``views`` yaw angles (or the given (yaw, pitch) degrees), the point
+    cloud their depth buffers give (world frame, object pixels only, at most
+    MAX_CLOUD_POINTS), the model's AABB extents (m) and each view's appearance descriptor
+    (ingest/image_features.py)."""
     import pybullet as p
     from PIL import Image
 
@@ -254,9 +256,9 @@ def render_model(urdf: Path, *, size: int = 128, views: int = 4
         pngs: list[bytes] = []
         points: list[np.ndarray] = []
         features: list[np.ndarray] = []
-        for k in range(views):
-            view = p.computeViewMatrixFromYawPitchRoll(center.tolist(), dist, 45 + 360 * k / views,
-                                                       -25, 0, 2)
+        cameras = angles or [(45 + 360 * k / views, -25.0) for k in range(views)]
+        for yaw, pitch in cameras:
+            view = p.computeViewMatrixFromYawPitchRoll(center.tolist(), dist, yaw, pitch, 0, 2)
             _, _, rgb, depth, seg = p.getCameraImage(size, size, view, proj,
                                                      renderer=p.ER_TINY_RENDERER,
                                                      physicsClientId=cid)

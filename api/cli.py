@@ -88,11 +88,13 @@ def open_engine(ctx: typer.Context) -> Engine:
 def ingest(
     ctx: typer.Context,
     what: Annotated[str, typer.Argument(help="'wordnet', 'pybullet' (pybullet_data's object "
-                                        "and robot models), or a feed file (.json / .jsonl)")],
+                                        "and robot models), 'imagenet' or 'coco' (category "
+                                        "lists), or a feed file (.json / .jsonl)")],
     names_only: Annotated[bool, typer.Option("--names-only", help="WordNet: name nodes by "
                                              "lemma only (ambiguous), for the inference")] = False,
     apply: Annotated[bool, typer.Option(help="apply to the graph now (else only queue)")] = True,
-    limit: Annotated[int | None, typer.Option(help="WordNet: only the first N synsets")] = None,
+    limit: Annotated[int | None, typer.Option(help="WordNet: only the first N synsets; "
+                                              "imagenet / coco: the first N classes")] = None,
     media_dir: Annotated[Path | None, typer.Option(help="upload the media files the feeds "
                                                    "name from this directory")] = None,
     model: Annotated[list[str] | None, typer.Option(help="pybullet: only this model of "
@@ -109,6 +111,8 @@ def ingest(
             submitted = _submit_wordnet(engine, settings, names_only=names_only, limit=limit)
         elif what == "pybullet":
             submitted = _submit_pybullet(engine, settings, model)
+        elif what in ("imagenet", "coco"):
+            submitted = _submit_categories(engine, settings, what, limit)
         else:
             path = Path(what)
             if not path.exists():
@@ -131,7 +135,7 @@ def ingest(
                       f"{engine.store.count_edges():,} edges")
             for doc_id, reason in report.rejections[:10]:
                 err.print(f"  rejected {doc_id}: {reason}", markup=False)
-        if what not in ("wordnet", "pybullet") and len(submitted) == 1:
+        if what not in ("wordnet", "pybullet", "imagenet", "coco") and len(submitted) == 1:
             out.print(submitted[0].id)
     finally:
         engine.close()
@@ -164,6 +168,20 @@ def _submit_pybullet(engine: Engine, settings: Settings, names: list[str] | None
         error(exc)
         raise typer.Exit(EXIT_INVALID) from None
     return [Submitted(pub.feed_id, pub.created)]
+
+
+def _submit_categories(engine: Engine, settings: Settings, which: str,
+                       limit: int | None) -> list[Any]:
+    """ImageNet-1k's synsets (by WordNet offset) or COCO's categories (by name through the
+    resolver) as one feed, after the list's trust prior (ingest/categories.py)."""
+    from ingest.categories import CategoryError, ingest_categories
+
+    try:
+        return [ingest_categories(engine.kb, which, wordnet_dir=settings.wordnet_dir,
+                                  limit=limit)]
+    except CategoryError as exc:
+        error(exc)
+        raise typer.Exit(EXIT_INVALID) from None
 
 
 def _submit_wordnet(engine: Engine, settings: Settings, *, names_only: bool,

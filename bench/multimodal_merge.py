@@ -164,6 +164,23 @@ def evaluate(mentions: Sequence[Mention], seed: int) -> dict[str, Any]:
     return out
 
 
+def views_nn(size: int, views: int = 4) -> tuple[int, int]:
+    """Leave-one-out 1-NN over the ingest's own views of every mapped model: how many views'
+    nearest other view (descriptor cosine) is of their own model, out of how many."""
+    from ingest.image_features import nearest
+    from ingest.pybullet_objects import measure_model
+
+    feats = {}
+    for e in load_mapping():
+        for i, f in enumerate(measure_model(e, size=size, views=views).features):
+            feats[(e.name, i)] = f
+    hits = 0
+    for q, v in feats.items():
+        [(best, _)] = nearest(v, {f"{n}|{i}": w for (n, i), w in feats.items() if (n, i) != q}, 1)
+        hits += best.split("|")[0] == q[0]
+    return hits, len(feats)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--mentions", type=int, default=6, help="mentions per model")
@@ -175,12 +192,15 @@ def main(argv: list[str] | None = None) -> int:
                              log=lambda s: print(s, file=sys.stderr))
     res = evaluate(mentions, args.seed)
     res.update(mentions=len(mentions), seed=args.seed, size=args.size)
+    res["views_nn"] = views_nn(args.size)
     if args.json:
         print(json.dumps(res))
         return 0
     print(f"{len(mentions)} held-out mentions, {res['pairs']} same-name pairs "
           f"({res['same_model_pairs']} of one model); {FOLDS} folds, thresholds from training "
           "folds")
+    hits, n = res["views_nn"]
+    print(f"descriptors: {hits} of {n} ingest views have a view of their own model as nearest")
     print(f"{'method':18s} {'precision':>9s} {'recall':>7s} {'F1':>6s}   (w, threshold) per fold")
     for m, r in res["methods"].items():
         wt = ", ".join(f"({w:g}, {t:g})" for w, t in r["w_t_per_fold"])

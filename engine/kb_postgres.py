@@ -55,7 +55,8 @@ CREATE TABLE IF NOT EXISTS builder_lease (
     name TEXT PRIMARY KEY, holder TEXT NOT NULL, host TEXT NOT NULL, pid INTEGER NOT NULL,
     acquired_at DOUBLE PRECISION NOT NULL, heartbeat_at DOUBLE PRECISION NOT NULL,
     expires_at DOUBLE PRECISION NOT NULL);
-INSERT INTO builder_lease VALUES ('builder', '', '', 0, 0, 0, 0) ON CONFLICT DO NOTHING;
+ALTER TABLE builder_lease ADD COLUMN IF NOT EXISTS backend INTEGER NOT NULL DEFAULT 0;
+INSERT INTO builder_lease VALUES ('builder', '', '', 0, 0, 0, 0, 0) ON CONFLICT DO NOTHING;
 """
 # Two processes creating the schema at once would collide in PostgreSQL's catalog: the
 # creation runs under this transaction-scoped advisory lock.
@@ -154,12 +155,19 @@ class PostgresKB:
         """The lease row and the database server's clock. Why the server's: hosts' clocks
         differ, and a host whose clock runs ahead would see a live builder's lease expired."""
         row = db.execute(
-            f"SELECT holder, host, pid, acquired_at, heartbeat_at, expires_at, {_NOW} FROM "
-            "builder_lease WHERE name = 'builder'" + (" FOR UPDATE" if lock else "")).fetchone()
-        now = row[6]
+            f"SELECT holder, host, pid, acquired_at, heartbeat_at, expires_at, {_NOW}, "
+            "EXISTS (SELECT 1 FROM pg_stat_activity a WHERE a.pid = l.backend) "
+            "FROM builder_lease l WHERE name = 'builder'" + (" FOR UPDATE OF l" if lock else "")
+        ).fetchone()
+        now, session_alive = row[6], row[7]
         if row[0] == "":
             return None, now
-        return Lease(*row[:6], mine=row[0] == self.holder), now
+        lease = Lease(*row[:6], mine=row[0] == self.holder)
+        if not lease.mine and not session_alive:
+            # The holder's database session is gone (its process died, on any host): free
+            # at once, as a dead pid on this host is, not after the lease's ttl.
+            lease = Lease(*row[:5], expires_at=min(row[5], now), mine=False)
+        return lease, now
 
     def _acquire(self, db: psycopg.Connection) -> Lease:
         """Take or renew the lease in the caller's transaction (the row locked first, so of
@@ -169,7 +177,8 @@ class PostgresKB:
             return current
         since = current.acquired_at if current is not None and current.mine else now
         db.execute("UPDATE builder_lease SET holder=%s, host=%s, pid=%s, acquired_at=%s, "
-                   "heartbeat_at=%s, expires_at=%s WHERE name='builder'",
+                   "heartbeat_at=%s, expires_at=%s, backend=pg_backend_pid() "
+                   "WHERE name='builder'",
                    (self.holder, _lease.HOST, os.getpid(), since, now, now + self.lease_s))
         return Lease(self.holder, _lease.HOST, os.getpid(), since, now,
                      now + self.lease_s, mine=True)
@@ -481,8 +490,9 @@ class _Heartbeat:
                     if db is None or db.broken:  # (re)connect: the server may have restarted
                         db = psycopg.connect(self.url, autocommit=True, connect_timeout=10)
                     cur = db.execute(f"UPDATE builder_lease SET heartbeat_at={_NOW}, "
-                                     f"expires_at={_NOW} + %s WHERE name='builder' AND "
-                                     "holder=%s", (self.ttl_s, self.holder))
+                                     f"expires_at={_NOW} + %s, backend=pg_backend_pid() "
+                                     "WHERE name='builder' AND holder=%s",
+                                     (self.ttl_s, self.holder))
                 except psycopg.Error:  # unreachable for now: try again; the fence decides
                     continue
                 if cur.rowcount == 0:

@@ -418,3 +418,39 @@ def test_lease_times_are_the_database_servers_on_postgresql(
         monkeypatch.undo()
         a.close()
         b.close()
+
+
+OTHER_HOST_HOLDER = """
+import sys, time
+from pathlib import Path
+import engine.lease
+engine.lease.HOST = "another-host"  # as a worker on another machine would write it
+from engine.kb_protocol import open_kb
+kb = open_kb(sys.argv[1], Path(sys.argv[2]), lease_s=600)
+assert kb.acquire_builder().mine
+print("holding", flush=True)
+time.sleep(600)
+"""
+
+
+def test_a_builder_killed_on_another_host_frees_the_lease_at_once_on_postgresql(
+        postgres_url: str, tmp_path: Path) -> None:
+    """Its pid cannot be checked from here, but its database session can: when the session
+    is gone the lease is free now, not after its ttl (600 s here)."""
+    proc = subprocess.Popen([sys.executable, "-c", OTHER_HOST_HOLDER, postgres_url,
+                             str(tmp_path / "other")], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    kb = open_kb(postgres_url, tmp_path / "here")
+    try:
+        assert proc.stdout.readline().strip() == "holding"
+        lease = kb.builder_lease()
+        assert lease.host == "another-host" and not kb.acquire_builder().mine
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.time() + 10  # the server notices the closed session
+        while not kb.acquire_builder().mine:
+            assert time.time() < deadline, "the dead holder's lease was not freed"
+            time.sleep(0.05)
+    finally:
+        proc.kill()
+        proc.wait()
+        kb.close()

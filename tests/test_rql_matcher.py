@@ -62,6 +62,33 @@ def test_an_index_hit_answers_where_a_scan_runs_out(backend: str) -> None:
     assert handles(cut) == [f"a{i:03}" for i in range(CHECK_EVERY - 1)] and cut["truncated"]
 
 
+@BACKENDS
+def test_a_name_and_a_type_are_one_index_hit(backend: str) -> None:
+    """100 nodes share the name 'filler' with type Concept, one more has it with type Rare:
+    name and type together pick that one (one unit); by the name alone the fetch would
+    examine the hundred first and run out of budget."""
+    nodes = [Node(f"a{i:03}", "filler", "Concept") for i in range(100)]
+    nodes.append(Node("zz", "filler", "Rare"))
+    store = _store(backend, nodes, [])
+    assert handles(spent(store, "fetch (v:Rare {name: 'filler'})")) == ["zz"]
+    assert handles(spent(store, "fetch (v {name: 'filler', type: 'Rare'})")) == ["zz"]
+    by_name = spent(store, "fetch (v {name: 'filler'})")
+    assert len(by_name["result"]) == CHECK_EVERY - 1 and by_name["truncated"]
+
+
+@BACKENDS
+def test_one_hop_from_a_handle_costs_one_plus_its_edges(backend: str) -> None:
+    """From a handle, one hop is 1 + edges units in one report: 62 edges (63 units) fit in
+    the 64 the budget allows before it looks at the clock, 63 edges (64 units) do not."""
+    for spokes, whole in ((62, True), (63, False)):
+        nodes = [Node("hub", "hub")] + [Node(f"s{i:03}", f"s{i:03}") for i in range(spokes)]
+        edges = [Edge("hub", "HasPart", f"s{i:03}", 0.5) for i in range(spokes)]
+        store = _store(backend, nodes, edges)
+        a = spent(store, "fetch ({handle: 'hub'}) -[]-> (v)")
+        assert len(a["result"]) == (spokes if whole else 0), spokes
+        assert a["truncated"] is not whole, spokes
+
+
 def tree(backend: str, children: int, grandchildren: int) -> Any:
     """root -> c0..c{children-1}, each -> its own grandchildren (HasPart)."""
     nodes = [Node("root", "root")]

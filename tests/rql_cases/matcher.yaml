@@ -266,6 +266,35 @@ cases:
     b: '@mug'
     s: {path: mug -SimilarTo-> cup, belief: 0.8}
     c: '@cup'
+- name: two edges at a node come in key order, not as written
+  program: "fetch ({handle: 'human'}) -[:CanPerformAction]-> (v)"
+  expect: ['@drinking', '@pouring']
+- name: a triangle whose closing edge is not the first at its node
+  program: "fetch (a {handle: 'drinking'}) <-[:HasAffordance]- (b) -[]- (c) -[]- (a)"
+  expect:
+  - {a: '@drinking', b: '@cup', c: '@human'}
+  - {a: '@drinking', b: '@cup', c: '@mug'}
+  - {a: '@drinking', b: '@mug', c: '@human'}
+  - {a: '@drinking', b: '@mug', c: '@cup'}
+- name: a second step with an edge condition the first edge fails
+  program: "fetch (a {handle: 'human'}) -[:CanUse]-> (b) -[e {paramtype: 'pi'}]-> (c)"
+  expect:
+  - {a: '@human', b: '@cup', e: cup -HasAffordance-> drinking, c: '@drinking'}
+  - {a: '@human', b: '@mug', e: mug -SimilarTo-> cup, c: '@cup'}
+- name: a second step with a node condition the first edge fails
+  program: "fetch (a {handle: 'human'}) -[:CanUse]-> (b) -[]-> (c {name: 'pouring'})"
+  expect:
+  - {a: '@human', b: '@cup', c: '@pouring'}
+  - {a: '@human', b: '@kettle', c: '@pouring'}
+- name: one hop from a handle, the other end given as a parameter
+  program: "fetch ({handle: 'human'}) -[]-> (v {name: $n})"
+  params: {n: cup}
+  expect: ['@cup']
+- name: one hop from a handle, the edge condition given as a parameter
+  program: "fetch ({handle: 'human'}) -[e {paramtype: $t}]-> (v)"
+  params: {t: pi}
+  expect:
+  - {e: human -CanUse-> kettle, v: '@kettle'}
 - name: a cut of one-hop matches across anchors
   program: fetch (v:Object) -[]-> (w)
   limits: {limit: 3}

@@ -1,6 +1,7 @@
 """Ordered, highly available building on one PostgreSQL KB, with real processes: two workers
-(each with its own data dir, as on two hosts), the leader killed with SIGKILL in the middle of
-a batch while a client keeps submitting; the standby takes over. Every accepted document is
+(each with its own data dir and host name, as on two machines; a lease of 600 s, so only the
+leader's closed KB session can free it in time), the leader killed with SIGKILL in the middle
+of a batch while a client keeps submitting; the standby takes over. Every accepted document is
 applied exactly once, in one contiguous order, and the survivor's graph equals a rebuild."""
 
 from __future__ import annotations
@@ -26,12 +27,15 @@ ROOT = Path(__file__).parent.parent
 N_FEEDS, WIDTH, N_APPROVALS, N_LATE = 240, 10, 40, 60
 
 
-def robobrain(data_dir: Path, kb_url: str, *args: str) -> subprocess.Popen:
+def robobrain(host: str, data_dir: Path, kb_url: str, *args: str) -> subprocess.Popen:
+    """``robobrain ...`` as a process that names itself ``host`` in the builder lease (as on
+    another machine: its pid cannot be checked from the others, only its KB session)."""
     env = {**os.environ, "ROBOBRAIN_STARTER_KNOWLEDGE": "none", "ROBOBRAIN_KB": kb_url,
-           "ROBOBRAIN_BUILDER_BATCH": "16"}
+           "ROBOBRAIN_BUILDER_BATCH": "16", "ROBOBRAIN_BUILDER_LEASE_S": "600"}
+    code = (f"import engine.lease; engine.lease.HOST = {host!r}; "
+            "from api.cli import app; app(prog_name='robobrain')")
     return subprocess.Popen(
-        [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')",
-         "--data-dir", str(data_dir), *args],
+        [sys.executable, "-c", code, "--data-dir", str(data_dir), *args],
         env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -59,12 +63,13 @@ def wait_until(check, what: str, timeout: float = 120) -> None:  # noqa: ANN001
 def test_sigkill_the_leader_mid_batch_the_standby_takes_over(
         run: int, postgres_url: str, tmp_path: Path) -> None:
     kb = open_kb(postgres_url, tmp_path / "client")
-    leader = robobrain(tmp_path / "host-a", postgres_url, "worker", "--forever", "--poll", "0.05")
+    leader = robobrain("host-a", tmp_path / "host-a", postgres_url, "worker", "--forever",
+                       "--poll", "0.05")
     wait_until(lambda: (kb.builder_lease() or None) is not None, "the leader's lease")
     assert kb.builder_lease().pid == leader.pid
-    standby = robobrain(tmp_path / "host-b", postgres_url, "worker", "--forever", "--wait",
-                        "--poll", "0.05")
-    assert standby.stderr.readline().startswith(f"waiting: pid {leader.pid} on ")
+    standby = robobrain("host-b", tmp_path / "host-b", postgres_url, "worker", "--forever",
+                        "--wait", "--poll", "0.05")
+    assert standby.stderr.readline().startswith(f"waiting: pid {leader.pid} on host-a")
     total = queue(kb)  # both stand ready: now the work arrives
     late_ids: list[str] = []
 

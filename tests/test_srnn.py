@@ -248,3 +248,18 @@ def test_skeleton_poses_come_from_pybullets_humanoid() -> None:
     pts, bones = poses(walk.frames[:2], frame_layout(graph))
     assert pts.shape == (2, 15, 3) and len(bones) == 14
     assert not np.allclose(pts[0], pts[1])  # the pose moves between frames
+
+
+def test_the_driver_srnn_trains_with_the_anticipation_learners_trainer() -> None:
+    from learners.anticipation.data import load
+    from learners.srnn.driver import SRNNAnticipator
+
+    ds = load("all", 13)
+    net = SRNNAnticipator("frnn_el", 13, 5, ds.inside, ds.outside, hidden=4, fusion=4,
+                          epochs=1, eval_every=1, batch=64).fit(ds.X[:60], ds.y[:60])
+    assert isinstance(net.net, SRNN) and sorted(net.checkpoints) == [1]
+    probs = net.predict_steps(ds.X[60:70])
+    assert probs.shape == (10, 7, 5) and np.allclose(probs.sum(-1), 1.0, atol=1e-5)
+    with pytest.raises(STGraphError, match="inside features first"):
+        SRNNAnticipator("frnn_el", 13, 5, ds.outside, ds.inside, hidden=4, fusion=4).fit(
+            ds.X[:8], ds.y[:8])

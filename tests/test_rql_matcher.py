@@ -56,6 +56,8 @@ def test_an_index_hit_answers_where_a_scan_runs_out(backend: str) -> None:
     assert handles(spent(store, "fetch ({name: 'target'})")) == ["zz"]
     assert handles(spent(store, "fetch (v:Rare)")) == ["zz"]
     assert handles(spent(store, "fetch (v {handle: 'zz', name: 'target'})")) == ["zz"]
+    assert handles(spent(store, "fetch (v {handle: 'zz', size: 1})")) == ["zz"]
+    assert handles(spent(store, "fetch (v:Rare {handle: 'zz'})")) == ["zz"]
     scan = spent(store, "fetch (v {size: 1})")
     assert scan["result"] == [] and scan["truncated"] and scan["reason"].startswith(SPENT)
     cut = spent(store, "fetch (v)")  # a scan without conditions: the first nodes by handle

@@ -1,4 +1,5 @@
-"""Screenshot: the node panel of ``mug.n.04`` with its render thumbnails (issue 14's figure).
+"""Screenshot: the node panel of ``mug.n.04`` with its render thumbnails and its point-cloud
+preview (issue 14's figure).
 
 Ingests pybullet_data models through the KB into a fresh data dir (``robobrain ingest
 pybullet``'s code path), serves it, opens the node in Debian's chromium (headless) and writes
@@ -71,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
                                      f"'{args.node}'")
                 pg.wait_for_function("[...document.querySelectorAll('#panel .thumbs img')]"
                                      ".every(i => i.complete && i.naturalWidth > 0)")
+                pg.wait_for_selector("#pointcloud-preview[data-points]")  # the 3D shape drawn
                 args.out.parent.mkdir(parents=True, exist_ok=True)
                 pg.locator("#panel").screenshot(path=str(args.out))
             finally:

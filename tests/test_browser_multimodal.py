@@ -1,6 +1,7 @@
 """The visualizer shows multimodal knowledge (issue 14), in Debian's chromium against a real
 server: opening ``mug.n.04`` after ``robobrain ingest pybullet`` shows its renders as
-thumbnails (GET /media/{key}/thumbnail) and lists its point cloud among its edges."""
+thumbnails (GET /media/{key}/thumbnail), lists its point cloud among its edges and draws it
+(the npz parsed in the page, on a canvas that turns when dragged)."""
 
 from __future__ import annotations
 
@@ -27,7 +28,9 @@ def ingest_models(data_dir: Path, names: list[str], *, views: int = VIEWS) -> di
         pub = ingest_pybullet(engine, open_media(settings), names=names, views=views,
                               apply=True)
         node = engine.store.get_nodes(["mug.n.04"]).get("mug.n.04")
-        return {"handles": pub.handles, "media": list(node.media) if node else []}
+        [cloud] = [n for n in engine.store.iter_nodes() if n.type == "PointCloud"]
+        return {"handles": pub.handles, "media": list(node.media) if node else [],
+                "cloud_points": cloud.props["points"]}
     finally:
         engine.close()
 
@@ -75,5 +78,19 @@ def test_mug_panel_shows_its_renders_and_point_cloud(served: tuple[str, dict[str
                 assert row.count() == (VIEWS if type_ == "HasAppearance" else 1)
             cloud = pg.locator("#edge-list li[data-type='Has3DShape']")
             assert cloud.get_attribute("data-dst").startswith("pybullet.mug.cloud@")
+            # the point cloud's preview: its npz parsed in the page and drawn on a canvas
+            pg.wait_for_selector("#pointcloud-preview[data-points]")
+            preview = pg.locator("#pointcloud-preview")
+            assert preview.get_attribute("data-points") == str(seeded["cloud_points"])
+            drawn = preview.screenshot()
+            assert count_color(drawn, (60, 120, 200), tolerance=60) > 300  # the dots
+            before = pg.evaluate("document.getElementById('pointcloud-preview').toDataURL()")
+            box = preview.bounding_box()
+            pg.mouse.move(box["x"] + 60, box["y"] + 100)
+            pg.mouse.down()
+            pg.mouse.move(box["x"] + 160, box["y"] + 100, steps=5)
+            pg.mouse.up()
+            after = pg.evaluate("document.getElementById('pointcloud-preview').toDataURL()")
+            assert after != before  # dragging turns it
         finally:
             browser.close()

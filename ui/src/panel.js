@@ -3,6 +3,7 @@
 
 import * as api from "./api.js";
 import { beliefBar, debounce, fmtBelief, h } from "./dom.js";
+import { shapePreview } from "./pointcloud.js";
 
 // Panel thumbnails come from GET /media/{key}/thumbnail (a small PNG, cached by content key):
 // a node with a dozen renders or camera JPEGs then costs kilobytes, not megabytes.
@@ -89,6 +90,9 @@ export class NodePanel {
             onerror: (ev) => { ev.target.replaceWith(h("span.muted.mono", { text: "file" })); } }));
       })));
     }
+
+    const shape = shapePreview(n, nb.edges || []);
+    if (shape) out.push(h("h3", { text: "3D shape" }), shape);
 
     const sources = n.sources || [];
     out.push(h("h3", { text: `Provenance (${sources.length} feed${sources.length === 1 ? "" : "s"})` }));

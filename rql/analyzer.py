@@ -568,7 +568,7 @@ class _Typer:
             return Kind("list", inner.elem if inner.name == "list" and inner.elem else ANY)
         if name == "map":
             return LIST
-        if name in ("nodes",):
+        if name in ("nodes", "similar"):
             return Kind("list", NODE)
         if name in ("edges",):
             return Kind("list", EDGE)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from engine.model import Edge, Node
-from rql.errors import RQLNotFoundError, RQLTypeError
+from rql.errors import RQLNotFoundError, RQLStoreError, RQLTypeError
 from rql.values import Closure, Function, Path, describe, get_attr, identity, kind_of
 
 
@@ -297,6 +297,28 @@ def _node(ctx, h):
     if n is None:
         raise RQLNotFoundError(f"no node has the handle {h!r}")
     return n
+
+
+@_builtin("similar", ("any", "int"), "list",
+          "the n nodes that look most like this one (a handle or a node), nearest first: cosine "
+          "distance of their DeepFeature appearance vectors (docs/multimodal.md)",
+          "similar 'mug.n.04' 5")
+def _similar(ctx, h, n):
+    from engine import features
+    from engine.media import open_media
+    from engine.settings import get_settings
+
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise RQLTypeError(f"'similar' expects a whole number >= 0 second, got {describe(n)}",
+                           expected=["a whole number"])
+    node = _node(ctx, h)
+    try:
+        ranked = features.similar(ctx.store, open_media(get_settings()), node.handle, n)
+    except features.FeatureError as exc:
+        raise RQLStoreError(f"'similar': {exc}") from None
+    ctx.tick(len(ranked) + 1)
+    ctx.charge(56 + 8 * len(ranked))
+    return [c for c, _ in ranked]
 
 
 #: name -> parameter kinds; what the parser needs for arity-directed application.

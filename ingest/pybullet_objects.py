@@ -211,7 +211,10 @@ def mesh_volume(urdf: Path, geoms: Sequence[tuple[str, Any]]) -> tuple[float, st
             if file is None:
                 methods.add("missing mesh")
                 continue
-            mesh = trimesh.load(file, force="mesh", process=True)
+            try:
+                mesh = trimesh.load(file, force="mesh", process=True)
+            except Exception as exc:  # trimesh raises many kinds on a bad file
+                raise MappingError(f"cannot read the mesh {file} of {urdf.name}: {exc}") from None
             factor = abs(scale[0] * scale[1] * scale[2])
             if mesh.is_watertight and mesh.volume > 0:
                 total += float(mesh.volume) * factor
@@ -401,6 +404,7 @@ def ingest_pybullet(engine: Engine, media: MediaStore, *, names: Sequence[str] |
     entries = load_mapping(mapping)
     if names:
         known = {e.name: e for e in entries}
+        names = list(dict.fromkeys(names))  # a model named twice is measured once
         unknown = [n for n in names if n not in known]
         if unknown:
             raise MappingError(f"unknown model(s) {', '.join(unknown)}; the mapping lists: "

@@ -85,6 +85,8 @@ def test_mug_has_renders_cloud_and_props_that_download(
         # the store's own URL (presigned on S3, file:// locally) gives the same bytes
         with urllib.request.urlopen(media.url(key), timeout=10) as r:
             assert r.read() == png.content
+        thumb = client.get(f"/media/{key}/thumbnail?size=32")  # from either store
+        assert thumb.status_code == 200 and Image.open(io.BytesIO(thumb.content)).size == (32, 32)
     [cloud] = _rql(client, "fetch ({handle: 'mug.n.04'}) -> ['Has3DShape'] -> (v)")
     assert cloud["type"] == "PointCloud"
     points = load_npz(client.get(f"/media/{cloud['media'][0]}").content)["points"]
@@ -126,7 +128,8 @@ def test_same_models_again_are_a_no_op_and_trust_prior_is_set(tmp_path: Path) ->
         store = open_media(settings)
         first = ingest_pybullet(engine, store, names=["duck"], size=32, views=1, apply=True)
         nodes = engine.store.count_nodes()
-        again = ingest_pybullet(engine, store, names=["duck"], size=32, views=1, apply=True)
+        again = ingest_pybullet(engine, store, names=["duck", "duck"], size=32, views=1,
+                                apply=True)  # a model named twice is measured once
         assert first.created and not again.created and again.feed_id == first.feed_id
         assert engine.store.count_nodes() == nodes
         assert engine.kb.trust()[SOURCE] == pytest.approx(TRUST_PRIOR)
@@ -143,6 +146,16 @@ def test_bad_input_is_refused_and_stores_nothing(tmp_path: Path) -> None:
             ingest_pybullet(engine, store, names=["nonesuch"])
         with pytest.raises(MappingError, match="size 8 / views 1 out of range"):
             ingest_pybullet(engine, store, names=["mug"], size=8, views=1)
+        mesh = tmp_path / "broken" / "thing.urdf"
+        mesh.parent.mkdir()
+        (mesh.parent / "thing.obj").write_text("v 0 0 nonsense\nf 1 2 x\n")
+        mesh.write_text('<robot name="t"><link name="b"><collision><geometry>'
+                        '<mesh filename="thing.obj"/></geometry></collision></link></robot>')
+        from ingest.pybullet_objects import ModelEntry, measure_model
+
+        with pytest.raises(MappingError, match="cannot read the mesh .*thing.obj of thing.urdf"):
+            measure_model(ModelEntry("thing", "thing.urdf", "object", "mug.n.04"),
+                          root=mesh.parent)
         bad = tmp_path / "bad.toml"
         bad.write_text('[[model]]\nname = "mug"\nurdf = "objects/mug.urdf"\nkind = "thing"\n'
                        'synset = "mug.n.04"\n')

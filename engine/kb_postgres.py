@@ -26,6 +26,7 @@ from typing import Any
 
 import orjson
 import psycopg
+from psycopg.pq import TransactionStatus
 
 from engine import lease as _lease
 from engine.kb import SEAL, Document, Submitted, _digest, canonical_json
@@ -62,6 +63,19 @@ INSERT INTO builder_lease VALUES ('builder', '', '', 0, 0, 0, 0, 0) ON CONFLICT 
 # creation runs under this transaction-scoped advisory lock.
 _SCHEMA_LOCK = 0x524F424F  # 'ROBO'
 LOCAL_FILE = "kb.local.sqlite"
+# mark_applied in one statement (one round trip inside the fenced transaction): dequeue, the
+# next applied order, the status, and the ops row when there are operations.
+_APPLY = (
+    "WITH o AS (DELETE FROM outbox WHERE id = %s RETURNING id), "
+    "u AS (UPDATE status SET status = 'applied', reason = NULL, updated_at = %s, "
+    "applied_order = (SELECT COALESCE(MAX(applied_order), 0) + 1 FROM status) "
+    "WHERE id IN (SELECT id FROM o) RETURNING id), "
+    "x AS (INSERT INTO ops (doc_id, at, ops) SELECT u.id, %s, t.ops FROM u, "
+    "(SELECT %s::text AS ops) t WHERE t.ops IS NOT NULL) "
+    "SELECT COUNT(*) FROM u"
+)
+_FENCE = ("BEGIN; SET LOCAL synchronous_commit = off; "
+          "SELECT holder FROM builder_lease WHERE name = 'builder' FOR UPDATE")
 _NOW = "extract(epoch FROM clock_timestamp())::float8"  # the server's clock (epoch seconds)
 _SUBMIT = (
     "WITH d AS (INSERT INTO documents (id, kind, source, received_at, meta, body, original) "
@@ -239,20 +253,37 @@ class PostgresKB:
 
     @contextmanager
     def _builder_tx(self) -> Iterator[psycopg.Connection]:
-        """A builder write transaction, fenced by the lease (taken here if free)."""
+        """A builder write transaction, fenced by the lease (taken here if free). BEGIN, the
+        commit mode and the fence's locked read go in one round trip.
+
+        The builder's marks are not flushed per commit (submits are): a database crash may
+        lose the last fraction of a second of marks, whose documents are then still queued
+        and applied again, as on the SQLite KB (synchronous=NORMAL) after a power loss. The
+        flush cost 7 of 11 ms a mark here."""
         with self._lock:
+            db = self._db
             try:
-                with self._db.transaction():
-                    if self._holding:
-                        current = self._read_lease(self._db, lock=True)
-                        if current is None or not current.mine:
-                            raise LeaseLost(self.holder, current)
-                    lease = self._acquire(self._db)
+                cur = db.execute(_FENCE)
+                holder = None
+                while True:  # the last result set is the fence's row
+                    if cur.description is not None:
+                        holder = cur.fetchone()[0]
+                    if not cur.nextset():
+                        break
+                if self._holding:
+                    if holder != self.holder:
+                        raise LeaseLost(self.holder, self._read_lease(db))
+                else:
+                    lease = self._acquire(db)
                     if not lease.mine:
                         raise BuilderBusy(lease)
-                    yield self._db
-            except LeaseLost:
-                self._unhold()
+                yield db
+                db.execute("COMMIT")
+            except BaseException as exc:
+                if not db.broken and db.info.transaction_status != TransactionStatus.IDLE:
+                    db.execute("ROLLBACK")
+                if isinstance(exc, LeaseLost):
+                    self._unhold()
                 raise
             self._hold()
 
@@ -309,16 +340,10 @@ class PostgresKB:
     def mark_applied(self, doc_id: str, ops: list[OpRecord]) -> None:
         """Record the builder's operations and dequeue, in one fenced transaction."""
         now = time.time()
+        text = orjson.dumps(ops_json(ops)).decode() if ops else None
         with self._builder_tx() as db:
-            if db.execute("DELETE FROM outbox WHERE id=%s", (doc_id,)).rowcount != 1:
+            if db.execute(_APPLY, (doc_id, now, now, text)).fetchone()[0] != 1:
                 raise ValueError(f"document {doc_id} is not queued: it cannot be applied again")
-            order = db.execute("SELECT COALESCE(MAX(applied_order), 0) + 1 FROM status"
-                               ).fetchone()[0]
-            db.execute("UPDATE status SET status='applied', reason=NULL, updated_at=%s, "
-                       "applied_order=%s WHERE id=%s", (now, order, doc_id))
-            if ops:
-                db.execute("INSERT INTO ops (doc_id, at, ops) VALUES (%s, %s, %s)",
-                           (doc_id, now, orjson.dumps(ops_json(ops)).decode()))
 
     def mark_rejected(self, doc_id: str, reason: str) -> None:
         """A document the builder cannot apply stays in the KB, marked with the reason."""

@@ -85,10 +85,22 @@ def test_mug_has_renders_cloud_and_props_that_download(
         # the store's own URL (presigned on S3, file:// locally) gives the same bytes
         with urllib.request.urlopen(media.url(key), timeout=10) as r:
             assert r.read() == png.content
+        link = client.get(f"/media/{key}/link").json()
+        assert link["mime"] == "image/png" and link["url"] == f"/media/{key}"
+        assert link["thumbnail_url"] == f"/media/{key}/thumbnail"
+        on_s3 = type(media).__name__ == "S3MediaStore"
+        assert (link["direct_url"] is not None) == on_s3
+        if on_s3:  # presigned: reads the object without the API
+            assert "X-Amz-Signature=" in link["direct_url"]
+            with urllib.request.urlopen(link["direct_url"], timeout=10) as r:
+                assert r.read() == png.content
+        else:
+            assert media.url(key).startswith("file://")
         thumb = client.get(f"/media/{key}/thumbnail?size=32")  # from either store
         assert thumb.status_code == 200 and Image.open(io.BytesIO(thumb.content)).size == (32, 32)
     [cloud] = _rql(client, "fetch ({handle: 'mug.n.04'}) -> ['Has3DShape'] -> (v)")
     assert cloud["type"] == "PointCloud"
+    assert client.get(f"/media/{cloud['media'][0]}/link").json()["thumbnail_url"] is None
     points = load_npz(client.get(f"/media/{cloud['media'][0]}").content)["points"]
     assert points.ndim == 2 and points.shape[1] == 3 and len(points) == cloud["props"]["points"]
     # the cloud sits inside the model's bounding box (depth unprojected in the world frame)

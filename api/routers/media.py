@@ -15,6 +15,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Form, Path, Query, UploadFile
 from fastapi.responses import Response, StreamingResponse
+from pydantic import BaseModel, Field
 
 from api.deps import Contributor, Reader, ServiceDep
 from api.errors import error_responses
@@ -79,6 +80,36 @@ def thumbnail(service: ServiceDep, _: Reader, key: KEY,
     return Response(png, media_type="image/png", headers={
         "ETag": f'"{key}-{size}"', "Cache-Control": "public, max-age=31536000, immutable",
         **media_safety_headers(key, "image/png", service.settings.media_inline_types)})
+
+
+class MediaLink(BaseModel):
+    """Where a client gets a medium's bytes: through the API, and straight from the store."""
+
+    key: str
+    size: int
+    mime: str
+    url: str = Field(description="the API's download path, GET /media/{key}")
+    thumbnail_url: str | None = Field(description="GET /media/{key}/thumbnail, images only")
+    direct_url: str | None = Field(description="a presigned GET URL of the object store "
+                                   "(S3; lifetime s3_presign_expires_s), null on the file store")
+
+
+@router.get("/media/{key}/link", response_model=MediaLink,
+            summary="A medium's MIME type, size and URLs (presigned on S3)",
+            description="What a client needs after an RQL answer named a medium by key: "
+            "the API path, a thumbnail path for images and, on S3, a presigned URL that "
+            "reads the object without going through the API.",
+            responses=error_responses(400, 401, 404, 502))
+def link(service: ServiceDep, _: Reader, key: KEY) -> MediaLink:
+    from api.thumbnails import IMAGE_TYPES
+
+    media = service.media
+    obj = media.stat(key)
+    direct = media.url(key)
+    image = obj.mime.split(";", 1)[0].strip().lower() in IMAGE_TYPES
+    return MediaLink(key=obj.key, size=obj.size, mime=obj.mime, url=f"/media/{obj.key}",
+                     thumbnail_url=f"/media/{obj.key}/thumbnail" if image else None,
+                     direct_url=direct if direct and direct.startswith("http") else None)
 
 
 MEDIA_CSP = "default-src 'none'; img-src 'self' data:; style-src 'unsafe-inline'; sandbox"

@@ -82,13 +82,16 @@ def test_a_name_and_a_type_are_one_index_hit(backend: str) -> None:
 def test_one_hop_from_a_handle_costs_one_plus_its_edges(backend: str) -> None:
     """From a handle, one hop is 1 + edges units in one report: 62 edges (63 units) fit in
     the 64 the budget allows before it looks at the clock, 63 edges (64 units) do not."""
-    for spokes, whole in ((62, True), (63, False)):
+    for spokes, by_handle, by_name in ((61, True, True), (62, True, False), (63, False, False)):
         nodes = [Node("hub", "hub")] + [Node(f"s{i:03}", f"s{i:03}") for i in range(spokes)]
         edges = [Edge("hub", "HasPart", f"s{i:03}", 0.5) for i in range(spokes)]
         store = _store(backend, nodes, edges)
-        a = spent(store, "fetch ({handle: 'hub'}) -[]-> (v)")
-        assert len(a["result"]) == (spokes if whole else 0), spokes
-        assert a["truncated"] is not whole, spokes
+        # by name, the index hit is one more unit: 61 edges fit, 62 do not
+        for program, whole in (("fetch ({handle: 'hub'}) -[]-> (v)", by_handle),
+                               ("fetch ({name: 'hub'}) -[]-> (v)", by_name)):
+            a = spent(store, program)
+            assert len(a["result"]) == (spokes if whole else 0), (spokes, program)
+            assert a["truncated"] is not whole, (spokes, program)
 
 
 def tree(backend: str, children: int, grandchildren: int) -> Any:

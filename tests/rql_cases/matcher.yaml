@@ -295,6 +295,33 @@ cases:
   params: {t: pi}
   expect:
   - {e: human -CanUse-> kettle, v: '@kettle'}
+- name: paths anchored on the right, without variables
+  program: "fetch () -[]-> ({handle: 'drinking'})"
+  expect:
+  - {path: human -CanPerformAction-> drinking, belief: 0.7}
+  - {path: cup -HasAffordance-> drinking, belief: 0.9}
+  - {path: mug -HasAffordance-> drinking, belief: 0.5}
+- name: a handle with two more conditions
+  program: "fetch (v {handle: 'cup', name: 'cup', color: 'red'})"
+  expect: ['@cup']
+- name: two-hop paths without variables carry both edges
+  program: "fetch ({handle: 'human'}) -[:CanUse]-> () -[:HasAffordance]-> ()"
+  expect:
+  - {path: human -CanUse-> cup -HasAffordance-> drinking, belief: 0.45}
+  - {path: human -CanUse-> cup -HasAffordance-> pouring, belief: 0.3}
+  - {path: human -CanUse-> kettle -HasAffordance-> pouring, belief: 0.36}
+  - {path: human -CanUse-> mug -HasAffordance-> drinking, belief: 0.45}
+- name: a cut scan with a step walks on until a node matches
+  program: fetch (v) -[:IsTypeOf]-> (w)
+  limits: {limit: 1}
+  expect:
+  - {v: '@mug.n.02', w: '@mug'}
+- name: a cut scan with a condition still sees there is more
+  program: "fetch (v {color: 'red'})"
+  limits: {limit: 1}
+  expect: ['@cup']
+  truncated: true
+  reason: result limit of 1 values reached
 - name: a cut of one-hop matches across anchors
   program: fetch (v:Object) -[]-> (w)
   limits: {limit: 3}

@@ -3,7 +3,8 @@
     .venv/bin/python bench/srnn_hybrid.py                  # bench/out/srnn_hybrid.png
     .venv/bin/python bench/srnn_hybrid.py --iterations 50  # a quick look
 
-Trains one S-RNN on the walk clip and one on the run clip (same st-graph and sizes), builds
+Trains one S-RNN on the walk clip and one on the run clip (same st-graph, sizes and frame
+standardization: the two clips' mean and std), builds
 the walking model with the running model's leg nodeRNN (``learners.srnn.model.hybrid``) and
 forecasts 100 frames from a walking seed with all three. The PNG strip shows the ground
 truth, the walking S-RNN, the hybrid and the running S-RNN (from a running seed) every
@@ -23,7 +24,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from learners.srnn.model import hybrid  # noqa: E402
+from learners.srnn.model import Normalized, hybrid  # noqa: E402
 from learners.srnn.motion import FPS, frame_layout, load_clips  # noqa: E402
 from learners.srnn.render import strip  # noqa: E402
 from learners.srnn.stgraph import motion_graph  # noqa: E402
@@ -52,13 +53,15 @@ def main(argv: list[str] | None = None) -> int:
     layout = frame_layout(graph)
     walk, run = load_clips(graph, ["walk", "run"], length=300)
     started = time.perf_counter()
+    both = np.concatenate([walk.frames, run.frames])  # one standardization for both models,
+    mean, std = both.mean(0), both.std(0)             # so a nodeRNN means the same in each
     nets = {}
     for clip in (walk, run):
-        net = build("srnn", graph, SIZES, residual=True)
+        net = Normalized(build("srnn", graph, SIZES, residual=True), mean, std)
         fit(net, [clip.frames], iterations=args.iterations, batch=16, bptt=40, lr=1e-3,
             seed=args.seed)
         nets[clip.name] = net
-    mixed = hybrid(nets["walk"], nets["run"], "leg")
+    mixed = Normalized(hybrid(nets["walk"].net, nets["run"].net, "leg"), mean, std)
     seed, truth = walk.frames[:50], walk.frames[50:150]
     rows = {"ground truth (walk)": truth,
             "S-RNN walk": forecast(nets["walk"], seed[None], 100)[0],

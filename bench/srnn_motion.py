@@ -3,6 +3,7 @@
     .venv/bin/python bench/srnn_motion.py            # the reduced sizes (docs/srnn.md)
     .venv/bin/python bench/srnn_motion.py --quick    # a tiny run (seconds)
     .venv/bin/python bench/srnn_motion.py --iterations 300 --seed 1 --json out.json
+    .venv/bin/python bench/srnn_motion.py --noise-scale 0   # ablation: no noise curriculum
 
 Prints, per model, the angle error at 80 / 160 / 320 / 560 / 1000 ms after 50 seed frames
 (100 forecast), the training wall time and the parameter count, next to the chapter's
@@ -27,11 +28,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny sizes and 3 iterations")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--noise-scale", type=float, default=None,
+                    help="multiply the noise curriculum's steps (0: no noise; an ablation)")
     ap.add_argument("--json", type=Path, default=None, help="write the table as JSON here")
     args = ap.parse_args(argv)
     config = motion_config(quick=args.quick, seed=args.seed)
     if args.iterations is not None:
         config["iterations"] = args.iterations
+    if args.noise_scale is not None:
+        config["noise_scale"] = args.noise_scale
     started = time.perf_counter()
     out = run_motion(config, progress=lambda stage, done, total: print(
         f"  {stage}: {done}/{total}", file=sys.stderr, flush=True))
@@ -42,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
           f"fps; train {len(d['train_clips'])} clips, test {', '.join(d['test_clips'])} "
           f"({d['test_sequences']} seed sequences)")
     print(f"sizes {config['sizes']}; {config['iterations']} iterations, batch "
-          f"{config['batch']}, bptt {config['bptt']}, residual {config['residual']}")
+          f"{config['batch']}, bptt {config['bptt']}, residual {config['residual']}, noise "
+          f"scale {config['noise_scale']}")
     head = " ".join(f"{ms:>7}ms" for ms in out["horizons_ms"])
     print(f"{'model':<15}{head}  {'train s':>8} {'params':>8}   paper (walking, H3.6m)")
     for name, row in out["rows"].items():

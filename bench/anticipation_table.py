@@ -22,6 +22,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +34,8 @@ from learners.anticipation.evaluate import THRESHOLDS, anticipate, scores  # noq
 from learners.anticipation.experiment import METHODS, run_cv, summarize  # noqa: E402
 
 RNN_KINDS = ("simple_rnn", "frnn_ul", "frnn_el")
+CONFUSION_PANELS = ("iohmm", "aio_hmm", "frnn_el")
+"""Fig. 4.12's panels (a)-(c), drawn for the methods a run has."""
 
 # dissertation Table 4.1 (13-dim, KLT) and 4.3 (16-dim, 3D head pose): Pr, Re, time (s)
 PUBLISHED = {
@@ -78,7 +81,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--copies", type=int, default=4)
     ap.add_argument("--quick", action="store_true", help="2 folds, small nets, 4 epochs")
     ap.add_argument("--out", default=str(OUT / "anticipation_table.json"))
+    ap.add_argument("--figures-from", metavar="JSON",
+                    help="only redraw the PNGs of an earlier run from its JSON")
     args = ap.parse_args(argv)
+    if args.figures_from:
+        figures_from(Path(args.figures_from))
+        print(f"redrew the figures of {args.figures_from}")
+        return 0
     setting, dims = args.setting.split("-")
     ds = load(setting, int(dims))
     methods = [m for m in args.methods.split(",") if m]
@@ -180,13 +189,13 @@ def main(argv: list[str] | None = None) -> int:
                                "f1_vs_pth": {"thresholds": THRESHOLDS, **curves},
                                "confusion_frnn_el": conf.tolist() if conf is not None
                                else None, "classes": ds.classes}, indent=1))
-    _figures(out.with_suffix(""), ds.classes, curves, conf)
+    figures_from(out)
     print(f"wrote {out}")
     return 0
 
 
 def _figures(stem: Path, classes: tuple[str, ...], curves: dict[str, list[float]],
-             conf: np.ndarray | None) -> None:
+             confusions: dict[str, Any], seeds: dict[str, int]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -202,23 +211,38 @@ def _figures(stem: Path, classes: tuple[str, ...], curves: dict[str, list[float]
     fig.tight_layout()
     fig.savefig(f"{stem}_f1_pth.png", dpi=120)
     plt.close(fig)
-    if conf is None:
+    shown = [m for m in CONFUSION_PANELS if confusions.get(m) is not None]
+    if not shown:
         return
-    norm = conf / np.maximum(conf.sum(1, keepdims=True), 1)
-    fig, ax = plt.subplots(figsize=(4.5, 4))
-    ax.imshow(norm, cmap="Blues", vmin=0, vmax=1)
-    for i in range(len(classes)):
-        for j in range(len(classes)):
-            ax.text(j, i, f"{norm[i, j]:.2f}", ha="center", va="center", fontsize=8)
-    ax.set_xticks(range(len(classes)), classes, rotation=45, fontsize=8)
-    ax.set_yticks(range(len(classes)), classes, fontsize=8)
-    ax.set_xlabel("predicted (end_action = no prediction)")
-    ax.set_ylabel("true")
-    ax.set_title("F-RNN-EL, nested (Fig. 4.12 analogue)")
+    fig, axes = plt.subplots(1, len(shown), figsize=(4.3 * len(shown), 4.2), squeeze=False)
+    for ax, m in zip(axes[0], shown, strict=True):
+        conf = np.asarray(confusions[m], dtype=float)
+        norm = conf / np.maximum(conf.sum(1, keepdims=True), 1)
+        ax.imshow(norm, cmap="Blues", vmin=0, vmax=1)
+        for i in range(len(classes)):
+            for j in range(len(classes)):
+                ax.text(j, i, f"{norm[i, j]:.2f}", ha="center", va="center", fontsize=8)
+        ax.set_xticks(range(len(classes)), classes, rotation=45, fontsize=8)
+        ax.set_yticks(range(len(classes)), classes, fontsize=8)
+        ax.set_xlabel("predicted (end_action = no prediction)")
+        ax.set_ylabel("true")
+        ax.set_title(f"{m}, nested, seed {seeds.get(m, 0)}", fontsize=9)
+    fig.suptitle("Fig. 4.12 analogue: rows true, columns predicted", fontsize=10)
     fig.tight_layout()
     fig.savefig(f"{stem}_confusion.png", dpi=120)
     plt.close(fig)
 
+
+def figures_from(path: Path) -> None:
+    """Redraw a run's PNGs from its JSON (no training)."""
+    d = json.loads(path.read_text())
+    curves = {k: v for k, v in d["f1_vs_pth"].items() if k != "thresholds"}
+    res = d["results"]
+    confusions = {m: r.get("confusion_first_seed") for m, r in res.items()}
+    if confusions.get("frnn_el") is None and d.get("confusion_frnn_el") is not None:
+        confusions["frnn_el"] = d["confusion_frnn_el"]
+    seeds = {m: (r.get("seeds") or [0])[0] for m, r in res.items()}
+    _figures(path.with_suffix(""), tuple(d["classes"]), curves, confusions, seeds)
 
 if __name__ == "__main__":
     raise SystemExit(main())

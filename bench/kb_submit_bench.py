@@ -1,4 +1,5 @@
-"""Submit throughput of the KB from concurrent clients: PostgreSQL against SQLite, same run.
+"""Submit throughput of the KB from concurrent clients, and the one builder's apply rate:
+PostgreSQL against SQLite, same run.
 
 Each client is a process (as API replicas are) with a KB object of its own; each submits
 ``--feeds`` small native feeds, one transaction each (a document and its outbox row), as
@@ -8,6 +9,8 @@ wall time of all of them. SQLite serializes writers on the file's lock (WAL,
 with a flush per commit (``synchronous_commit=on``, a server's default) and without (``off``:
 the durability of SQLite's NORMAL). The PostgreSQL cluster is a local throwaway one
 (``engine.pg_local``, fsync on), or ``--url`` a server of yours (an empty database).
+Then the builder (``Engine.drain``, memory store) applies what was submitted: documents per
+second, each mark one fenced KB transaction.
 
     .venv/bin/python bench/kb_submit_bench.py [--clients 8] [--feeds 200]
 """
@@ -48,6 +51,21 @@ def client(kb_url: str, data_dir: str, k: int, n: int, sync: str | None,
     kb.close()
 
 
+def drain(kb_url: str, data_dir: Path) -> float:
+    """Documents per second the builder applies from the KB's queue."""
+    from api.runtime import open_engine
+    from engine.settings import Settings
+
+    engine = open_engine(Settings(data_dir=data_dir, kb=kb_url,
+                                  starter_knowledge="none"))
+    try:
+        t0 = time.perf_counter()
+        report = engine.drain(snapshot_when_idle=False)
+        return report.applied / (time.perf_counter() - t0)
+    finally:
+        engine.close()
+
+
 def run(kb_url: str, data_dir: Path, clients: int, feeds: int, sync: str | None = None
         ) -> float:
     """Documents per second of ``clients`` processes submitting ``feeds`` each."""
@@ -82,21 +100,28 @@ def main(argv: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp_path = Path(tmp)
         rates: dict[str, float] = {}
+        applied: dict[str, float] = {}
         rates["sqlite"] = run("sqlite", tmp_path / "sqlite", args.clients, args.feeds)
-        server = None if args.url else start_postgres(durable=True)  # its own dir: the server user must reach it
+        applied["sqlite"] = drain("sqlite", tmp_path / "sqlite")
+        # its own dir: the server's user must reach it
+        server = None if args.url else start_postgres(durable=True)
         try:
             for sync in ("on", "off"):
                 url = args.url or server.new_database()
                 rates[f"postgresql, synchronous_commit={sync}"] = run(
                     url, tmp_path / f"pg-{sync}", args.clients, args.feeds, sync)
+                if sync == "on":
+                    applied["postgresql"] = drain(url, tmp_path / "pg-on")
         finally:
             if server is not None:
                 server.stop()
-    base = rates["sqlite"]
     print(f"KB submit throughput, {args.clients} concurrent client processes x {args.feeds} "
           "feeds (one transaction each)")
     for name, rate in rates.items():
-        print(f"  {name:<36} {rate:8.0f} docs/s   {rate / base:5.2f}x SQLite")
+        print(f"  {name:<36} {rate:8.0f} docs/s   {rate / rates['sqlite']:5.2f}x SQLite")
+    print(f"builder apply rate ({args.clients * args.feeds} queued feeds, memory store)")
+    for name, rate in applied.items():
+        print(f"  {name:<36} {rate:8.0f} docs/s   {rate / applied['sqlite']:5.2f}x SQLite")
 
 
 if __name__ == "__main__":

@@ -29,6 +29,7 @@ from engine.inference.context import (
     profile,
 )
 from engine.inference.handlers import apply_undo, constraint_of
+from engine.inference.media_signal import MediaSignal
 from engine.inference.morphy import WORDNET_DIR, Morphy, get_morphy
 from engine.inference.operations import free_handle, merge_nodes, op_id, split_node
 from engine.kb import KB, Document
@@ -60,6 +61,7 @@ class _FeedState:
     doc_id: str
     ctx: dict[str, list[str]]
     used: set[str] = field(default_factory=set)
+    looks: dict[str, Any] = field(default_factory=dict)  # ref -> appearance (media_signal.py)
     decisions: list[tuple[str, str, str, float, list[list[Any]]]] = field(default_factory=list)
 
 
@@ -75,6 +77,7 @@ class InferenceBuilder(GraphBuilder):
         wordnet_dir: Path | str = WORDNET_DIR,
         thresholds: Thresholds | None = None,
         validators: Mapping[str, Validator] | None = None,
+        media_signal: MediaSignal | None = None,
     ) -> None:
         super().__init__(kb, store, default_trust=default_trust, resolver=self._resolve,
                          validators=validators, handlers={"undo": apply_undo})
@@ -84,6 +87,7 @@ class InferenceBuilder(GraphBuilder):
         add_edge_type_source(kb, lambda k: registered_types(k, queued=True))
         self.wordnet_dir = str(wordnet_dir)
         self.thresholds = thresholds or Thresholds()
+        self.media_signal = media_signal
         self._morphy: Morphy | None = None
         self.reset()
 
@@ -207,7 +211,8 @@ class InferenceBuilder(GraphBuilder):
                          exclude=self.lemma(names[ref]))
             for ref, s in refs.items() if not s.get("handle")
         }
-        return _FeedState(doc.id, ctx)
+        sig = self.media_signal
+        return _FeedState(doc.id, ctx, looks=sig.looks(body) if sig is not None else {})
 
     # -- resolution (the decision resolve_by_name stands for in the core) ---------------------
     def _resolve(
@@ -230,7 +235,7 @@ class InferenceBuilder(GraphBuilder):
                 return node.handle
         # Distinct refs of one feed are distinct nodes (the feed said so).
         cands = [n for n in cands if n.handle not in st.used and n.handle not in pending]
-        handle, reason, score, shown = self.decide(name, ctx, cands)
+        handle, reason, score, shown = self.decide(name, ctx, cands, look=st.looks.get(ref))
         if handle is None:
             handle = free_handle(store, name, type_, taken=_Taken(pending, st.used))
         st.used.add(handle)
@@ -238,23 +243,31 @@ class InferenceBuilder(GraphBuilder):
         return handle
 
     def decide(
-        self, name: str, ctx: list[str], cands: list[Node]
+        self, name: str, ctx: list[str], cands: list[Node], *, look: Any = None
     ) -> tuple[str | None, str, float, list[list[Any]]]:
         """(handle or None for a new node, reason, score, scored candidates) for a mention
-        of ``name`` with context keys ``ctx`` among ``cands``."""
+        of ``name`` with context keys ``ctx`` among ``cands``; ``look``: the mention's
+        appearance, scored by the media signal where a candidate has one."""
         lemma = self.lemma(name)
         if not cands:
             return None, f"new: no node is named '{lemma}'", 0.0, []
         profiles = [profile(self.store, self.morphy, n) for n in cands]
         shared = _shared(profiles)
+        sig = self.media_signal if look is not None else None
+        looks = [sig.look(self.store, look, n) if sig else None for n in cands]
+        seen = any(lk is not None for lk in looks)
         scored = sorted(
-            ((overlap(ctx, p, ignore=shared), n) for p, n in zip(profiles, cands, strict=True)),
+            (((sig.combine if sig else _context)(overlap(ctx, p, ignore=shared), lk), n)
+             for p, n, lk in zip(profiles, cands, looks, strict=True)),
             key=lambda t: (-t[0], -len(mentions_of(t[1])), t[1].handle),
         )
         shown = [[n.handle, s] for s, n in scored[:MAX_CANDIDATES_SHOWN]]
         best_score, best = scored[0]
         if best_score >= self.thresholds.resolve:
-            return best.handle, "context", best_score, shown
+            return best.handle, "context and appearance" if seen else "context", best_score, shown
+        if seen:
+            return (None, "new: neither its context nor its appearance matches a node of that "
+                    "name", best_score, shown)
         index = self._ensure_index()
         if not any(k in index for k in ctx):
             dominant = min(cands, key=lambda n: (-len(mentions_of(n)), n.handle))
@@ -343,6 +356,9 @@ class InferenceBuilder(GraphBuilder):
             if not any(self._known_elsewhere(k, handle) for k in ctx):
                 continue  # nothing known about this part: no evidence against the node
             rest = overlap(ctx, profile(self.store, self.morphy, node, skip_docs=docs))
+            if self.media_signal is not None:  # a part that looks like the rest stays
+                rest = self.media_signal.combine(
+                    rest, self.media_signal.split_look(self.store, node, docs))
             if rest >= self.thresholds.resolve:
                 continue
             best, best_score, why = self._home_of(node, docs, ctx)
@@ -450,6 +466,10 @@ class InferenceBuilder(GraphBuilder):
         rec = merge_nodes(self.store, src, into, at=doc.received_at, belief=self.belief)
         self._append(doc, ops, "merge", {"src": src, "into": into, "reason": why,
                                          "score": score, **rec})
+
+
+def _context(score: float, _look: float | None) -> float:
+    return score
 
 
 def named_by(node: Node) -> set[str]:

@@ -35,7 +35,8 @@ MODULES: dict[str, tuple[str, ...]] = {
                          "tests/test_inference.py", *NOT_SLOW),
     "engine/builder.py": ("tests/test_builder_records.py", "tests/test_builder.py",
                           "tests/test_beliefs.py", "tests/test_documents.py",
-                          "tests/test_feeds.py"),
+                          "tests/test_feeds.py",
+                          "tests/test_golden.py"),  # the golden guard's path through run()
     "engine/kb.py": ("tests/test_kb.py", "tests/test_builder.py", "tests/test_documents.py"),
     "engine/feedback.py": ("tests/test_feedback_edits.py", "tests/test_beliefs.py",
                            "tests/test_documents.py", "tests/test_builder.py"),

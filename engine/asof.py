@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from engine.inference import InferenceBuilder
+from engine.inference.media_signal import media_signal_for
 from engine.kb import KB
 from engine.memory import MemoryStore
 from engine.perf import gc_paused
@@ -172,6 +173,7 @@ class PastGraphs:
         self.cache_size = cache_size
         self.default_trust = default_trust
         self.wordnet_dir = wordnet_dir
+        self.media_signal: Any = None  # the live builder's (for_settings): the same decisions
         self._lock = threading.Lock()
         self._cache: OrderedDict[int, MemoryStore] = OrderedDict()
         self.live_snapshot = Path(live_snapshot) if live_snapshot is not None else None
@@ -279,6 +281,7 @@ class PastGraphs:
             return store
         builder = InferenceBuilder(PastKB(self.kb, trust_at(self.kb, start)), store,
                                    default_trust=self.default_trust,
+                                   media_signal=self.media_signal,
                                    **({"wordnet_dir": self.wordnet_dir}
                                       if self.wordnet_dir is not None else {}))
         for doc in self.kb.applied(start):
@@ -331,7 +334,9 @@ def for_settings(kb: KB, settings: Settings, *, live_snapshot: Path | None = Non
     """The past graphs of a data dir, sized by its settings (``asof_snapshot_every``,
     ``asof_cache_size``); snapshots in ``data_dir/asof``; ``live_snapshot``: the data dir's
     graph snapshot (``Engine.snapshot_path``)."""
-    return PastGraphs(kb, Path(settings.data_dir) / ASOF_DIR, every=settings.asof_snapshot_every,
-                      cache_size=settings.asof_cache_size,
-                      default_trust=settings.default_source_trust,
-                      wordnet_dir=settings.wordnet_dir, live_snapshot=live_snapshot)
+    graphs = PastGraphs(kb, Path(settings.data_dir) / ASOF_DIR,
+                        every=settings.asof_snapshot_every, cache_size=settings.asof_cache_size,
+                        default_trust=settings.default_source_trust,
+                        wordnet_dir=settings.wordnet_dir, live_snapshot=live_snapshot)
+    graphs.media_signal = media_signal_for(settings)
+    return graphs

@@ -21,6 +21,7 @@ from engine.golden import KIND as GOLDEN_KIND
 from engine.golden import apply_golden
 from engine.golden_guard import Guard, Runner
 from engine.inference import InferenceBuilder
+from engine.inference.media_signal import media_signal_for
 from engine.input_policy import configure as configure_input_policy
 from engine.kb import Document
 from engine.kb_protocol import open_kb
@@ -76,6 +77,7 @@ class Engine:
         self.builder = InferenceBuilder(
             self.kb, self.store, default_trust=settings.default_source_trust,
             wordnet_dir=settings.wordnet_dir, validators=validators,
+            media_signal=media_signal_for(settings),
         )
         # Golden queries guard every feed the builder applies here (docs/golden.md).
         self.builder.handlers[GOLDEN_KIND] = apply_golden

@@ -57,6 +57,10 @@ class Settings(BaseSettings):
     default_source_trust: float = Field(
         0.6, ge=0.0, le=1.0, description="prior trust of a source that has none set"
     )
+    inference_media: bool = Field(
+        True, description="the resolver also compares a name-only mention's images with each "
+        "candidate's (DeepFeature vectors in the media store, docs/multimodal.md)"
+    )
     builder_batch: int = Field(64, ge=1, description="feeds the graph builder applies per batch")
     builder_batch_max_s: float = Field(
         0.05, gt=0, description="the builder holds the graph's write lock about this long per "

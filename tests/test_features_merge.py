@@ -39,11 +39,10 @@ def _feed(i: int, key: str) -> dict[str, Any]:
 
 
 def _run(tmp: Path, vecs: list[np.ndarray], media_aware: bool) -> tuple[list[str], Any]:
-    settings = Settings(data_dir=tmp, starter_knowledge="none")
-    engine = open_engine(settings)
+    settings = Settings(data_dir=tmp, starter_knowledge="none", inference_media=media_aware)
+    engine = open_engine(settings)  # the engine's builder gets the signal from the settings
     media = open_media(settings)
-    if media_aware:
-        engine.builder.media_signal = MediaSignal(media)
+    assert (engine.builder.media_signal is not None) == media_aware
     keys = [media.put(npz_bytes({"vector": v}), mime="application/x-npz").key for v in vecs]
     subs = submit_feeds(engine.kb, [_feed(i, k) for i, k in enumerate(keys)])
     engine.drain()

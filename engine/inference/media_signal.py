@@ -19,8 +19,8 @@ Deterministic: vectors are content-addressed, so a rebuild decides the same.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,19 +28,34 @@ from engine import features
 from engine.model import Node
 from engine.store import GraphStore
 
-__all__ = ["MediaSignal"]
+if TYPE_CHECKING:
+    from engine.settings import Settings
+
+__all__ = ["MediaSignal", "media_signal_for"]
 
 
 class MediaSignal:
     """Scores candidates by how much their appearance looks like a mention's images."""
 
-    def __init__(self, media: Any, *, weight: float = 1.0, pivot: float = 0.75) -> None:
+    def __init__(self, media: Any = None, *, weight: float = 1.0, pivot: float = 0.75,
+                 open_media: Callable[[], Any] | None = None) -> None:
         if not 0.0 <= weight <= 1.0 or not 0.0 <= pivot < 1.0:
             raise ValueError(f"MediaSignal needs 0 <= weight <= 1 and 0 <= pivot < 1, got "
                              f"weight={weight}, pivot={pivot}")
-        self.media = media
+        if media is None and open_media is None:
+            raise ValueError("MediaSignal needs a media store or open_media")
+        self._media = media
+        self._open = open_media
         self.weight = weight
         self.pivot = pivot
+
+    @property
+    def media(self) -> Any:
+        """The media store, opened on first use (an engine that never sees an image with
+        features never opens it)."""
+        if self._media is None and self._open is not None:
+            self._media = self._open()
+        return self._media
 
     def looks(self, body: Mapping[str, Any]) -> dict[str, np.ndarray]:
         """Each name-only spec's ref -> the unit mean vector of the features of the images
@@ -101,6 +116,16 @@ class MediaSignal:
         if look is None:
             return context
         return round((1.0 - self.weight) * context + self.weight * look, 6)
+
+
+def media_signal_for(settings: Settings) -> MediaSignal | None:
+    """The signal an engine's builders use: on the settings' media store, or None when
+    ``inference_media`` is off."""
+    if not settings.inference_media:
+        return None
+    from engine.media import open_media  # engine.media imports boto3 for S3 stores
+
+    return MediaSignal(open_media=lambda: open_media(settings))
 
 
 def _unit_mean(vecs: list[np.ndarray]) -> np.ndarray:

@@ -26,7 +26,8 @@ import httpx
 from engine import export as _export
 
 __all__ = [
-    "Answer", "AuthError", "Document", "Edge", "FeedRejected", "MediaObject", "Neighborhood",
+    "Answer", "AuthError", "Document", "Edge", "FeedRejected", "MediaLink", "MediaObject",
+    "Neighborhood",
     "Node", "NotFoundError", "QueryError", "RoboBrainClient", "RoboBrainError", "SearchHit",
     "ServerError", "WriteResult",
 ]
@@ -106,6 +107,28 @@ def _raise_for(resp: httpx.Response) -> None:
 
 # -- results ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
+class MediaLink:
+    """Where a node's medium downloads from (an RQL answer's ``media_links``): ``url`` is the
+    API's path, ``direct_url`` a presigned URL of the object store (S3) or None; ``missing``
+    when the store lacks the key, ``error`` when the store failed."""
+
+    key: str
+    mime: str | None = None
+    size: int | None = None
+    url: str | None = None
+    thumbnail_url: str | None = None
+    direct_url: str | None = None
+    missing: bool = False
+    error: str | None = None
+
+    @classmethod
+    def of(cls, d: dict[str, Any]) -> MediaLink:
+        return cls(key=d["key"], mime=d.get("mime"), size=d.get("size"), url=d.get("url"),
+                   thumbnail_url=d.get("thumbnail_url"), direct_url=d.get("direct_url"),
+                   missing=bool(d.get("missing", False)), error=d.get("error"))
+
+
+@dataclass(frozen=True)
 class Node:
     handle: str
     name: str
@@ -117,6 +140,7 @@ class Node:
     sources: list[str] = field(default_factory=list)
     approvals: int = 0
     disapprovals: int = 0
+    media_links: list[MediaLink] = field(default_factory=list)
 
     @classmethod
     def of(cls, d: dict[str, Any]) -> Node:
@@ -124,7 +148,8 @@ class Node:
                    belief=d.get("belief", 0.0),
                    id=d.get("id", ""), props=d.get("props") or {}, media=d.get("media") or [],
                    sources=d.get("sources") or [], approvals=d.get("approvals", 0),
-                   disapprovals=d.get("disapprovals", 0))
+                   disapprovals=d.get("disapprovals", 0),
+                   media_links=[MediaLink.of(m) for m in d.get("media_links") or []])
 
 
 @dataclass(frozen=True)
@@ -186,6 +211,14 @@ class Answer:
         """The answer's nodes (top level), e.g. of ``fetch (u) -> [e] -> (v)``."""
         items = self.value if isinstance(self.value, list) else [self.value]
         return [Node.of(x) for x in items if isinstance(x, dict) and x.get("kind") == "node"]
+
+    @property
+    def media_links(self) -> dict[str, MediaLink]:
+        """Every medium the answer's nodes link (at any depth), by key."""
+        from api.media_links import nodes_with_media
+
+        return {m["key"]: MediaLink.of(m) for n in nodes_with_media(self.value)
+                for m in n.get("media_links") or []}
 
 
 @dataclass(frozen=True)
@@ -249,12 +282,16 @@ class RoboBrainClient:
     # -- RQL ----------------------------------------------------------------------------------
     def query(self, program: str, *, limit: int | None = None,
               params: dict[str, Any] | None = None, as_of: int | str | None = None,
-              **kw: Any) -> Answer:
+              media_links: bool = True, **kw: Any) -> Answer:
         """Run ``program``; keyword arguments bind its ``$parameters`` (``params=`` for
         names that clash with ``limit``, ``params`` or ``as_of``). ``as_of``: answer as the
         graph stood at that KB position or ISO 8601 time (``raw["as_of"]`` says which
-        position); offline, ``api.offline.OfflineClient`` answers the same way."""
+        position); offline, ``api.offline.OfflineClient`` answers the same way.
+        ``media_links=False``: nodes carry media keys only (no store look-ups on the server;
+        ``download`` a :class:`MediaLink` otherwise)."""
         body: dict[str, Any] = {"program": program, "params": {**(params or {}), **kw}}
+        if not media_links:
+            body["media_links"] = False
         if limit is not None:
             body["limit"] = limit
         if as_of is not None:
@@ -355,6 +392,21 @@ class RoboBrainClient:
 
     def media(self, key: str) -> bytes:
         return self._call("GET", f"/media/{key}").content
+
+    def download(self, link: MediaLink, *, direct: bool = True) -> bytes:
+        """The bytes of a linked medium: from the object store's presigned URL when there
+        is one (``direct``; no API round trip), else through the API."""
+        if link.missing or link.error:
+            raise NotFoundError(404, "media_not_found", f"media {link.key} cannot be "
+                                f"downloaded: {link.error or 'not in the media store'}")
+        if direct and link.direct_url:
+            try:
+                resp = httpx.get(link.direct_url, timeout=self._http.timeout)
+            except httpx.HTTPError as exc:
+                raise ServerError(0, "unreachable", f"{link.direct_url}: {exc}") from None
+            _raise_for(resp)
+            return resp.content
+        return self.media(link.key)
 
     # -- feedback and edits --------------------------------------------------------------------
     def feedback(self, *, verdict: str, node: str | None = None,

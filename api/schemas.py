@@ -193,6 +193,9 @@ class RQLRequest(PolicyModel):
         None, description="answer as the graph stood at this KB position (an integer) or "
         "time (ISO 8601, e.g. 2026-12-01T00:00Z; no zone: UTC); the answer's `as_of` says "
         "which position it reflects (docs/asof.md)", examples=[1234, "2026-12-01T00:00Z"])
+    media_links: bool = Field(
+        True, description="give each node with media its `media_links` (MIME type, size, "
+        "download URL, presigned on S3; api/media_links.py); false: media keys only")
 
 
 class DefinitionIn(PolicyModel):

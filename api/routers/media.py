@@ -101,15 +101,9 @@ class MediaLink(BaseModel):
             "reads the object without going through the API.",
             responses=error_responses(400, 401, 404, 502))
 def link(service: ServiceDep, _: Reader, key: KEY) -> MediaLink:
-    from api.thumbnails import IMAGE_TYPES
+    from api.media_links import link_of  # the same links RQL answers carry
 
-    media = service.media
-    obj = media.stat(key)
-    direct = media.url(key)
-    image = obj.mime.split(";", 1)[0].strip().lower() in IMAGE_TYPES
-    return MediaLink(key=obj.key, size=obj.size, mime=obj.mime, url=f"/media/{obj.key}",
-                     thumbnail_url=f"/media/{obj.key}/thumbnail" if image else None,
-                     direct_url=direct if direct and direct.startswith("http") else None)
+    return MediaLink(**link_of(service.media, key))
 
 
 MEDIA_CSP = "default-src 'none'; img-src 'self' data:; style-src 'unsafe-inline'; sandbox"

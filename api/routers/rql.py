@@ -48,6 +48,7 @@ from api.errors import (
 )
 from api.gaps import observe as observe_gap
 from api.gaps import observe_kind as observe_gap_kind
+from api.media_links import with_media_links
 from api.rql_lane import LaneUnavailable
 from api.schemas import RQLRequest
 from api.service import Service
@@ -315,6 +316,13 @@ def _in_lane(service: Service, program: str, params: dict[str, Any], limit: int 
     raise Rejected(entry)
 
 
+def _answer(service: Service, body: RQLRequest) -> bytes:
+    """The answer's JSON, with media links unless the request opts out (api/media_links.py:
+    here at the API edge, after the interpreter or the slow lane answered)."""
+    out = _run(service, body.program, body.params, body.limit, body.as_of)
+    return with_media_links(out, service) if body.media_links else out
+
+
 @router.post(
     "/rql", summary="Run an RQL program",
     description="The last expression of `program` is the answer, in the JSON shape of "
@@ -323,7 +331,8 @@ def _in_lane(service: Service, program: str, params: dict[str, Any], limit: int 
     "(GET /definitions) are in scope. Errors are positioned: `details` has line, column, "
     "excerpt (with a caret), expected and hint. `as_of` (a KB position or an ISO 8601 time) "
     "answers on the graph as it stood then, and the answer's `as_of` says which position "
-    "that is (docs/asof.md).",
+    "that is (docs/asof.md). Each node with media gets `media_links` (MIME type, size, "
+    "URLs; presigned on S3), unless `media_links` is false (docs/multimodal.md).",
     responses=error_responses(400, 401, 404, 413, 422, 429, 503)
     | {200: {"content": {"application/json": {"example": ANSWER_EXAMPLE}},
              "description": "the answer"}})
@@ -331,8 +340,7 @@ async def run_query(service: ServiceDep, _: Reader,
                     body: RQLRequest = Body(openapi_examples=EXAMPLES)) -> Response:
     rql = rql_module()  # (the client's RQL slot is held by api.limits.RateLimit)
     try:
-        out = await run_in_threadpool(_run, service, body.program, body.params, body.limit,
-                                      body.as_of)
+        out = await run_in_threadpool(_answer, service, body)
     except Rejected as rej:
         return rej.response()
     except rql.RQLError as exc:

@@ -18,8 +18,9 @@ cached vector is never stale.
 from __future__ import annotations
 
 import io
+import weakref
 from collections import OrderedDict
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -28,13 +29,35 @@ from engine.model import Node
 from engine.store import GraphStore
 
 __all__ = ["FEATURE_TYPE", "VECTOR_FIELD", "FeatureError", "appearance", "cosine",
-           "feature_handles", "load_vector", "owners", "similar"]
+           "feature_handles", "load_vector", "media_of", "owners", "similar", "use_media"]
 
 FEATURE_TYPE = "DeepFeature"
 VECTOR_FIELD = "vector"
 MAX_FEATURES = 10_000  # DeepFeature nodes one ranking reads (a graph of renders has hundreds)
 _CACHE_SIZE = 4096
 _cache: OrderedDict[str, np.ndarray] = OrderedDict()
+
+
+_media: weakref.WeakKeyDictionary[Any, Callable[[], Any]] = weakref.WeakKeyDictionary()
+
+
+def use_media(store: GraphStore, open_media: Callable[[], Any]) -> None:
+    """Name the media store that holds the vectors of ``store``'s DeepFeatures (the Engine
+    does, where it builds the store); ``open_media`` runs once, on first use."""
+    opened: list[Any] = []
+
+    def get() -> Any:
+        if not opened:
+            opened.append(open_media())
+        return opened[0]
+
+    _media[store] = get
+
+
+def media_of(store: GraphStore) -> Any | None:
+    """The media store named for ``store`` by ``use_media``, or None."""
+    get = _media.get(store)
+    return get() if get is not None else None
 
 
 class FeatureError(ValueError):

@@ -17,6 +17,7 @@ from typing import Any
 
 from engine.asof import ASOF_DIR, interval_snapshots, keep_interval_snapshot
 from engine.builder import BuildReport, Validator
+from engine.features import use_media
 from engine.golden import KIND as GOLDEN_KIND
 from engine.golden import apply_golden
 from engine.golden_guard import Guard, Runner
@@ -26,6 +27,7 @@ from engine.input_policy import configure as configure_input_policy
 from engine.kb import Document
 from engine.kb_protocol import open_kb
 from engine.lease import loaded_position, take_builder_role
+from engine.media import open_media
 from engine.memory import MemoryStore
 from engine.perf import gc_paused
 from engine.settings import Settings
@@ -74,6 +76,8 @@ class Engine:
         # 'sqlite' (data_dir/kb.sqlite) or a shared PostgreSQL database (ROBOBRAIN_KB)
         self.kb = open_kb(settings.kb, self.data_dir, lease_s=settings.builder_lease_s)
         self.store = store if store is not None else open_store(settings)
+        # where its DeepFeature vectors are, for RQL's `similar` (engine/features.py)
+        use_media(self.store, lambda: open_media(settings))
         self.builder = InferenceBuilder(
             self.kb, self.store, default_trust=settings.default_source_trust,
             wordnet_dir=settings.wordnet_dir, validators=validators,

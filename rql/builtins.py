@@ -313,7 +313,8 @@ def _similar(ctx, h, n):
                            expected=["a whole number"])
     node = _node(ctx, h)
     try:
-        ranked = features.similar(ctx.store, open_media(get_settings()), node.handle, n)
+        media = features.media_of(ctx.store) or open_media(get_settings())
+        ranked = features.similar(ctx.store, media, node.handle, n)
     except features.FeatureError as exc:
         raise RQLStoreError(f"'similar': {exc}") from None
     ctx.tick(len(ranked) + 1)

@@ -23,8 +23,9 @@ MODELS = ["mug", "duck", "teddy", "tray"]
 
 @pytest.fixture
 def settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Settings]:
-    """The process settings name this data dir: ``similar`` reads the media store they name."""
-    monkeypatch.setenv("ROBOBRAIN_DATA_DIR", str(tmp_path / "data"))
+    """The process settings name another, empty data dir: ``similar`` reads the media store
+    of the engine that built the store (engine.features.use_media), not theirs."""
+    monkeypatch.setenv("ROBOBRAIN_DATA_DIR", str(tmp_path / "elsewhere"))
     get_settings.cache_clear()
     yield Settings(data_dir=tmp_path / "data", starter_knowledge="none")
     get_settings.cache_clear()

@@ -380,3 +380,24 @@ def test_a_concept_after_its_media_hashtag_and_dangling_media_ties():
     _, issues = legacy_to_native({"text": "#a #b", "graphStructure": ["can_use: #0 -> #2"]})
     assert [(i.path, i.message) for i in issues] == [
         ("graphStructure.0", "dangling node reference #2: the text has 2 hashtag(s), #0..#1")]
+
+
+def test_props_by_index_bounds_each_bad_key_and_the_wrong_types_defaults():
+    """Index == the number of hashtags is one past the last: refused (an off-by-one here
+    would attach props to no node). Every bad key is reported, the good ones still apply."""
+    native, issues = legacy_to_native({"text": "#a #b", "nodeProps": {
+        "2": {"x": 1}, "z": {}, "0": 3, "1": {"ok": True}}})
+    assert [(i.path, i.message) for i in issues] == [
+        ("nodeProps.2", "no hashtag #2: the feed has 2 (hashtag indexes 0..1)"),
+        ("nodeProps.z", "no hashtag #z: the feed has 2 (hashtag indexes 0..1)"),
+        ("nodeProps.0", "expected an object of props, got int")]
+    assert [n.get("props") for n in native["nodes"]] == [None, {"ok": True}]
+    native, _ = legacy_to_native({"text": 5, "keywords": 4})
+    assert (native["props"]["text"], native["props"]["keywords"]) == ("", [])
+
+
+def test_a_media_tie_past_the_media_list_is_not_a_file():
+    native, issues = legacy_to_native({"text": "A #$pic", "media": [], "mediamap": ["#0"]})
+    assert native["nodes"] == [{"ref": "pic", "name": "pic", "type": "Media"}]
+    assert [(i.path, i.message) for i in issues] == [
+        ("mediamap", "has 1 entries but media has 0")]

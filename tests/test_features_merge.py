@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from api.runtime import open_engine
+from engine.asof import for_settings
 from engine.inference.explain import explain
 from engine.inference.media_signal import MediaSignal
 from engine.media import open_media
@@ -65,6 +66,11 @@ def test_media_splits_unlike_images_and_joins_alike_ones(tmp_path: Path, views) 
         duck = explain(engine.builder, seen[1])
         assert any(str(h.get("reason", "")).startswith("new: neither its context nor its "
                                                        "appearance") for h in duck["history"])
+        # the as-of replay of the KB decides the same as the live builder
+        last = max(d.applied_order or 0 for d in engine.kb.applied(0))
+        past = for_settings(engine.kb, Settings(data_dir=tmp_path / "seen",
+                                                starter_knowledge="none")).graph(last)
+        assert len({n.handle for n in past.iter_nodes() if n.name == "cup"}) == 2
         # a rebuild from the KB decides the same (vectors are content-addressed)
         engine.rebuild()
         again = {m[0]: n.handle for n in engine.store.iter_nodes() for m in n.mentions}

@@ -89,18 +89,21 @@ def pred_param(key: str, value: Any) -> Any:
                       hint="null matches nodes without the key; the interpreter does that")
 
 
-def edge_cond_text(var: str, key: str, param: str, var_length: bool) -> str:
+def edge_cond_text(var: str, key: str, param: str, var_length: bool,
+                   node: A.Node | None = None) -> str:
     """Edge ``var``'s ``key`` compared with ``$param``: ``belief`` is the field, other keys
     props; on a variable-length edge, every edge of the segment."""
     if var_length:
-        return f"all(x IN relationships({var}) WHERE {edge_cond_text('x', key, param, False)})"
+        inner = edge_cond_text("x", key, param, False, node)
+        return f"all(x IN relationships({var}) WHERE {inner})"
     if key in EDGE_FIELDS:
         return f"{var}.{key} IN ${param}"
-    return cond_text(var, key, param)
+    return cond_text(var, key, param, node)
 
 
-def cond_text(var: str, key: str, param: str) -> str:
-    """``var``'s ``key`` compared with ``$param`` (see pred_param)."""
+def cond_text(var: str, key: str, param: str, node: A.Node | None = None) -> str:
+    """``var``'s ``key`` compared with ``$param`` (see pred_param); ``node``, the predicate
+    written in the program, is where an error about it points."""
     if key in STR_FIELDS:
         return f"{var}.{key} = ${param}"
     if key == "belief":
@@ -108,7 +111,7 @@ def cond_text(var: str, key: str, param: str) -> str:
     flat = flat_prop_key(key)
     if flat is None:
         raise unsupported(f"the property '{key}' is not an identifier, so the Bolt store "
-                          "keeps it only inside the props JSON")
+                          "keeps it only inside the props JSON", node)
     return f"{var}.`{flat}` IN ${param}"
 
 
@@ -189,7 +192,8 @@ class TemplateCypher:
                     self.extra.append(f"{v}.{pred.key} = {outer}.{pred.key}")
                     continue
                 p = self.names.new()
-                self.conds.append(Cond(i, pred.key, ("pred", k), p, cond_text(v, pred.key, p)))
+                self.conds.append(Cond(i, pred.key, ("pred", k), p,
+                                       cond_text(v, pred.key, p, pred)))
             if i not in self.same_node and np.var is not None and np.var in self.bound \
                     and first.get(np.var, i) == i:
                 p = self.names.new()
@@ -200,7 +204,7 @@ class TemplateCypher:
                 p = self.names.new()
                 self.conds.append(Cond(j, pred.key, ("edge", k), p,
                                        edge_cond_text(self.edge_var[j], pred.key, p,
-                                                      e.var_length)))
+                                                      e.var_length, pred)))
         self._outputs()
         self.anchor = self.sem.anchor
 

@@ -145,6 +145,16 @@ def test_what_cannot_be_expressed_says_so() -> None:
     with pytest.raises(RQLUnsupportedError, match="not an identifier"):
         to_cypher("fetch ({'odd key': 1})")
     assert "not expressible" in explain(rql.analyze("fetch ({'odd key': 1})"))
+    # where, and what happens instead: the error points at the predicate
+    with pytest.raises(RQLUnsupportedError) as info:
+        to_cypher("fetch (v)\nfetch (a {'odd key': 1})")
+    err = info.value.to_dict()
+    assert (err["line"], err["column"], err["end_column"]) == (2, 11, 23)
+    assert err["excerpt"] == "fetch (a {'odd key': 1})\n          ^^^^^^^^^^^^"
+    assert err["hint"] == "the interpreter runs this part of the program instead"
+    with pytest.raises(RQLUnsupportedError) as info:  # on an edge, too
+        to_cypher("fetch (a) -[e {'odd key': 1}]-> (b)")
+    assert (info.value.to_dict()["line"], info.value.to_dict()["column"]) == (1, 16)
     # a filter that does not fuse is simply not listed: its fetch runs, the lambda filters
     qs = to_cypher("filter (λv → v.props.color == 'red') (fetch (v:Object))")
     assert [q.kind for q in qs] == ["fetch"]

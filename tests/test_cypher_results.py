@@ -119,6 +119,12 @@ CASES: list[tuple[str, str, dict[str, Any], dict[str, Any], int]] = [
     ("map: the element with a type of its own",
      "map (λx → fetch (x:Object) <-[]- (v)) (fetch ({handle: 'human'}) -[]-> (x))",
      {}, {}, 1),
+    ("map: two conditions outside and two inside",
+     "map (λx → fetch (x) -[:HasAffordance {paramtype: 'pi', belief: 0.9}]-> (v)) "
+     "(fetch (x:Object {color: 'red'}))", {}, {}, 1),
+    ("map: open lengths at the maximum path length, outside and inside",
+     "map (λx → fetch (x) <-[*]- (y)) (fetch ({name: 'human'}) -[*]-> (x:Activity))",
+     {}, {"max_path_length": 2}, 1),
     ("map: a variable-length inner fetch",
      "map (λx → fetch (x) <-[*1..2]- (y)) (fetch (x:Object))", {}, {}, 1),
     ("map: inner records and a cut of the inner answers",

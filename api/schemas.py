@@ -75,6 +75,9 @@ class NodeSummary(BaseModel):
     name: str
     type: str
     belief: float
+    media: list[str] = Field(default_factory=list, description="its media keys: the "
+                             "visualizer draws an Image node as its picture and shows a "
+                             "node's first medium on hover")
 
 
 class Page(BaseModel):

@@ -52,8 +52,8 @@ def get_node(
         page = chosen[offset:offset + limit]
         others = {e.dst if e.src == handle else e.src for e in page}
         found = store.get_nodes(others)
-        neighbors = {h: NodeSummary(handle=n.handle, name=n.name, type=n.type, belief=n.belief)
-                     for h, n in found.items()}
+        neighbors = {h: NodeSummary(handle=n.handle, name=n.name, type=n.type, belief=n.belief,
+                                    media=list(n.media)) for h, n in found.items()}
         nxt = offset + limit if offset + limit < len(chosen) else None
         return Neighborhood(
             node=NodeOut.of(node), degree=len(every), counts=counts,

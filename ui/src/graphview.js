@@ -6,7 +6,7 @@
 
 import Graph from "graphology";
 import Sigma from "sigma";
-import { EdgeLineProgram, NodePointProgram } from "sigma/rendering";
+import { EdgeLineProgram, NodePointProgram, drawDiscNodeLabel } from "sigma/rendering";
 
 const PALETTE = ["#4e79a7", "#f28e2b", "#59a14f", "#b07aa1", "#76b7b2", "#edc948",
   "#ff9da7", "#9c755f", "#bab0ac", "#e15759", "#86bcb6", "#8cd17d", "#a0cbe8", "#d4a6c8"];
@@ -16,6 +16,15 @@ const KNOWN = { Concept: 0, Word: 1, Image: 2, Media: 2, PointCloud: 3, Heatmap:
 export const HIGHLIGHT = "#e8175d";
 const DIM_NODE = "#d9dde3";
 const DIM_EDGE = "#eceef1";
+// media nodes drawn as their picture: sigma 3.0 bundles no image program, so the thumbnail is
+// painted on the label layer (a 2D canvas above the WebGL nodes), over the node's disc
+const IMAGE_TYPES = new Set(["Image", "Heatmap", "Media"]);
+const DRAWN_PX = 48; // thumbnail fetched for drawing on the graph
+const HOVER_PX = 96; // thumbnail in the hover tooltip (the node panel's size: one cache entry)
+
+export function thumbnailUrl(key, size) {
+  return `/media/${encodeURIComponent(key)}/thumbnail?size=${size}`;
+}
 
 export function typeColor(type) {
   if (type in KNOWN) return PALETTE[KNOWN[type]];
@@ -63,10 +72,80 @@ export class GraphView {
       edgeProgramClasses: { thin: EdgeLineProgram },
       nodeReducer: (node, data) => this._nodeReducer(node, data),
       edgeReducer: (edge, data) => this._edgeReducer(edge, data),
+      defaultDrawNodeLabel: (ctx, data, settings) => this._drawLabel(ctx, data, settings),
     });
+    this.images = new Map(); // media key -> HTMLImageElement (loaded or loading)
+    this.drawn = new Set(); // media keys drawn as pictures so far
     this.sigma.on("clickNode", ({ node }) => onNodeClick && onNodeClick(node, this.mode));
     this.sigma.on("clickStage", () => onStageClick && onStageClick());
-    // hover labels: sigma draws them itself on its hover layer (no refresh of the graph)
+    // hover labels: sigma draws them itself on its hover layer (no refresh of the graph);
+    // a node with media also shows its first medium's thumbnail in a tooltip
+    this.tooltip = document.createElement("div");
+    this.tooltip.id = "graph-thumb";
+    this.tooltip.hidden = true;
+    this.tooltip.style.cssText = "position:absolute;z-index:10;pointer-events:none;"
+      + "background:#fff;border:1px solid #c3c9d2;border-radius:4px;padding:3px;"
+      + "box-shadow:0 2px 8px rgba(0,0,0,.2)";
+    container.append(this.tooltip);
+    this.sigma.on("enterNode", ({ node }) => this._showThumb(node));
+    this.sigma.on("leaveNode", () => this._hideThumb());
+  }
+
+  _showThumb(node) {
+    const g = this.graph;
+    const key = g && g.hasNode(node) ? g.getNodeAttribute(node, "thumb") : null;
+    if (!key) return;
+    const img = document.createElement("img");
+    img.alt = "thumbnail";
+    img.src = thumbnailUrl(key, HOVER_PX);
+    img.style.display = "block";
+    img.onerror = () => this._hideThumb(); // not an image (415): no tooltip
+    const pos = this.sigma.graphToViewport(g.getNodeAttributes(node));
+    this.tooltip.dataset.node = node;
+    this.tooltip.style.left = `${Math.round(pos.x + 14)}px`;
+    this.tooltip.style.top = `${Math.round(pos.y + 14)}px`;
+    this.tooltip.replaceChildren(img);
+    this.tooltip.hidden = false;
+  }
+
+  _hideThumb() {
+    this.tooltip.hidden = true;
+    delete this.tooltip.dataset.node;
+    this.tooltip.replaceChildren();
+  }
+
+  /** The loaded picture of a media key, or null (loading starts; a redraw follows). */
+  _image(key) {
+    let img = this.images.get(key);
+    if (!img) {
+      img = new Image();
+      img.onload = () => this.sigma.scheduleRender();
+      img.onerror = () => { img.failed = true; };
+      img.src = thumbnailUrl(key, DRAWN_PX);
+      this.images.set(key, img);
+    }
+    return img.complete && !img.failed && img.naturalWidth ? img : null;
+  }
+
+  _drawLabel(ctx, data, settings) {
+    const img = data.picture ? this._image(data.picture) : null;
+    if (img) {
+      const side = Math.max(2 * data.size, 22);
+      const w = img.naturalWidth >= img.naturalHeight ? side
+        : side * img.naturalWidth / img.naturalHeight;
+      const h = w === side ? side * img.naturalHeight / img.naturalWidth : side;
+      ctx.fillStyle = "#fff";
+      ctx.fillRect(data.x - w / 2 - 1, data.y - h / 2 - 1, w + 2, h + 2);
+      ctx.drawImage(img, data.x - w / 2, data.y - h / 2, w, h);
+      ctx.strokeStyle = data.color;
+      ctx.lineWidth = 1.5;
+      ctx.strokeRect(data.x - w / 2 - 1, data.y - h / 2 - 1, w + 2, h + 2);
+      this.drawn.add(data.picture);
+      this.container.dataset.pictures = String(this.drawn.size); // for tests and benches
+      drawDiscNodeLabel(ctx, { ...data, size: w / 2 }, settings);
+      return;
+    }
+    drawDiscNodeLabel(ctx, data, settings);
   }
 
   get graph() {
@@ -99,6 +178,8 @@ export class GraphView {
       data.zIndex = 3;
       data.size = Math.max(data.size, 9);
     }
+    // a media node is drawn as its picture on the label layer: its "label" is always drawn
+    if (this.mode === "explore" && data.picture && data.color !== DIM_NODE) data.forceLabel = true;
     return data;
   }
 
@@ -148,6 +229,12 @@ export class GraphView {
       size: 4 + 5 * (n.belief ?? 0.5),
       color: typeColor(n.type),
     };
+    const first = (n.media || [])[0];
+    const key = typeof first === "string" ? first : first && first.key;
+    if (key) {
+      attrs.thumb = key; // the hover tooltip's thumbnail (hidden again if not an image)
+      if (IMAGE_TYPES.has(n.type)) attrs.picture = key; // drawn as the image itself
+    }
     if (g.hasNode(n.handle)) {
       g.mergeNodeAttributes(n.handle, attrs);
       return false;

@@ -208,10 +208,10 @@ def _as_of(settings: Any, text: str, params: dict[str, Any], limits: Any,
     from api.cli import EXIT_INVALID, err
     from api.cli_output import error
     from engine.asof import AsOfError, for_settings, resolve
-    from engine.kb import KB
-    from engine.runtime import KB_FILE, SNAPSHOT_FILE
+    from engine.kb_protocol import open_kb
+    from engine.runtime import SNAPSHOT_FILE
 
-    kb = KB(Path(settings.data_dir) / KB_FILE)
+    kb = open_kb(settings.kb, Path(settings.data_dir))  # ROBOBRAIN_KB: sqlite or PostgreSQL
     try:
         try:
             at = resolve(kb, value)

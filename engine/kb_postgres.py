@@ -74,7 +74,7 @@ _APPLY = (
     "(SELECT %s::text AS ops) t WHERE t.ops IS NOT NULL) "
     "SELECT COUNT(*) FROM u"
 )
-_FENCE = ("BEGIN; SET LOCAL synchronous_commit = off; "
+_FENCE = ("BEGIN; "
           "SELECT holder FROM builder_lease WHERE name = 'builder' FOR UPDATE")
 _NOW = "extract(epoch FROM clock_timestamp())::float8"  # the server's clock (epoch seconds)
 _SUBMIT = (
@@ -253,13 +253,13 @@ class PostgresKB:
 
     @contextmanager
     def _builder_tx(self) -> Iterator[psycopg.Connection]:
-        """A builder write transaction, fenced by the lease (taken here if free). BEGIN, the
-        commit mode and the fence's locked read go in one round trip.
+        """A builder write transaction, fenced by the lease (taken here if free). BEGIN and
+        the fence's locked read go in one round trip.
 
-        The builder's marks are not flushed per commit (submits are): a database crash may
-        lose the last fraction of a second of marks, whose documents are then still queued
-        and applied again, as on the SQLite KB (synchronous=NORMAL) after a power loss. The
-        flush cost 7 of 11 ms a mark here."""
+        Marks are flushed per commit like submits. Why not the cheaper asynchronous commit: a
+        database crash would forget the last marks while this builder lives on, and a graph
+        snapshot written just before could then claim documents the KB has queued again,
+        which the next load would apply twice (the flush cost 7 of 11 ms a mark here)."""
         with self._lock:
             db = self._db
             try:

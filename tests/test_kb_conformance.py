@@ -370,7 +370,7 @@ def test_the_heartbeat_reconnects_after_the_database_drops_it(postgres_url: str,
 
 
 def test_the_cli_works_on_the_kb_the_setting_names(kb_url: str, tmp_path: Path) -> None:
-    """``robobrain ingest / feeds / feeds show / stats`` open the KB through the factory: with
+    """``robobrain ingest / feeds / feeds show / query --as-of`` open the KB through the factory: with
     ROBOBRAIN_KB=postgresql://... they read and write the server's KB, not a local file."""
     import json
 
@@ -395,6 +395,9 @@ def test_the_cli_works_on_the_kb_the_setting_names(kb_url: str, tmp_path: Path) 
     assert row["status"] == "applied" and row["source"] == "cli"
     shown = json.loads(run("feeds", "show", row["id"], "--json"))
     assert shown["id"] == row["id"] and shown["body"]["source"] == "cli"
+    program = "count (fetch ({handle: 'c0'}) -> (x))"
+    assert json.loads(run("query", "--json", "--as-of", "1", program))["as_of"]["position"] == 1
+    assert json.loads(run("query", "--json", "--as-of", "0", program))["result"] == 0
     kb = open_kb(kb_url, data)
     try:
         assert kb.counts() == {"applied": 1}

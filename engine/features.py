@@ -145,12 +145,14 @@ def owners(store: GraphStore) -> dict[str, set[str]]:
     return out
 
 
-def similar(store: GraphStore, media: Any, handle: str, k: int) -> list[tuple[Node, float]]:
+def similar(store: GraphStore, media: Any, handle: str, k: int, *,
+            on_cap: Callable[[str], None] | None = None) -> list[tuple[Node, float]]:
     """The ``k`` nodes whose appearance is closest to ``handle``'s, as (node, cosine distance),
     nearest first, ties by handle. Candidates are nodes of the same kind (DeepFeatures for a
     DeepFeature, Images for an Image, otherwise nodes with appearances), leaving out those
     with exactly the query's features (``mug`` and ``mug.n.04`` share their renders).
-    ``[]`` when the node has no features; KeyError when there is no such node."""
+    ``[]`` when the node has no features; KeyError when there is no such node. ``on_cap``
+    is told when only the first MAX_FEATURES DeepFeatures were compared."""
     node = store.get_nodes([handle]).get(handle)
     if node is None:
         raise KeyError(handle)
@@ -159,6 +161,8 @@ def similar(store: GraphStore, media: Any, handle: str, k: int) -> list[tuple[No
     if query is None or k <= 0:
         return []
     by_owner = owners(store)
+    if on_cap is not None and sum(1 for h in by_owner if h in by_owner[h]) >= MAX_FEATURES:
+        on_cap(f"similar compared the first {MAX_FEATURES} DeepFeature nodes only")
     cands = store.get_nodes([h for h, fs in by_owner.items() if fs != mine])
     scored = []
     for h, cand in cands.items():

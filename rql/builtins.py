@@ -314,7 +314,7 @@ def _similar(ctx, h, n):
     node = _node(ctx, h)
     try:
         media = features.media_of(ctx.store) or open_media(get_settings())
-        ranked = features.similar(ctx.store, media, node.handle, n)
+        ranked = features.similar(ctx.store, media, node.handle, n, on_cap=ctx.truncate)
     except features.FeatureError as exc:
         raise RQLStoreError(f"'similar': {exc}") from None
     ctx.tick(len(ranked) + 1)

@@ -60,6 +60,14 @@ def test_similar_ranks_by_feature_distance(settings: Settings) -> None:
     names = rql.execute(store, "map name (similar 'duck.n.01' 2)")["result"]
     assert len(names) == 2 and all(isinstance(n, str) for n in names)
     assert rql.execute(store, "similar 'mug.n.04' 0")["result"] == []
+    assert rql.execute(store, "similar 'mug.n.04' 2")["truncated"] is False
+    cap = features.MAX_FEATURES
+    try:  # a graph with more DeepFeatures than one ranking reads says so
+        features.MAX_FEATURES = 5
+        answer = rql.execute(store, "similar 'mug.n.04' 2")
+        assert answer["truncated"] and "first 5 DeepFeature nodes" in answer["reason"]
+    finally:
+        features.MAX_FEATURES = cap
 
 
 def test_similar_errors(settings: Settings, tmp_path: Path) -> None:

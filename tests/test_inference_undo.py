@@ -92,3 +92,23 @@ def test_undo_errors_and_force(fig63):
         "rejected", "undo: 'undo' operations cannot be undone (only ('merge', 'split'))")
     status, _, [op] = undo(eng, {"op": split.id, "force": True})  # before its merge: forced
     assert status == "applied" and op.info["kind"] == "split"
+
+
+def test_a_merge_accumulates_evidence_on_an_edge_both_nodes_had():
+    store = MemoryStore()
+    store.put_nodes([Node("mugs", "mugs"), Node("mug", "mug"), Node("table", "table")])
+    store.put_edges([
+        Edge("mugs", "IsOn", "table", props={"a": 1, "b": 1}, sources=["d1"], approvals=2,
+             disapprovals=1, created_at=2.0),
+        Edge("mug", "IsOn", "table", props={"b": 2}, sources=["d2"], approvals=1,
+             disapprovals=3, created_at=4.0),
+        Edge("mugs", "SimilarTo", "mug", sources=["d1"]),  # would become a self-loop: dropped
+        Edge("table", "SimilarTo", "table", sources=["d3"]),  # a self-loop of another node
+    ])
+    merge_nodes(store, "mugs", "mug", at=7.0, belief=lambda item: 0.5)
+    [edge] = store.get_edges([("mug", "IsOn", "table")]).values()
+    assert edge.props == {"a": 1, "b": 2} and edge.sources == ["d2", "d1"]
+    assert (edge.approvals, edge.disapprovals) == (3, 4)
+    assert (edge.created_at, edge.updated_at, edge.belief) == (2.0, 7.0, 0.5)
+    assert {e.key for e in store.iter_edges()} == {("mug", "IsOn", "table"),
+                                                    ("table", "SimilarTo", "table")}

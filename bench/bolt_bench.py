@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rql_bench import QUERIES, samples  # noqa: E402  (the same queries as the RQL bench)
 
 import rql  # noqa: E402
-from engine.bolt import BoltStore  # noqa: E402
+from engine.bolt import NODE_LABEL, BoltStore, _chunks, edge_row, node_row, rel_type  # noqa: E402
 from engine.kb import KB  # noqa: E402
 from engine.memory import MemoryStore  # noqa: E402
 from engine.perf import gc_paused  # noqa: E402
@@ -65,6 +65,10 @@ class ProtocolOnly:
                 return attr(*a, **k)
             return counted
         return attr
+
+
+class _WriteOnly(Exception):
+    """Ends the measurements after the writes (``--write-only``)."""
 
 
 def log(msg: str) -> None:
@@ -120,6 +124,31 @@ def bulk_write(store: Any, nodes: list, edges: list) -> float:
     return time.perf_counter() - t0
 
 
+def raw_write(store: BoltStore, nodes: list, edges: list, batch: int = 1000) -> float:
+    """The floor: the same nodes and edges (the same property maps) written by plain batched
+    ``UNWIND ... MERGE`` statements through the driver, one transaction per batch, with the
+    handle constraint in place and none of the store's bookkeeping (no reads, no checks)."""
+    store.clear()
+    node_rows = [{"handle": n.handle, "props": node_row(n)} for n in nodes]
+    by_type: dict[str, list[dict]] = {}
+    for e in edges:
+        by_type.setdefault(rel_type(e.type), []).append(
+            {"src": e.src, "dst": e.dst, "props": edge_row(e)})
+    t0 = time.perf_counter()
+    with store.driver.session(database=store.database) as s:
+        for rows in _chunks(node_rows, batch):
+            s.execute_write(lambda tx, rows=rows: tx.run(
+                f"UNWIND $rows AS r MERGE (n:{NODE_LABEL} {{handle: r.handle}}) SET n += r.props",
+                rows=rows).consume())
+        for rel, typed in by_type.items():
+            for rows in _chunks(typed, batch):
+                s.execute_write(lambda tx, rows=rows, rel=rel: tx.run(
+                    f"UNWIND $rows AS r MATCH (a:{NODE_LABEL} {{handle: r.src}}) "
+                    f"MATCH (b:{NODE_LABEL} {{handle: r.dst}}) MERGE (a)-[e:{rel}]->(b) "
+                    "SET e += r.props", rows=rows).consume())
+    return time.perf_counter() - t0
+
+
 def latencies(fn: Callable[[], Any], repeat: int) -> list[float]:
     out = []
     for _ in range(repeat):
@@ -141,6 +170,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="runs of each query per sample")
     ap.add_argument("--samples", type=int, default=20, help="start nodes per query")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--write-only", action="store_true",
+                    help="measure the write path only (ingest, bulk put, raw floor), no RQL")
     args = ap.parse_args()
 
     tmp = Path(tempfile.mkdtemp(prefix="robobrain-bolt-bench-"))
@@ -184,10 +215,17 @@ def main() -> None:
         scratch = BoltStore.from_url(server.create_database("bulk") if server else url)
         t_bm = bulk_write(MemoryStore(), nodes, edges)
         t_bb = bulk_write(scratch, nodes, edges)
+        t_raw = raw_write(scratch, nodes, edges)
         scratch.clear()
         scratch.close()
         r["bulk_edges_per_s"] = {"memory": len(edges) / t_bm, "bolt": len(edges) / t_bb}
+        r["raw_driver_s"] = t_raw
+        r["vs_raw_driver"] = {"ingest": t_bolt / t_raw, "bulk_put": t_bb / t_raw}
 
+        if args.write_only:
+            memory.close()
+            bolt.close()
+            raise _WriteOnly
         log("RQL latency ...")
         xs = samples(memory.store, args.samples)
         protocol = ProtocolOnly(bolt.store)  # type: ignore[arg-type]
@@ -227,6 +265,8 @@ def main() -> None:
             r["queries"][name] = row
         memory.close()
         bolt.close()
+    except _WriteOnly:
+        pass
     finally:
         if server is not None:
             server.stop()
@@ -244,6 +284,14 @@ def main() -> None:
           f"{ie['memory'] / ie['bolt']:>12.1f}x")
     print(f"{'bulk put, edges/s':28}{be['memory']:>12,.0f}{be['bolt']:>12,.0f}"
           f"{be['memory'] / be['bolt']:>12.1f}x")
+    print(f"raw driver floor (UNWIND ... MERGE, same nodes and edges): "
+          f"{r['edges'] / r['raw_driver_s']:,.0f} edges/s; engine ingest into bolt / raw: "
+          f"{r['vs_raw_driver']['ingest']:.2f}x, bulk put / raw: "
+          f"{r['vs_raw_driver']['bulk_put']:.2f}x")
+    if args.write_only:
+        if not r["graphs_equal"]:
+            sys.exit("the stores differ")
+        return
     print()
     print(f"{'RQL p50 / p99 (ms)':18}{'memory':>16}{'bolt (Cypher)':>18}{'bolt/memory':>12}"
           f"{'protocol':>17}{'protocol/Cypher':>16}{'trips C/P':>11}  equal")

@@ -38,6 +38,8 @@ from planners.manipulation import (  # noqa: E402
     ATTRIBUTES,
     DIM,
     TASK_CLASSES,
+    Candidate,
+    World,
     attribute_feed,
     make_context,
     sample_candidates,
@@ -103,6 +105,7 @@ def main() -> None:
                 publish(rb, np.random.default_rng(0))
                 planner = ManipulationPlanner(rb, n_candidates=args.candidates, seed=0)
                 rows = []
+                checks: list[tuple[float, float]] = []
                 for cls in TASK_CLASSES:
                     for seed in range(args.seeds):
                         ctx = make_context(cls, seed)
@@ -110,8 +113,9 @@ def main() -> None:
                         planner.plan(ctx)  # cold: builds the scene
                         cold = (time.perf_counter() - t0) * 1e3
                         t0 = time.perf_counter()
-                        sample_candidates(world_for(ctx), args.candidates, seed=0)
+                        cands = sample_candidates(world_for(ctx), args.candidates, seed=0)
                         sample = (time.perf_counter() - t0) * 1e3
+                        checks.append(check_cost(world_for(ctx), cands))
                         t0 = time.perf_counter()
                         res = planner.plan(ctx)
                         plan = (time.perf_counter() - t0) * 1e3
@@ -133,6 +137,31 @@ def main() -> None:
           f"{statistics.median(plans):.0f} ms; max plan {max(plans):.0f} ms; "
           f"max cold {max(r[3] for r in rows):.0f} ms; "
           f"{sum(p < 1000 for p in plans)}/{len(plans)} plans under a second")
+    full = statistics.median(c[0] for c in checks)
+    own = statistics.median(c[1] for c in checks)
+    print(f"validity check per state (median over the candidates' waypoints): {full * 1e3:.0f}"
+          f" µs, of which the arm self-collision part {own * 1e3:.0f} µs "
+          f"({100 * own / full:.0f}%)")
+
+
+def check_cost(world: World, cands: list[Candidate]) -> tuple[float, float]:
+    """Mean ms of ``World.is_valid`` and of its self-collision part alone, on the waypoints
+    of ``cands`` (the share the self-collision check adds to planning)."""
+    states = [q for c in cands for q in c.joints]
+    t0 = time.perf_counter()
+    for q in states:
+        world.is_valid(q)
+    full = (time.perf_counter() - t0) * 1e3 / len(states)
+    t0 = time.perf_counter()
+    for q in states:
+        world.set_config(q)
+    posing = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for q in states:
+        world.set_config(q)
+        world.self_collision()
+    own = (time.perf_counter() - t0 - posing) * 1e3 / len(states)
+    return full, max(own, 0.0)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import orjson
@@ -31,6 +32,7 @@ __all__ = ["CACHE_KEYS", "MAX_KEYS", "link_answer", "link_of", "nodes_with_media
 
 CACHE_KEYS = 50_000  # distinct keys whose size / type a server keeps (about 200 B each)
 MAX_KEYS = 2_000  # distinct keys linked in one answer (an S3 HEAD each the first time)
+LOOKUPS_AT_ONCE = 8  # store look-ups run side by side for an answer with more keys
 _LOCK = threading.Lock()
 _MARK = b'"media":["'  # orjson writes no spaces: a node with at least one media key
 
@@ -43,13 +45,9 @@ def link_of(media: MediaStore, key: str, *, presign_expires_s: float = 3600.0,
     from api.thumbnails import IMAGE_TYPES  # (the client imports this module: no FastAPI)
 
     now = time.monotonic()
-    if cache is not None:
-        with _LOCK:  # request threads share the cache
-            hit = cache.get(key)
-            if hit is not None and (hit["direct_url"] is None
-                                    or now - hit["_at"] < presign_expires_s / 2):
-                cache.move_to_end(key)
-                return {k: v for k, v in hit.items() if k != "_at"}
+    hit = _cached(cache, key, now, presign_expires_s)
+    if hit is not None:
+        return hit
     obj = media.stat(key)
     direct = media.url(key)
     image = obj.mime.split(";", 1)[0].strip().lower() in IMAGE_TYPES
@@ -62,6 +60,20 @@ def link_of(media: MediaStore, key: str, *, presign_expires_s: float = 3600.0,
             if len(cache) > CACHE_KEYS:
                 cache.popitem(last=False)
     return out
+
+
+def _cached(cache: OrderedDict[str, Any] | None, key: str, now: float,
+            presign_expires_s: float) -> dict[str, Any] | None:
+    """The cached link of ``key`` if it is still good (a presigned URL: half its life left)."""
+    if cache is None:
+        return None
+    with _LOCK:  # request threads share the cache
+        hit = cache.get(key)
+        if hit is None or (hit["direct_url"] is not None
+                           and now - hit["_at"] >= presign_expires_s / 2):
+            return None
+        cache.move_to_end(key)
+    return {k: v for k, v in hit.items() if k != "_at"}
 
 
 def nodes_with_media(value: Any) -> list[dict[str, Any]]:
@@ -83,22 +95,39 @@ def link_answer(answer: dict[str, Any], media: MediaStore, *, presign_expires_s:
     """Add ``media_links`` to each node of ``answer["result"]`` that has media (in place);
     the number of distinct keys linked. A key the store lacks gets ``{key, missing: true}``;
     a store that fails gets ``{key, error}`` (the answer itself still stands)."""
-    links: dict[str, dict[str, Any]] = {}
+    chosen: list[tuple[dict[str, Any], list[str]]] = []
+    wanted: dict[str, None] = {}  # distinct keys, in answer order
     truncated = False
     for node in nodes_with_media(answer.get("result")):
         keys = [k for k in node["media"] if isinstance(k, str)]
-        if any(k not in links for k in keys) and len(links) + len(keys) > max_keys:
+        new = {k: None for k in keys if k not in wanted}
+        if len(wanted) + len(new) > max_keys:
             truncated = True
             continue
-        for k in keys:
-            if k not in links:
-                try:
-                    links[k] = link_of(media, k, presign_expires_s=presign_expires_s,
-                                       cache=cache)
-                except MediaNotFound:
-                    links[k] = {"key": k, "missing": True}
-                except MediaError as exc:  # S3 down, a bad key: say so, keep the answer
-                    links[k] = {"key": k, "error": str(exc)}
+        wanted.update(new)
+        chosen.append((node, keys))
+
+    def one(k: str) -> dict[str, Any]:
+        try:
+            return link_of(media, k, presign_expires_s=presign_expires_s, cache=cache)
+        except MediaNotFound:
+            return {"key": k, "missing": True}
+        except MediaError as exc:  # S3 down, a bad key: say so, keep the answer
+            return {"key": k, "error": str(exc)}
+
+    now = time.monotonic()
+    links: dict[str, dict[str, Any]] = {}
+    for k in wanted:
+        hit = _cached(cache, k, now, presign_expires_s)
+        if hit is not None:
+            links[k] = hit
+    todo = [k for k in wanted if k not in links]
+    if len(todo) > LOOKUPS_AT_ONCE:  # keys not cached cost a request each on S3: overlap them
+        with ThreadPoolExecutor(LOOKUPS_AT_ONCE, thread_name_prefix="media-links") as pool:
+            links.update(zip(todo, pool.map(one, todo), strict=True))
+    else:
+        links.update((k, one(k)) for k in todo)
+    for node, keys in chosen:
         node["media_links"] = [links[k] for k in keys]
     if truncated:
         answer["media_links_truncated"] = True

@@ -165,3 +165,26 @@ def test_past_the_key_budget_nodes_keep_keys_and_the_answer_says_so(tmp_path: Pa
     assert link_answer(answer, store, max_keys=2) == 2
     assert [("media_links" in n) for n in answer["result"]] == [True, True, False]
     assert answer["media_links_truncated"] is True
+
+
+def test_links_are_cached_per_key_and_presigned_ones_renewed(tmp_path: Path) -> None:
+    from collections import OrderedDict
+
+    from api.media_links import link_of
+    from engine.media import MediaNotFound, open_media
+
+    settings = Settings(data_dir=tmp_path / "data", starter_knowledge="none")
+    store = open_media(settings)
+    key = store.put(b"some bytes", mime="text/plain").key
+    cache: OrderedDict[str, Any] = OrderedDict()
+    first = link_of(store, key, cache=cache)
+    assert first["thumbnail_url"] is None and first["direct_url"] is None
+    for f in (settings.data_dir / "media").rglob(f"{key}*"):
+        f.unlink()  # gone from the store: the cached link is served without asking it
+    assert link_of(store, key, cache=cache) == first
+    with pytest.raises(MediaNotFound):
+        link_of(store, key)  # uncached: the store is asked
+    # a presigned URL past half its lifetime is signed anew (here: the store is asked again)
+    cache[key] = {**first, "direct_url": "http://s3.example/x?X-Amz-Signature=1", "_at": -1e9}
+    with pytest.raises(MediaNotFound):
+        link_of(store, key, cache=cache, presign_expires_s=3600)

@@ -208,3 +208,27 @@ def test_a_store_failure_is_a_store_error(failing: str, program: str) -> None:
     assert err.message == (f"the graph store failed: ConnectionError: {failing}: server "
                            "closed the connection")
     assert err.hint == "the program may be fine; retry, or check the store"
+
+
+class ReversedOrder(ProtocolOnly):
+    """A store that lists neighbours and index hits in reverse: the protocol promises no
+    order (a Bolt server returns its own), so the matcher must sort them itself."""
+
+    def find_nodes(self, **kw: Any) -> list[Node]:
+        return super().find_nodes(**kw)[::-1]
+
+    def neighbors(self, handle: str, **kw: Any) -> list[Edge]:
+        return super().neighbors(handle, **kw)[::-1]
+
+
+def test_answers_do_not_depend_on_the_stores_order() -> None:
+    """The same answers, in the same order, from a store that lists everything backwards."""
+    memory = MemoryStore()
+    memory.put_nodes([Node("h", "h"), Node("a", "x"), Node("b", "x"), Node("c", "c")])
+    memory.put_edges([Edge("h", "HasPart", "a", 0.5), Edge("h", "HasPart", "b", 0.5),
+                      Edge("c", "CanUse", "h", 0.5)])
+    for program in ("fetch ({handle: 'h'}) -[]-> (v)", "fetch ({handle: 'h'}) -[e]- ()",
+                    "fetch ({name: 'x'})", "fetch ({name: 'x'}) <-[]- (v)"):
+        want = rql.execute(memory, program)["result"]
+        assert len(want) >= 2, program
+        assert rql.execute(ReversedOrder(memory), program)["result"] == want, program

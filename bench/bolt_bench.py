@@ -8,7 +8,10 @@ cleared. A WordNet 3.0 slice (``--limit`` synsets) is measured three ways:
 
 1. ingest through the engine (KB -> queue -> graph builder -> store), the same KB
    documents on both stores: edges/s, and the two graphs are checked equal;
-2. bulk writes of the finished records straight into each store (put_nodes / put_edges);
+2. bulk writes of the finished records straight into each store (put_nodes / put_edges),
+   and the floor: the same records written by plain batched ``UNWIND ... MERGE``
+   statements through the neo4j driver (``raw_write``), same server, same run, printed as
+   engine-ingest/raw and bulk-put/raw (``--write-only`` stops after these);
 3. RQL latency of the queries of bench/rql_bench.py on sampled start nodes: memory
    (interpreter), bolt (Cypher generator: one round trip per fetch, fused map), and bolt
    through the GraphStore protocol only (the interpreter's matcher, a round trip per step),
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import sys
 import tempfile
@@ -214,8 +218,12 @@ def main() -> None:
         edges = list(memory.store.iter_edges())
         scratch = BoltStore.from_url(server.create_database("bulk") if server else url)
         t_bm = bulk_write(MemoryStore(), nodes, edges)
-        t_bb = bulk_write(scratch, nodes, edges)
-        t_raw = raw_write(scratch, nodes, edges)
+        # Interleaved, best of two each: the first writes into a fresh database run slower
+        # (its pages and the JIT warm up), which would favour whichever went second.
+        t_raw, t_bb = math.inf, math.inf
+        for _ in range(2):
+            t_raw = min(t_raw, raw_write(scratch, nodes, edges))
+            t_bb = min(t_bb, bulk_write(scratch, nodes, edges))
         scratch.clear()
         scratch.close()
         r["bulk_edges_per_s"] = {"memory": len(edges) / t_bm, "bolt": len(edges) / t_bb}

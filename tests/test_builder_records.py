@@ -209,3 +209,12 @@ def test_max_docs_counts_rejected_documents_too(kb, builder):
     report = builder.run(max_docs=2)
     assert (report.applied, report.rejected) == (1, 1)
     assert kb.get(bad).status == "rejected" and [d.id for d in kb.queued(10)] == ids[1:]
+
+
+def test_a_builder_without_validators_applies_a_feed_without_nodes_as_empty(kb):
+    """No schema check (a bare builder): a feed with no 'nodes' is an empty feed, not a crash."""
+    bare = GraphBuilder(kb, MemoryStore())
+    doc = submit(kb, {"source": "s"})
+    report = bare.run()
+    assert (report.applied, report.rejected, report.ops) == (1, 0, 0)
+    assert kb.get(doc).status == "applied" and bare.store.count_nodes() == 0

@@ -102,8 +102,13 @@ export class GraphView {
     img.onerror = () => this._hideThumb(); // not an image (415): no tooltip
     const pos = this.sigma.graphToViewport(g.getNodeAttributes(node));
     this.tooltip.dataset.node = node;
-    this.tooltip.style.left = `${Math.round(pos.x + 14)}px`;
-    this.tooltip.style.top = `${Math.round(pos.y + 14)}px`;
+    // beside the node, flipped to the other side where it would leave the graph's box
+    const box = HOVER_PX + 8, gap = 14;
+    const { clientWidth: w, clientHeight: h } = this.container;
+    const left = pos.x + gap + box > w ? pos.x - gap - box : pos.x + gap;
+    const top = pos.y + gap + box > h ? pos.y - gap - box : pos.y + gap;
+    this.tooltip.style.left = `${Math.round(Math.max(0, left))}px`;
+    this.tooltip.style.top = `${Math.round(Math.max(0, top))}px`;
     this.tooltip.replaceChildren(img);
     this.tooltip.hidden = false;
   }

@@ -122,7 +122,7 @@ def load_mapping(path: Path | str = MAPPING_FILE) -> list[ModelEntry]:
 
 def data_path() -> Path:
     """pybullet_data's directory (the models ship inside the pybullet wheel's companion)."""
-    import pybullet_data
+    import pybullet_data  # ships inside the pybullet wheel (no separate package)
 
     return Path(pybullet_data.getDataPath())
 

@@ -322,11 +322,11 @@ cases:
   expect: ['@cup']
   truncated: true
   reason: result limit of 1 values reached
-- name: a scan with a step under a small fetch cap walks on until a node matches
-  program: fetch (v) -[:IsTypeOf]-> (w)
+- name: two steps from a scan under a small fetch cap walk on until a node matches
+  program: fetch (v) -[:IsTypeOf]-> (w) -[:HasAffordance]-> (x)
   limits: {limit: 1, max_limit: 2}
   expect:
-  - {v: '@mug.n.02', w: '@mug'}
+  - {v: '@mug.n.02', w: '@mug', x: '@drinking'}
 - name: a cut of one-hop matches across anchors
   program: fetch (v:Object) -[]-> (w)
   limits: {limit: 3}

@@ -401,3 +401,26 @@ def test_a_media_tie_past_the_media_list_is_not_a_file():
     assert native["nodes"] == [{"ref": "pic", "name": "pic", "type": "Media"}]
     assert [(i.path, i.message) for i in issues] == [
         ("mediamap", "has 1 entries but media has 0")]
+
+
+def test_boundaries_every_bad_entry_and_media_types_by_default():
+    """A mediamap index equal to the number of hashtags is one past the last (dangling, not a
+    crash); every bad graphStructure entry and media file is reported, not only the first."""
+    native, issues = legacy_to_native({
+        "text": "A #$pic of a #cup", "media": ["p.png", "q.ply", "r.bin", 7, "  "],
+        "mediatype": ["", "point_cloud", "3d", "x", "y"], "mediamap": ["#0", "#1#2", "#1", "", ""],
+        "graphStructure": ["can_use #0 #1", "can_use: #0 -> #9", "no_such_type: #0 -> #1",
+                           "can_use: #1 -> #0"]})
+    expected = [("graphStructure.0", "missing ':' after the edge type"),
+                ("graphStructure.1", "dangling node reference #9"),
+                ("graphStructure.2", "unknown edge type 'no_such_type'"),
+                ("mediamap.1", "dangling node reference #2"),
+                ("media.3", "expected a file name"), ("media.4", "expected a file name")]
+    assert len(issues) == len(expected)
+    assert all(i.path == path and i.message.startswith(start)
+               for i, (path, start) in zip(issues, expected, strict=True)), issues
+    types = {n["ref"]: n["type"] for n in native["nodes"]}
+    assert types == {"pic": "Media", "cup": "Concept", "media:q.ply": "PointCloud",
+                     "media:r.bin": "Media"}
+    native, _ = legacy_to_native({"text": "A #$pic", "media": ["p.png"], "mediamap": ["#0"]})
+    assert native["nodes"][0]["type"] == "Image"  # no mediatype entry: an image

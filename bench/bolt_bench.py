@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shutil
 import sys
 import tempfile
@@ -220,15 +219,17 @@ def main() -> None:
         t_bm = bulk_write(MemoryStore(), nodes, edges)
         # Interleaved, best of two each: the first writes into a fresh database run slower
         # (its pages and the JIT warm up), which would favour whichever went second.
-        t_raw, t_bb = math.inf, math.inf
-        for _ in range(2):
-            t_raw = min(t_raw, raw_write(scratch, nodes, edges))
-            t_bb = min(t_bb, bulk_write(scratch, nodes, edges))
+        # The first raw write goes into a fresh database, as the engine's ingest did: that
+        # one is the ingest's floor.
+        t_raw_fresh = t_raw = raw_write(scratch, nodes, edges)
+        t_bb = bulk_write(scratch, nodes, edges)
+        t_raw = min(t_raw, raw_write(scratch, nodes, edges))
+        t_bb = min(t_bb, bulk_write(scratch, nodes, edges))
         scratch.clear()
         scratch.close()
         r["bulk_edges_per_s"] = {"memory": len(edges) / t_bm, "bolt": len(edges) / t_bb}
-        r["raw_driver_s"] = t_raw
-        r["vs_raw_driver"] = {"ingest": t_bolt / t_raw, "bulk_put": t_bb / t_raw}
+        r["raw_driver_s"] = {"fresh_db": t_raw_fresh, "best": t_raw}
+        r["vs_raw_driver"] = {"ingest": t_bolt / t_raw_fresh, "bulk_put": t_bb / t_raw}
 
         if args.write_only:
             memory.close()
@@ -292,10 +293,12 @@ def main() -> None:
           f"{ie['memory'] / ie['bolt']:>12.1f}x")
     print(f"{'bulk put, edges/s':28}{be['memory']:>12,.0f}{be['bolt']:>12,.0f}"
           f"{be['memory'] / be['bolt']:>12.1f}x")
-    print(f"raw driver floor (UNWIND ... MERGE, same nodes and edges): "
-          f"{r['edges'] / r['raw_driver_s']:,.0f} edges/s; engine ingest into bolt / raw: "
-          f"{r['vs_raw_driver']['ingest']:.2f}x, bulk put / raw: "
-          f"{r['vs_raw_driver']['bulk_put']:.2f}x")
+    raw = r["raw_driver_s"]
+    print(f"raw driver floor (UNWIND ... MERGE, same nodes and edges): fresh database "
+          f"{r['edges'] / raw['fresh_db']:,.0f} edges/s, best of two "
+          f"{r['edges'] / raw['best']:,.0f} edges/s")
+    print(f"engine ingest into bolt / raw (fresh database): {r['vs_raw_driver']['ingest']:.2f}x;"
+          f" bulk put / raw (best of two each): {r['vs_raw_driver']['bulk_put']:.2f}x")
     if args.write_only:
         if not r["graphs_equal"]:
             sys.exit("the stores differ")

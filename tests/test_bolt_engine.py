@@ -177,3 +177,29 @@ def test_serve_on_bolt(bolt_store: BoltStore, bolt_server, tmp_path: Path) -> No
     finally:
         out = stop_server(proc)
     assert "Traceback" not in out, out[-3000:]
+
+
+def test_raw_driver_floor_writes_what_the_store_writes(bolt_store: BoltStore) -> None:
+    """bench/bolt_bench.py's floor is only a fair floor if its plain ``UNWIND ... MERGE``
+    statements store the very graph that put_nodes / put_edges store."""
+    import importlib.util
+
+    from engine.memory import MemoryStore
+    from engine.model import Edge, Node
+
+    path = Path(__file__).resolve().parent.parent / "bench" / "bolt_bench.py"
+    spec = importlib.util.spec_from_file_location("bolt_bench", path)
+    bench = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    spec.loader.exec_module(bench)  # type: ignore[union-attr]
+    nodes = [Node(handle=f"n{i}", name=f"n {i}", type="Concept" if i % 2 else "Object",
+                  props={"k": i, "tags": ["a", "b"], "deep": {"x": [1, 2]}}, sources=["s"])
+             for i in range(7)]
+    edges = [Edge(src=f"n{i}", type="IsTypeOf" if i % 2 else "HasPart", dst=f"n{i + 1}",
+                  belief=0.25 * (i % 4), props={"w": i}) for i in range(6)]
+    memory = MemoryStore()
+    memory.put_nodes(nodes)
+    memory.put_edges(edges)
+    seconds = bench.raw_write(bolt_store, nodes, edges, batch=3)  # several batches each
+    assert seconds > 0
+    assert graph_signature(bolt_store) == graph_signature(memory)
+    assert bolt_store.get_nodes(["n3"])["n3"] == nodes[3]

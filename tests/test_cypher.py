@@ -151,6 +151,8 @@ def test_what_cannot_be_expressed_says_so() -> None:
     err = info.value.to_dict()
     assert (err["line"], err["column"], err["end_column"]) == (2, 11, 23)
     assert err["excerpt"] == "fetch (a {'odd key': 1})\n          ^^^^^^^^^^^^"
+    assert err["message"] == ("the property 'odd key' is not an identifier, so the Bolt "
+                              "store keeps it only inside the props JSON")
     assert err["hint"] == "the interpreter runs this part of the program instead"
     with pytest.raises(RQLUnsupportedError) as info:  # on an edge, too
         to_cypher("fetch (a) -[e {'odd key': 1}]-> (b)")

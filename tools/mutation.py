@@ -49,8 +49,9 @@ MODULES: dict[str, tuple[str, ...]] = {
                           # the 50-example property test of same-feed refs (7 s) is left out
                           "-k", "not wordnet_names_only and not bolt and not "
                           "refs_of_one_feed_never_share_a_node"),
-    "rql/analyzer.py": ("tests/test_rql_types.py", "tests/test_rql_conformance.py",
-                        "tests/test_rql_runtime.py", *MEMORY_ONLY),
+    "rql/analyzer.py": ("tests/test_rql_types.py", "tests/test_rql_analyzer.py",
+                        "tests/test_rql_conformance.py", "tests/test_rql_runtime.py",
+                        *MEMORY_ONLY),
     # the matcher on both of its backends: the memory store natively and any store through
     # the protocol (ProtocolAccess); the Bolt cases run the Cypher generator instead
     "rql/matcher.py": ("tests/test_rql_conformance.py", "tests/test_rql_matcher.py",

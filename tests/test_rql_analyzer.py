@@ -1,0 +1,53 @@
+"""The analyzer's checks (rql/analyzer.py) beyond what tests/rql_cases/errors.yaml pins: the
+hint of each definition error, an unknown edge type with nothing close to it, an unknown type
+after a known one in the same edge, and path limits checked on every edge of a template.
+Found by mutation testing (docs/mutation.md)."""
+
+from __future__ import annotations
+
+import pytest
+
+import rql
+from engine import model
+from rql.errors import RQLAnalysisError, RQLError, RQLLimitError
+
+
+def error_of(program: str) -> dict:
+    with pytest.raises(RQLError) as info:
+        rql.analyze(program)
+    return info.value.to_dict()
+
+
+def test_definition_errors_say_what_to_do() -> None:
+    e = error_of("count := 1\ncount")
+    assert (e["message"], e["hint"]) == ("'count' is a built-in and cannot be redefined",
+                                         "pick another name")
+    e = error_of("a := 1\na := 2\na")
+    assert e["message"] == "'a' is already defined at line 1" and e["line"] == 2
+    assert e["hint"] == "each name is defined once; pick another name"
+
+
+def test_an_unknown_edge_type_with_nothing_close_lists_registered_types() -> None:
+    e = error_of("fetch (a) -[:Qqqqqqqqqqqq]-> (b)")
+    assert e["kind"] == "analysis" and e["expected"] == ["a registered edge type"]
+    assert e["hint"] == ("registered types: " + ", ".join(sorted(model.EDGE_TYPES)[:8])
+                         + ", ...")
+
+
+def test_an_unknown_type_after_a_known_one_is_found() -> None:
+    with pytest.raises(RQLAnalysisError) as info:
+        rql.analyze("fetch (a) -[:CanUse|CanUs]-> (b)")
+    e = info.value.to_dict()
+    assert e["message"] == "unknown edge type 'CanUs'" and e["column"] == 21
+    assert e["hint"] == "did you mean 'CanUse'?"
+
+
+def test_path_limits_hold_on_every_edge() -> None:
+    with pytest.raises(RQLLimitError) as info:  # a fixed edge first, then the long one
+        rql.analyze("fetch (a) -[]-> (b) -[*1..9]-> (c)", max_path_length=6)
+    e = info.value.to_dict()
+    assert e["message"] == "path length 9 exceeds the maximum of 6 (rql_max_path_length)"
+    assert e["expected"] == ["at most 6 hops"]
+    e = error_of("fetch (a) -[]-> (b) -[*3..1]-> (c)")
+    assert e["message"] == "path length range 3..1 is empty"
+    assert e["hint"] == "write the smaller bound first: [*1..3]"

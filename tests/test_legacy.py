@@ -419,6 +419,7 @@ def test_boundaries_every_bad_entry_and_media_types_by_default():
     assert len(issues) == len(expected)
     assert all(i.path == path and i.message.startswith(start)
                for i, (path, start) in zip(issues, expected, strict=True)), issues
+    assert native["edges"][0] == {"src": "cup", "type": "CanUse", "dst": "pic"}  # after them
     types = {n["ref"]: n["type"] for n in native["nodes"]}
     assert types == {"pic": "Media", "cup": "Concept", "media:q.ply": "PointCloud",
                      "media:r.bin": "Media"}

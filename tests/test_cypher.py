@@ -157,6 +157,9 @@ def test_what_cannot_be_expressed_says_so() -> None:
     with pytest.raises(RQLUnsupportedError) as info:  # on an edge, too
         to_cypher("fetch (a) -[e {'odd key': 1}]-> (b)")
     assert (info.value.to_dict()["line"], info.value.to_dict()["column"]) == (1, 16)
+    with pytest.raises(RQLUnsupportedError) as info:  # and on every edge of a segment
+        to_cypher("fetch (a) -[*1..2 {'odd key': 1}]-> (b)")
+    assert (info.value.to_dict()["line"], info.value.to_dict()["column"]) == (1, 20)
     # a filter that does not fuse is simply not listed: its fetch runs, the lambda filters
     qs = to_cypher("filter (λv → v.props.color == 'red') (fetch (v:Object))")
     assert [q.kind for q in qs] == ["fetch"]

@@ -21,7 +21,7 @@ import typer
 from rich.table import Table
 
 from api.client import RoboBrainError
-from learners.producer import ProducerError
+from ingest.publish import PublishError
 from learners.registry import UnknownProducer, default_registry
 
 
@@ -92,7 +92,7 @@ def register(app: typer.Typer) -> None:
                                       "metrics": dict(model.metrics)}
             if publish:
                 result["published"] = _publish(ctx, producer, model, server, api_key)
-        except ProducerError as exc:
+        except PublishError as exc:  # a ProducerError, or the KB / media store refused
             error(exc)
             raise typer.Exit(EXIT_INVALID) from None
         except RoboBrainError as exc:

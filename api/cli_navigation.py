@@ -48,8 +48,8 @@ def labelling(
     store, listed by GET /labels/tasks and the web app's Label page)."""
     from api.cli import EXIT_FAILURE, open_engine, out, settings_of
     from api.cli_output import error
+    from ingest.publish import PublishError
     from learners.planit.labelling import labelling_publication
-    from learners.producer import ProducerError
     from learners.publish import ClientSink, KBSink, publish
     from planners.navigation.scene import SceneError, make_dataset
 
@@ -70,7 +70,7 @@ def labelling(
                 done = publish(pub, KBSink(engine, open_media(settings_of(ctx))))
             finally:
                 engine.close()
-    except (ProducerError, RoboBrainError) as exc:
+    except (PublishError, RoboBrainError) as exc:  # PublishError: ProducerError's base
         error(exc)
         raise typer.Exit(EXIT_FAILURE) from None
     out.print(f"published {len(done.handles)} trajectories to label ({done.status}, feed "

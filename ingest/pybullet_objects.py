@@ -11,7 +11,7 @@ joints from the URDF. Everything becomes ONE native feed of the source ``pybulle
     mug.n.04 and pybullet.mug               -Has3DShape->    pybullet.mug.cloud@<npz hash> (PointCloud)
     pybullet.mug                            -HasAttribute->  graspable | heavy | articulated | static
 
-PNGs and npz clouds go to the media store by content key before the feed (learners/publish.py's
+PNGs and npz clouds go to the media store by content key before the feed (ingest/publish.py's
 path), and the synset node also lists its renders as media, so the node panel shows them.
 Bytes depend only on the models, so a second ingest is a KB no-op.
 """
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from learners.publish import KBSink, Publication, Published, npz_bytes, publish
+from ingest.publish import KBSink, Publication, Published, npz_bytes, publish
 
 if TYPE_CHECKING:
     from engine.media import MediaStore

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 from engine.model import check_edge_type
+from ingest.publish import PublishError
 
 if TYPE_CHECKING:
     from learners.publish import Publication
@@ -31,7 +32,7 @@ _NAME_RE = re.compile(r"^[a-z][a-z0-9_]*\Z")
 _ARRAY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
-class ProducerError(ValueError):
+class ProducerError(PublishError):
     """A producer or its model breaks the protocol (what, where, how to fix)."""
 
 

@@ -1,4 +1,5 @@
-"""Publishing a producer's model as knowledge: a native feed plus npz arrays by content key.
+"""Publishing a producer's model as knowledge: a native feed plus npz arrays by content key
+(the media-then-feed path itself is ingest.publish's, shared with ingest sources).
 
 The arrays of each parameter set are written as one npz whose bytes depend only on the
 arrays (fixed zip timestamps, sorted names), so its sha256 — the media key — names the
@@ -11,54 +12,33 @@ the graph store.
 from __future__ import annotations
 
 import hashlib
-import io
 import time
-import zipfile
-from collections.abc import Mapping
-from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from typing import TYPE_CHECKING, Any, Protocol
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from ingest.errors import FeedError
-from ingest.parser import ParsedFeed, submit_feeds, validate
+from ingest.parser import validate
+from ingest.publish import (
+    NPZ_MIME,
+    KBSink,
+    Publication,
+    Published,
+    Sink,
+    load_npz,
+    media_filename,
+    npz_bytes,
+    publish,
+)
 from learners.producer import Model, Producer, ProducerError, check_model, check_producer
 
 if TYPE_CHECKING:
     from api.client import RoboBrainClient
-    from engine.media import MediaStore
-    from engine.runtime import Engine
 
 __all__ = ["ClientSink", "KBSink", "NPZ_MIME", "Publication", "Published", "Sink",
-           "build_publication", "load_npz", "npz_bytes", "parameters_handle", "publish",
-           "source_of"]
+           "build_publication", "load_npz", "media_filename", "npz_bytes", "parameters_handle",
+           "publish", "source_of"]
 
-NPZ_MIME = "application/x-npz"
 HASH_CHARS = 12
-_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
-
-
-def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
-    """The arrays as npz bytes that depend only on their names, dtypes, shapes and values.
-
-    ``numpy.savez`` stamps the current time into the zip, so the same weights would get a
-    new content key on every run; this writes the same ``.npy`` members with a fixed time.
-    """
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
-        for name in sorted(arrays):
-            member = io.BytesIO()
-            np.lib.format.write_array(member, np.ascontiguousarray(arrays[name]),
-                                      allow_pickle=False)
-            zf.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME), member.getvalue())
-    return buf.getvalue()
-
-
-def load_npz(data: bytes) -> dict[str, np.ndarray]:
-    """The arrays of npz bytes (what a planner does with ``numpy.load`` directly)."""
-    with np.load(io.BytesIO(data), allow_pickle=False) as z:
-        return {name: z[name] for name in z.files}
 
 
 def source_of(producer_name: str) -> str:
@@ -69,29 +49,6 @@ def source_of(producer_name: str) -> str:
 def parameters_handle(producer_name: str, concept: str, media_key: str) -> str:
     """``<producer>.<concept>@<first 12 hex of the npz sha256>``, e.g. ``tpp.fragile@3f2a..``."""
     return f"{producer_name}.{concept}@{media_key[:HASH_CHARS]}"
-
-
-@dataclass(frozen=True)
-class Publication:
-    """A feed ready to submit and the media it references (key -> npz bytes; ``mime`` names
-    the type of any blob that is not npz, e.g. a heatmap PNG)."""
-
-    source: str
-    trust_prior: float
-    feed: dict[str, Any]
-    media: dict[str, bytes]
-    handles: tuple[str, ...]
-    mime: Mapping[str, str] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Published:
-    """Where a publication went: the feed's KB id and the Parameters handles."""
-
-    feed_id: str
-    created: bool
-    handles: tuple[str, ...]
-    status: str
 
 
 def build_publication(producer: Producer, model: Model) -> Publication:
@@ -142,55 +99,6 @@ def build_publication(producer: Producer, model: Model) -> Publication:
                        tuple(handles))
 
 
-class Sink(Protocol):
-    """Where publications go: the local KB, or a RoboBrain server through its client."""
-
-    def put_media(self, key: str, data: bytes, mime: str = NPZ_MIME) -> None:
-        """Store one blob of type ``mime``; it must land under ``key`` (its sha256)."""
-        ...
-
-    def ensure_trust(self, source: str, prior: float) -> None:
-        """Give ``source`` its prior trust unless one is already set."""
-        ...
-
-    def submit(self, feed: dict[str, Any]) -> Published:
-        """Submit the feed (validated against the media store) and apply it if the sink can."""
-        ...
-
-
-class KBSink:
-    """Publishes into an Engine's KB (the same path as ``robobrain ingest``) and drains it."""
-
-    def __init__(self, engine: Engine, media: MediaStore, *, apply: bool = True) -> None:
-        self.engine = engine
-        self.media = media
-        self.apply = apply
-
-    def put_media(self, key: str, data: bytes, mime: str = NPZ_MIME) -> None:
-        obj = self.media.put(data, filename=_filename(mime), mime=mime)
-        if obj.key != key:
-            raise ProducerError(f"media store returned key {obj.key} for content {key}")
-
-    def ensure_trust(self, source: str, prior: float) -> None:
-        if source in self.engine.kb.trust():
-            return  # an operator (or an earlier run) set it: the prior does not override
-        body = {"source": source, "trust": prior, "user": source, "nonce": "producer-prior"}
-        self.engine.kb.submit("trust", body, source=source, meta={"via": "learners"})
-
-    def submit(self, feed: dict[str, Any]) -> Published:
-        from ingest.media import attach_media
-
-        parsed = attach_media(ParsedFeed(validate(feed), "native", None), self.media)
-        [sub] = submit_feeds(self.engine.kb, [parsed])
-        if self.apply:
-            self.engine.drain()
-        doc = self.engine.kb.get(sub.id)
-        status = doc.status if doc is not None else "unknown"
-        if status == "rejected":
-            raise ProducerError(f"the KB rejected feed {sub.id}: {doc.reason if doc else ''}")
-        return Published(sub.id, sub.created, (), status)
-
-
 class ClientSink:
     """Publishes to a running server: ``POST /media`` for each npz, then ``POST /feeds``.
 
@@ -210,7 +118,7 @@ class ClientSink:
         self.trust_note = ""
 
     def put_media(self, key: str, data: bytes, mime: str = NPZ_MIME) -> None:
-        obj = self.client.upload_media(data, filename=_filename(mime), mime=mime)
+        obj = self.client.upload_media(data, filename=media_filename(mime), mime=mime)
         if obj.key != key:
             raise ProducerError(f"server stored key {obj.key} for content {key}")
 
@@ -242,19 +150,6 @@ class ClientSink:
         if doc.status == "rejected":
             raise ProducerError(f"the server rejected feed {doc_id}: {doc.reason}")
         return Published(doc_id, True, (), doc.status)
-
-
-def publish(publication: Publication, sink: Sink) -> Published:
-    """Media first, then the producer's trust prior, then the feed; returns where it went."""
-    for key, blob in publication.media.items():
-        sink.put_media(key, blob, publication.mime.get(key, NPZ_MIME))
-    sink.ensure_trust(publication.source, publication.trust_prior)
-    out = sink.submit(publication.feed)
-    return Published(out.feed_id, out.created, publication.handles, out.status)
-
-
-def _filename(mime: str) -> str:
-    return {"image/png": "image.png", "image/gif": "image.gif"}.get(mime, "parameters.npz")
 
 
 def now() -> float:

@@ -99,14 +99,21 @@ def test_sealed_feeds_skip_the_schema_and_unsealed_ones_do_not(tmp_path):
     kb.close()
 
 
-def test_the_engine_layer_imports_no_layer_above_it():
-    """DESIGN.md's layers: ``engine`` imports none of ingest, api, learners, planners (the
-    schema checks reach the builder from the caller: ``api.runtime.open_engine``)."""
-    above = {"ingest", "api", "learners", "planners"}
-    # engine -> rql: engine/runtime.py's golden-query runner (issue 18 work in progress)
-    # is the one known break left; it is reported, not allowed here for anything else.
+LAYERS_ABOVE = {  # DESIGN.md section 2: imports point downward only
+    "engine": {"rql", "ingest", "api", "learners", "planners"},
+    "rql": {"ingest", "api", "learners", "planners"},
+    "ingest": {"api", "learners", "planners"},
+}
+
+
+@pytest.mark.parametrize("layer", sorted(LAYERS_ABOVE))
+def test_no_layer_imports_a_layer_above_it(layer: str):
+    """DESIGN.md's layers: ``engine`` imports no other package (the schema checks and the
+    golden-query runner reach it from ``api.runtime.open_engine``), ``rql`` only ``engine``,
+    ``ingest`` neither the API nor the learners (they publish through ``ingest.publish``)."""
+    above = LAYERS_ABOVE[layer]
     found = []
-    for path in sorted((Path(__file__).parent.parent / "engine").rglob("*.py")):
+    for path in sorted((Path(__file__).parent.parent / layer).rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
                      [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level

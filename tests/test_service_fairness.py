@@ -61,7 +61,7 @@ def test_readers_get_in_while_the_builder_drains_a_long_queue(tmp_path: Path) ->
     feeds = [{"source": f"s{i % 7}", "nodes": [{"handle": f"n{i}", "name": f"n {i}"},
                                                 {"handle": f"n{i // 2}"}],
               "edges": [{"src": f"n{i}", "type": "IsTypeOf", "dst": f"n{i // 2}"}]}
-             for i in range(1, 2500)]
+             for i in range(1, 6000)]  # a drain of about 1 s here: long enough to compete with
     submit_feeds(engine.kb, feeds)
     service = Service(settings, engine, owns_engine=False)
     try:
@@ -77,7 +77,7 @@ def test_readers_get_in_while_the_builder_drains_a_long_queue(tmp_path: Path) ->
             time.sleep(0.005)
         drain.join()
         drain_s = time.perf_counter() - t_start
-        assert engine.kb.queue_length() == 0 and engine.store.count_nodes() == 2500
+        assert engine.kb.queue_length() == 0 and engine.store.count_nodes() == 6000
     finally:
         service.stop()
         engine.close()

@@ -132,6 +132,12 @@ def test_unanswered_questions_are_ranked_and_answering_one_in_the_ui_removes_it(
     assert feed["edges"] == [{"src": "asked", "type": "HasAffordance", "dst": "answer"}]
     feed["nodes"][1]["name"] = "pouring"
     text.fill(json.dumps(feed))
+    # the lists are drawn again (closing and opening the work list): the typed feed stays
+    stamp = page.evaluate("document.body.dataset.worklist")
+    page.click("#worklist-close")
+    page.click("#worklist-button")
+    page.wait_for_function(f"document.body.dataset.worklist !== '{stamp}'")
+    assert json.loads(text.input_value())["nodes"][1]["name"] == "pouring"
     page.click("#gap-feed-submit")
     page.wait_for_function(
         "(document.getElementById('gap-feed-msg') || {}).textContent?.includes('applied')")

@@ -24,6 +24,7 @@ export class WorkList {
     this.app = app;
     this.root = null;
     this.answering = null; // the gap whose answer the node panel is pre-filled for
+    this.loads = 0; // refreshes started: only the newest one may redraw the lists
     const style = document.createElement("style");
     style.textContent = STYLE;
     document.head.append(style);
@@ -53,6 +54,7 @@ export class WorkList {
   /** Load both lists again (after an edit or a feed, so an answered question goes). */
   async refresh() {
     if (!this.shown) return;
+    const load = ++this.loads;
     let held = [];
     let gaps = { gaps: [], open: 0 };
     let golden = [];
@@ -63,6 +65,10 @@ export class WorkList {
     } catch (e) {
       problem = e.message;
     }
+    // an older refresh answering late must not draw over a newer one, and an open feed form
+    // (what the contributor typed, and what became of it) outlives the redraw
+    if (load !== this.loads) return;
+    const form = this.root.querySelector("#gap-feed-form");
     this.root.replaceChildren(
       h("div", {}, h("strong", { text: "Work list" }), " ",
         h("button", { type: "button", id: "worklist-close", onclick: () => this.toggle() }, "Close")),
@@ -77,6 +83,7 @@ export class WorkList {
       gaps.gaps.length ? h("ul", { id: "gap-list" }, gaps.gaps.map((g) => this._gap(g)))
         : h("div.muted", { id: "gap-list", text: "every question asked has an answer" }),
     );
+    if (form) this.root.append(form);
     document.body.dataset.worklist = String(Date.now());
   }
 

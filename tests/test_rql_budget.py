@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 import rql
 from engine.memory import MemoryStore
 from engine.model import Edge, Node
+from rql import budget
 from rql.budget import SLACK_MIN_S, Budget, slack_s
 from rql.errors import RQLLimitError
 
@@ -235,7 +236,7 @@ def test_long_runs_take_turns() -> None:
 
     def first() -> None:
         try:
-            rql.execute(MemoryStore(), slow, limits={"time_budget_s": 1.5})
+            rql.execute(MemoryStore(), slow, limits={"time_budget_s": 3.0})
         except RQLLimitError as err:
             outcomes["first"] = err.message
 
@@ -243,7 +244,10 @@ def test_long_runs_take_turns() -> None:
     try:
         t = threading.Thread(target=first)
         t.start()
-        time.sleep(0.3)  # the first run holds the turn by now
+        deadline = time.monotonic() + 10
+        while budget._long_now[0] == 0:  # wait until the first run holds the turn
+            assert time.monotonic() < deadline, "the first run never took a long-run turn"
+            time.sleep(0.01)
         with pytest.raises(RQLLimitError, match="for a turn among the long-running"):
             rql.execute(MemoryStore(), slow, limits={"time_budget_s": 0.2})
         t.join()

@@ -4,6 +4,11 @@
     robobrain learn tpp --quick              # train + evaluate a tiny configuration
     robobrain learn tpp --publish            # ... and publish into the KB (a new version)
     robobrain learn tpp --publish --server http://127.0.0.1:8000 --api-key K
+    robobrain learn planit --set label_kb=data/kb.sqlite --set labellers=40
+
+``--set KEY=VALUE`` overrides one key of the producer's configuration (the value is read as
+JSON where it parses, else as text, and must have the default's type); ``--json`` shows
+the keys under ``config``.
 
 Training shows a progress bar; the metrics print as a table (``--json``: one JSON object on
 stdout). Publishing goes through the KB (or the server's ``POST /media`` and ``POST
@@ -68,6 +73,8 @@ def register(app: typer.Typer) -> None:
                                                    "instead of the local KB")] = None,
         api_key: Annotated[str | None, typer.Option(help="API key for --server "
                                                     "(contribute role)")] = None,
+        overrides: Annotated[list[str] | None, typer.Option(
+            "--set", help="override a configuration key: KEY=VALUE (repeatable)")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     ) -> None:
         """Train and evaluate a producer; with --publish, publish its parameters."""
@@ -78,6 +85,11 @@ def register(app: typer.Typer) -> None:
             raise typer.Exit(EXIT_NOT_FOUND) from None
         try:
             config = producer.config(quick=quick, seed=seed)
+            config = with_overrides(name, config, overrides or [])
+        except ValueError as exc:
+            error(exc)
+            raise typer.Exit(EXIT_INVALID) from None
+        try:
             with progress_bar() as bar:
                 task = bar.add_task(f"training {name}", total=None, info="")
 
@@ -141,3 +153,30 @@ def register(app: typer.Typer) -> None:
                 engine.close()
         return {"feed_id": done.feed_id, "created": done.created, "status": done.status,
                 "handles": list(done.handles)}
+
+
+def with_overrides(name: str, config: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """``config`` with each ``KEY=VALUE`` applied; a typo in a key or a value of the wrong
+    type is refused before any training starts (a long run must not begin on a bad config)."""
+    out = dict(config)
+    for item in overrides:
+        key, eq, text = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. --set seed=3")
+        if key not in config:
+            raise ValueError(f"--set {key}: {name} has no configuration key {key!r}; its keys: "
+                             f"{', '.join(sorted(config))}")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        default = config[key]
+        if isinstance(default, float) and type(value) is int:
+            value = float(value)
+        if default is not None and value is not None and type(value) is not type(default):
+            raise ValueError(f"--set {key}={text}: {name}'s {key} takes a "
+                             f"{type(default).__name__} (default {default!r}), and {text!r} "
+                             f"reads as a {type(value).__name__}")
+        out[key] = value
+    return out

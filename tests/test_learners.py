@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 import rql
-from api.cli import EXIT_NOT_FOUND, app
+from api.cli import EXIT_INVALID, EXIT_NOT_FOUND, app
 from engine.media import open_media
 from engine.runtime import Engine
 from learners import KBSink, ProducerError, default_registry, load_npz, publish
@@ -145,6 +145,28 @@ def test_cli_unknown_producer_and_bad_input(tmp_path: Path) -> None:
     bad = invoke(tmp_path / "data", "learn", "tpp", "--quick", "--publish", "--server",
                  "http://127.0.0.1:9")
     assert bad.exit_code == 1 and "publishing to http://127.0.0.1:9 failed" in bad.stderr
+
+
+def test_cli_set_overrides_a_configuration_key_and_refuses_a_bad_one(
+        tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("ROBOBRAIN_STARTER_KNOWLEDGE", "none")
+    data = tmp_path / "data"
+    ran = invoke(data, "learn", "tpp", "--quick", "--json", "--set", "users=1",
+                 "--set", "feedback=click-one-from-5")
+    assert ran.exit_code == 0, ran.output
+    config = json.loads(ran.stdout)["config"]
+    assert config["users"] == 1 and config["feedback"] == "click-one-from-5"
+    # the value reaches the producer: PlanIt checks the KB its contributors' labels come from
+    missing = tmp_path / "no-such-kb.sqlite"
+    planit = invoke(data, "learn", "planit", "--quick", "--set", f"label_kb={missing}")
+    assert planit.exit_code == EXIT_INVALID and "label_kb" in planit.stderr
+    assert not missing.exists()
+    for bad, says in [("user=1", "no configuration key 'user'; its keys: algorithm"),
+                      ("users=two", "users takes a int (default 2), and 'two' reads as a str"),
+                      ("users", "expected KEY=VALUE")]:
+        refused = invoke(data, "learn", "tpp", "--quick", "--set", bad)
+        assert refused.exit_code == EXIT_INVALID and says in refused.stderr, refused.stderr
+        assert "training" not in refused.stderr  # refused before any training started
 
 
 def test_tpp_on_the_pybullet_world_publishes_the_planners_feature_layout() -> None:

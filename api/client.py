@@ -349,6 +349,17 @@ class RoboBrainClient:
     def undefine(self, name: str) -> None:
         self._call("DELETE", f"/definitions/{name}")
 
+    # -- operator actions (admin role) -------------------------------------------------------
+    def trust(self) -> dict[str, float]:
+        """The trust table: source -> trust, for the sources given one (the others get the
+        server's ``default_source_trust``)."""
+        return self._call("GET", "/admin/trust").json().get("trust", {})
+
+    def set_trust(self, source: str, trust: float) -> dict[str, Any]:
+        """Set ``source``'s trust; every belief is recomputed. Returns the trust table
+        (``trust``, ``default``) as it stands after the change was applied or queued."""
+        return self._call("PUT", f"/admin/trust/{source}", json={"trust": trust}).json()
+
     # -- knowledge in ---------------------------------------------------------------------------
     def submit_feed(self, feed: dict[str, Any] | list[dict[str, Any]] | str | Path) -> list[str]:
         """Submit one feed, a list of feeds, JSON Lines text or a feed file; returns the ids."""

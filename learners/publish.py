@@ -129,13 +129,12 @@ class ClientSink:
             self.trust_note = "trust left alone (set_trust=False)"
             return
         try:
-            # the client has no trust methods yet: its generic call, on the admin routes
-            current = self.client._call("GET", "/admin/trust").json().get("trust", {})
+            current = self.client.trust()
             if source in current:
                 self.trust_note = (f"{source} keeps the trust {current[source]} already set "
                                    "on the server")
                 return
-            self.client._call("PUT", f"/admin/trust/{source}", json={"trust": prior})
+            self.client.set_trust(source, prior)
             self.trust_note = f"{source} trust prior set to {prior}"
         except AuthError as exc:
             msg = (f"the API key may not set the trust of {source} ({exc.status}: admin role "

@@ -237,9 +237,10 @@ def test_client_sink_sets_the_trust_prior_with_an_admin_key_only(tmp_path: Path)
             sink = ClientSink(admin)
             publish(pub, sink)
             assert trust()["learner:tpp"] == pytest.approx(0.7)
-            admin._call("PUT", "/admin/trust/learner:tpp", json={"trust": 0.4})  # operator
+            assert admin.set_trust("learner:tpp", 0.4)["trust"]["learner:tpp"] == 0.4
             publish(pub, sink)
             assert trust()["learner:tpp"] == pytest.approx(0.4)  # never overridden
+            assert admin.trust() == trust()
             assert "keeps the trust 0.4" in sink.trust_note
     finally:
         stop_server(proc)

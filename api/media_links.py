@@ -48,8 +48,7 @@ def link_of(media: MediaStore, key: str, *, presign_expires_s: float = 3600.0,
     hit = _cached(cache, key, now, presign_expires_s)
     if hit is not None:
         return hit
-    obj = media.stat(key)
-    direct = media.url(key)
+    obj, direct = media.link(key)
     image = obj.mime.split(";", 1)[0].strip().lower() in IMAGE_TYPES
     out = {"key": obj.key, "size": obj.size, "mime": obj.mime, "url": f"/media/{obj.key}",
            "thumbnail_url": f"/media/{obj.key}/thumbnail" if image else None,

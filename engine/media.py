@@ -171,6 +171,10 @@ class MediaStore(Protocol):
         """A URL a client can GET the content from: presigned on S3, ``file://`` locally."""
         ...
 
+    def link(self, key: str) -> tuple[MediaObject, str | None]:
+        """``stat`` and ``url`` in one look-up (on S3 one HEAD, not one per call)."""
+        ...
+
 
 # --------------------------------------------------------------------------- helpers
 
@@ -359,6 +363,11 @@ class LocalMediaStore:
         if not path.is_file():
             raise MediaNotFound(key)
         return path.resolve().as_uri()
+
+    def link(self, key: str) -> tuple[MediaObject, str | None]:
+        """``stat`` and ``url`` together."""
+        obj = self.stat(key)
+        return obj, self._path(key).resolve().as_uri()
 
 
 # --------------------------------------------------------------------------- factory

@@ -218,12 +218,17 @@ class S3MediaStore:
 
     def url(self, key: str) -> str | None:
         """A presigned GET URL, valid for ``presign_expires_s`` seconds."""
+        return self.link(key)[1]
+
+    def link(self, key: str) -> tuple[MediaObject, str | None]:
+        """The object's size and type (one HEAD, which also proves it exists) and a
+        presigned GET URL (signed locally: no second request)."""
+        obj = self.stat(key)
         okey = self.object_key(key)
-        if not self.exists(key):
-            raise MediaNotFound(key)
         with self._errors("presign", key):  # signing is local: no request is made
-            return self.presign_client.generate_presigned_url(
+            url = self.presign_client.generate_presigned_url(
                 "get_object",
                 Params={"Bucket": self.bucket, "Key": okey},
                 ExpiresIn=self.presign_expires_s,
             )
+        return obj, url

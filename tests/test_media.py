@@ -251,11 +251,32 @@ def test_url_fetch_returns_bytes(backend: Backend) -> None:
         assert url.startswith("file://")
 
 
+def test_link_is_stat_and_url_in_one_look_up(backend: Backend) -> None:
+    store = backend.make()
+    obj = store.put(io.BytesIO(PNG), filename="mug.png")
+    heads: list[str] = []
+    if backend.name == "s3":  # count the requests the S3 store makes
+        store.client.meta.events.register("before-call.s3.HeadObject",
+                                          lambda **kw: heads.append(kw["event_name"]))
+    linked, url = store.link(obj.key)
+    assert linked == store.stat(obj.key) == obj
+    assert url is not None and url.split("?")[0] == store.url(obj.key).split("?")[0]
+    if backend.name == "s3":
+        assert len(heads) == 3  # link, stat and url: one HEAD each
+    from api.media_links import link_of  # what every answer with media keys calls
+
+    heads.clear()
+    assert link_of(store, obj.key)["size"] == obj.size
+    assert len(heads) == (1 if backend.name == "s3" else 0)
+    with pytest.raises(MediaNotFound):
+        store.link(sha(b"never stored"))
+
+
 def test_missing_and_invalid_keys(backend: Backend) -> None:
     store = backend.make()
     missing = sha(b"never stored")
     assert not store.exists(missing)
-    for op in (store.open, store.stat, store.url):
+    for op in (store.open, store.stat, store.url, store.link):
         with pytest.raises(MediaNotFound) as info:
             op(missing)
         assert info.value.http_status == 404 and missing in str(info.value)

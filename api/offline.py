@@ -4,7 +4,8 @@ programs from the exported file with no server (engine/export.py has the file fo
     from api.offline import OfflineClient
 
     rb = OfflineClient("robot.rbk")        # what a robot in the field opens
-    rb.query("fetch ({name: 'Human'}) -> ['CanUse'] -> (v)").nodes
+    answer = rb.query("fetch ({name: 'Human'}) -> ['CanUse'] -> (v)")
+    rb.download(answer.nodes[0].media_links[0])   # media travel inside the file
 
 ``OfflineClient.query`` has the signature and the ``Answer`` of ``RoboBrainClient.query``, so
 a planner takes either. Saved definitions that were in scope on the server at export time
@@ -18,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 import rql
-from api.client import Answer
+from api.client import Answer, MediaLink
+from api.media_links import nodes_with_media
 from engine.export import (
     ExportError,
     RecordingStore,
@@ -88,8 +90,11 @@ class OfflineClient:
         return self.subgraph.position
 
     def query(self, program: str, *, limit: int | None = None,
-              params: dict[str, Any] | None = None, **kw: Any) -> Answer:
-        """Run ``program`` on the file; keyword arguments bind ``$parameters``."""
+              params: dict[str, Any] | None = None, media_links: bool = True,
+              **kw: Any) -> Answer:
+        """Run ``program`` on the file; keyword arguments bind ``$parameters``. Nodes with
+        media get ``media_links`` as on a server, from the file: an included object has its
+        size and type (``download`` it); one exported as a key only says so."""
         from api.routers.rql import shift_error
 
         prelude, offset = library_prelude(self.subgraph.library, program)
@@ -104,8 +109,30 @@ class OfflineClient:
             raise shift_error(exc, offset, program) from None
         raw["as_of"] = {"position": self.position, "time": self.subgraph.time,
                         "requested": None, "offline": str(self.path)}
+        if media_links:
+            for node in nodes_with_media(raw.get("result")):
+                node["media_links"] = [self._link(k) for k in node["media"]
+                                       if isinstance(k, str)]
         return Answer(value=raw.get("result"), truncated=bool(raw.get("truncated", False)),
                       reason=raw.get("reason"), raw=raw)
+
+    def _link(self, key: str) -> dict[str, Any]:
+        """A link in the server's shape, with no URL: the bytes are in the file or nowhere."""
+        info = self.subgraph.media.get(key)
+        if info is None:  # a URI the node keeps as it is (nothing was copied)
+            return {"key": key, "error": f"{key!r} is not a media key held by {self.path}"}
+        if not info["included"]:
+            return {"key": key, "mime": info["mime"], "size": info["size"],
+                    "error": f"{self.path} holds only the key (exported with --no-media)"}
+        return {"key": key, "mime": info["mime"], "size": info["size"], "url": None,
+                "thumbnail_url": None, "direct_url": None}
+
+    def download(self, link: MediaLink) -> bytes:
+        """The bytes of a linked medium, from the file (``RoboBrainClient.download``'s
+        counterpart; KeyError saying why when the file does not hold them)."""
+        if link.error:
+            raise KeyError(f"media {link.key} cannot be read offline: {link.error}")
+        return self.media(link.key)
 
     def media(self, key: str) -> bytes:
         """A media object the file holds (KeyError naming the key if it holds only the key)."""

@@ -138,11 +138,21 @@ def test_media_travel_with_the_file_or_only_their_keys(tmp_path: Path) -> None:
     assert full.media[key]["included"] and full.media[key]["mime"] == "image/png"
     rb = OfflineClient(ex.save(ex.write(full), tmp_path / "r.rbk"))
     assert rb.media(key).startswith(b"\x89PNG")
+    [node] = rb.query(program).nodes  # links as on a server, answered from the file
+    link, uri = node.media_links
+    assert (link.key, link.mime, link.size, link.error) == (key, "image/png", 108, None)
+    assert rb.download(link) == rb.media(key) and "not a media key" in uri.error
+    assert rb.query(program, media_links=False).nodes[0].media_links == []
     keys = ex.read(ex.write(export_programs(store, [program], position=1, time=None,
                                             media=media, include_media=False)))
     assert keys.media[key] == {"mime": None, "size": None, "included": False} and not keys.blobs
+    only_keys = OfflineClient(ex.save(ex.write(keys), tmp_path / "k.rbk"))
     with pytest.raises(KeyError, match="holds no media object"):
-        OfflineClient(ex.save(ex.write(keys), tmp_path / "k.rbk")).media(key)
+        only_keys.media(key)
+    link = only_keys.query(program).nodes[0].media_links[0]
+    assert link.key == key and "exported with --no-media" in link.error
+    with pytest.raises(KeyError, match="cannot be read offline.*--no-media"):
+        only_keys.download(link)
 
 
 def _rezip(data: bytes, change: Any) -> bytes:

@@ -30,6 +30,8 @@ ROOT = Path(__file__).resolve().parent.parent
 # options: the WordNet evaluation is a benchmark, minutes per mutant, not a unit test).
 NOT_SLOW = ("-k", "not wordnet_names_only")
 MEMORY_ONLY = ("-k", "not bolt and not protocol")  # the interpreter's cases, not the backends
+LEARNER_PLATFORM = ("tests/test_learners_platform_pinned.py", "tests/test_learners.py",
+                    "-k", "not pybullet_world")
 MODULES: dict[str, tuple[str, ...]] = {
     "engine/belief.py": ("tests/test_beliefs.py", "tests/test_builder.py",
                          "tests/test_inference.py", *NOT_SLOW),
@@ -61,6 +63,16 @@ MODULES: dict[str, tuple[str, ...]] = {
     "rql/cypher.py": ("tests/test_cypher.py", "tests/test_cypher_results.py",
                       "-k", "not on_a_real_server"),
     "ingest/legacy.py": ("tests/test_legacy.py",),
+    # the learner platform (the protocol, the registry, publishing) and the coactive update
+    # rules, in process; the pybullet training run (16 s) and the long experiments stay out
+    "learners/producer.py": (*LEARNER_PLATFORM,),
+    "learners/publish.py": (*LEARNER_PLATFORM,),
+    "learners/registry.py": (*LEARNER_PLATFORM,),
+    "ingest/publish.py": (*LEARNER_PLATFORM,),
+    "learners/coactive/algorithms.py": (
+        "tests/test_learners_platform_pinned.py", "tests/test_learners_coactive.py",
+        "-k", "not experiments_run and not pybullet and not manipulation_world and not "
+              "cached_without and not regret"),
 }
 # modules whose tests need a real Bolt server: one ArcadeDB for the module's whole run
 # (started here, given to pytest as --bolt-url; a JVM start per mutant would take longer

@@ -14,6 +14,13 @@ weakness (sub-optimal feedback taken as optimal demonstrations) should show most
     .venv/bin/python bench/coactive_table21.py                    # pybullet: 5 seeds x 4 users x 2 tasks
     .venv/bin/python bench/coactive_table21.py --world synthetic  # 5 seeds x 4 users x 3 tasks
     .venv/bin/python bench/coactive_table21.py --quick
+    .venv/bin/python bench/coactive_table21.py --pool 0   # fresh candidates per iteration
+
+As in the paper, whose Table 2.1 comes from expert-labelled datasets (1300 trajectories for
+16 grocery tasks, 2100 for 35 household ones, i.e. 60-80 per task), a task's 20 feedbacks
+re-rank the task's labelled pool: ``--pool 4`` samples of 15 OMPL candidates (60) on the
+pybullet world, 2 of 30 on the synthetic one. ``--pool 0`` is the earlier protocol (fresh
+candidates at every iteration), where MMP-online's examples never contradict each other.
 """
 
 from __future__ import annotations
@@ -76,6 +83,10 @@ def main() -> None:
                     help="where sampled manipulation contexts are kept between runs")
     ap.add_argument("--only", nargs="*", default=None, metavar="KIND",
                     help="only these feedback kinds' tables (default: all three)")
+    ap.add_argument("--pool", type=int, default=None, metavar="SAMPLES",
+                    help="samples in a task's labelled pool, re-ranked at every iteration "
+                    "(default 4 on the pybullet world, 2 on the synthetic; 0: fresh "
+                    "candidates at every iteration)")
     ap.add_argument("--json", type=Path, default=None, help="where the numbers go (default: "
                     "bench/results/coactive_table21[_synthetic].json)")
     args = ap.parse_args()
@@ -85,6 +96,11 @@ def main() -> None:
                       train_seeds=(100,))
     if args.quick:
         cfg = replace(cfg, seeds=(0, 1), users=2, tasks_per_class=2, train_seeds=(100,))
+    if args.pool is None:
+        args.pool = 2 if args.world == "synthetic" else 4
+    if args.pool < 0:
+        ap.error(f"--pool must be 0 (fresh candidates) or a number of samples, got {args.pool}")
+    cfg = replace(cfg, pool=args.pool)
     t0 = time.perf_counter()
     total = len(cfg.seeds) * cfg.users * len(TASK_CLASSES)
 
@@ -119,7 +135,9 @@ def main() -> None:
     wall = time.perf_counter() - t0
     print(f"Table 2.1 analogue on the {cfg.world} world: {len(cfg.seeds)} world seeds x "
           f"{cfg.users} users x {cfg.tasks_per_class} tasks per class, {cfg.iterations} "
-          f"feedbacks, {cfg.candidates} candidates per context ({total} user-worlds)")
+          f"feedbacks, {cfg.candidates} candidates per sample, "
+          + (f"a labelled pool of {cfg.pool} samples per task" if cfg.pool else
+             "fresh samples at every iteration") + f" ({total} user-worlds)")
     for title, which, table in tables.values():
         print_table(title.format(c=table["mmp_c"]), table, which)
     print(f"\nwall time {wall:.1f} s")

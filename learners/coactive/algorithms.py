@@ -195,20 +195,32 @@ class OracleSVM(LinearModel):
 
 
 class Manual:
-    """A planner with hand-coded preferences (keep liquids upright, fragile things low),
-    shortest path otherwise; what it cannot express (heavy over fragile, sharp near a
-    human) it leaves to geometry."""
+    """A planner with hand-coded preferences (section 2.6.1: "keep a glass of water
+    upright"), written from task knowledge only, never from the simulated users' weights:
+    a liquid's deviation from upright stays within the spill limit the executor checks
+    (``SPILL_TILT_DEG``), a fragile object is carried at most ``FRAGILE_LIFT`` above the
+    surface below; the shortest candidate meeting them comes first, then the ones that
+    violate them least. What it cannot express (heavy over fragile, sharp near a human) it
+    leaves to geometry. (The earlier Manual scored ``3.0 x upright - 2.0 x lift - length``:
+    the very coefficients of the users' shared structure, a leak of the hidden s*.)"""
 
     name = "Manual"
+    FRAGILE_LIFT = 0.15  # metres above the surface below (pybullet world units)
 
     def scores(self, ctx: Context) -> np.ndarray:
-        s = -ctx.length.copy()
+        from planners.manipulation.execute import SPILL_TILT_DEG
+
         attrs = set(ctx.obj.attributes)
+        excess = np.zeros(ctx.n)
         if "liquid" in attrs:
-            s += 3.0 * ctx.phi_E[:, UPRIGHT].sum(axis=1)
+            limit = np.cos(np.radians(SPILL_TILT_DEG))
+            excess += np.maximum(0.0, limit - ctx.phi_E[:, UPRIGHT].min(axis=1)) / limit
         if "fragile" in attrs:
-            s -= 2.0 * ctx.phi_E[:, LIFT].sum(axis=1)
-        return s
+            excess += np.maximum(0.0, ctx.phi_E[:, LIFT].max(axis=1) - self.FRAGILE_LIFT
+                                 ) / self.FRAGILE_LIFT
+        span = float(np.ptp(ctx.length)) + 1.0
+        # lexicographic: (violation, length); a violator never outranks a compliant path
+        return -ctx.length - np.where(excess > 0, span * (1.0 + excess), 0.0)
 
 
 class Geometric:

@@ -2,8 +2,10 @@
 
 Protocol (as the section's, on simulated users; docs/learners.md says where it differs):
 
-- a *task* is a (task class, object, environment); its stream is ``iterations`` contexts of
-  that task, each with freshly sampled candidates (the planner samples every time);
+- a *task* is a (task class, object, environment); with ``pool`` > 0 (Table 2.1's protocol)
+  its 20 iterations re-rank the task's labelled pool, the candidates of ``pool`` samples
+  (the paper's expert-labelled datasets: 60-80 trajectories per task); with ``pool`` = 0 its
+  stream is ``iterations`` contexts, each with freshly sampled candidates;
 - *untrained*: a learner starts from zero on the task; *pre-trained*: it first learns from the
   same user's feedback on other tasks (other objects / environments, by the setting);
 - per iteration the ranking shown is scored with the user's expert labels (nDCG@1 / @3)
@@ -49,6 +51,7 @@ class Config:
     train_seeds: tuple[int, ...] = (100, 101)
     world: str = "synthetic"              # or "planners.manipulation" (pybullet, OMPL)
     cache_dir: str | None = None          # where the manipulation world's contexts are kept
+    pool: int = 0                         # Table 2.1: samples in a task's labelled pool (0: fresh)
 
 
 def make_world(cfg: Config, seed: int) -> SyntheticWorld | ManipulationWorld:
@@ -85,13 +88,19 @@ def mean_se(per_seed: list[float] | np.ndarray) -> tuple[float, float]:
     return float(a.mean()), se
 
 
-def _task_stream(world: SyntheticWorld | ManipulationWorld, cls: str, task: int, count: int, start: int,
-                 envs: list[int] | None = None, objects: list[str] | None = None
-                 ) -> list[Context]:
+def _task_stream(world: SyntheticWorld | ManipulationWorld, cls: str, task: int, count: int,
+                 start: int, envs: list[int] | None = None, objects: list[str] | None = None,
+                 pool: int = 0) -> list[Context]:
+    """A task's ``count`` iterations: fresh samples, or (``pool`` > 0) its labelled pool of
+    ``pool`` samples at every iteration."""
+    if pool < 0:
+        raise ValueError(f"pool must be 0 (fresh candidates) or a number of samples, got {pool}")
     objs = [o for o in world.objects(cls) if objects is None or o.name in objects]
     env_ids = envs if envs is not None else list(range(len(world.environments)))
     obj = objs[task % len(objs)]
     env = env_ids[(task // len(objs) + task) % len(env_ids)]
+    if pool:
+        return [world.pool(cls, obj, env, list(range(start, start + pool)))] * count
     return [world.context(cls, obj, env, start + s) for s in range(count)]
 
 
@@ -111,7 +120,7 @@ def select_mmp_c(cfg: Config, kind: str = REPLACE_TOP) -> float:
         scores = []
         for _, world, user in _runs(cfg, cfg.train_seeds):
             for cls in TASK_CLASSES:
-                stream = _task_stream(world, cls, 0, cfg.iterations, 50_000)
+                stream = _task_stream(world, cls, 0, cfg.iterations, 50_000, pool=cfg.pool)
                 scores.append(run_online(MMPOnline(C=c, scale=scale), user, stream,
                                          kind).mean()["ndcg@3"])
         if np.mean(scores) > best:
@@ -162,7 +171,8 @@ def table21(cfg: Config, *, mmp_c: float | None = None, kind: str = REPLACE_TOP,
     for seed, world, user in _runs(cfg, cfg.seeds):
         for cls in TASK_CLASSES:
             for task in range(cfg.tasks_per_class):
-                stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1))
+                stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1),
+                                      pool=cfg.pool)
                 for name, make in makers.items():
                     m = run_online(make(), user, stream, kind).mean()
                     per[name][cls].setdefault(seed, []).append((m["ndcg@1"], m["ndcg@3"]))

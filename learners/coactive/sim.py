@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from learners.coactive.world import ATTRIBUTES, Context, ObjectSpec
+from learners.coactive.world import ATTRIBUTES, Context, ObjectSpec, pooled
 from learners.publish import load_npz, npz_bytes
 
 __all__ = ["ManipulationWorld"]
@@ -70,7 +70,19 @@ class ManipulationWorld:
         return Context(key, task_class, by_name[name], env_name,
                        phi[:, :144].reshape(-1, 6, 6, 4).copy(), phi[:, 144:].copy(),
                        arrays["length"],
-                       correct=self._corrector(key, task_class, name, env, sample, arrays))
+                       correct=self._corrector(task_class, name, env,
+                                               [(key, sample, arrays)]))
+
+    def pool(self, task_class: str, obj: ObjectSpec | str, env: int, samples: list[int]
+             ) -> Context:
+        """The task's labelled pool (``world.pooled``): the OMPL candidates of ``samples``
+        (one scene: the layout depends on ``env`` only) as one context; a correction may
+        move the top towards a candidate of another sample."""
+        parts = [self.context(task_class, obj, env, s) for s in samples]
+        name = parts[0].obj.name
+        arrays = [(c.key, s, {"phi": c.phi, "length": c.length, **self._joints(c.key)})
+                  for c, s in zip(parts, samples, strict=True)]
+        return pooled(parts, correct=self._corrector(task_class, name, env, arrays))
 
     def contexts(self, task_class: str, count: int, *, start: int = 0,
                  objects: list[str] | None = None, envs: list[int] | None = None
@@ -110,26 +122,44 @@ class ManipulationWorld:
         raise ValueError(f"no plannable layout for {held} ({task_class}, env {env}): {last}")
 
     # -- waypoint corrections (zero-G) on the real trajectories --------------------------
-    def _corrector(self, key: str, task_class: str, held: str, env: int, sample: int,
-                   arrays: dict[str, np.ndarray]) -> Callable[[int, int, float],
-                                                              list[np.ndarray]]:
-        """``correct(top, target, step)`` for one context: up to ``CORRECTION_TRIES`` edits
-        of candidate ``top``, each moving one of the waypoints where it differs most from
-        ``target`` (joint space) ``step`` of the way there (half that if the arm would
-        collide), checked in pybullet and featurized; the edits that are valid."""
+    def _joints(self, key: str) -> dict[str, np.ndarray]:
+        """The cached trajectories of a context (empty if it was cached without them)."""
+        arrays = self._load(key) or {}
+        return {k: arrays[k] for k in ("joints", "context_seed") if k in arrays}
+
+    def _corrector(self, task_class: str, held: str, env: int,
+                   parts: list[tuple[str, int, dict[str, np.ndarray]]]
+                   ) -> Callable[[int, int, float], list[np.ndarray]]:
+        """``correct(top, target, step)`` for one context or a pool of samples of one task
+        (``parts``: key, sample, arrays; candidate indices run over the parts in order): up
+        to ``CORRECTION_TRIES`` edits of candidate ``top``, each moving one of the waypoints
+        where it differs most from ``target`` (joint space) ``step`` of the way there (half
+        that if the arm would collide), checked in pybullet and featurized; the edits that
+        are valid."""
         state: dict[str, np.ndarray] = {}
+
+        def load() -> None:
+            joints, seeds = [], set()
+            for key, sample, arrays in parts:
+                full = arrays if "joints" in arrays else self._resample(
+                    key, task_class, held, env, sample)
+                if not np.allclose(full["phi"], arrays["phi"]):
+                    raise ValueError(f"cached context {key} no longer matches what the "
+                                     f"sampler plans; delete the cache {self.cache_dir}")
+                joints.append(full["joints"])
+                seeds.add(int(full["context_seed"][0]))
+            if len(seeds) != 1:
+                raise ValueError(f"the samples {[p[0] for p in parts]} were planned in "
+                                 f"different scenes (layout seeds {sorted(seeds)}): they "
+                                 "cannot be pooled for corrections")
+            state.update(joints=np.concatenate(joints), seed=np.array([seeds.pop()]))
 
         def correct(top: int, target: int, step: float) -> list[np.ndarray]:
             from planners.manipulation import features, make_context, world_for
             from planners.manipulation.correction import CorrectionError, correct_waypoint
 
             if "joints" not in state:
-                full = arrays if "joints" in arrays else self._resample(
-                    key, task_class, held, env, sample)
-                if not np.allclose(full["phi"], arrays["phi"]):
-                    raise ValueError(f"cached context {key} no longer matches what the "
-                                     f"sampler plans; delete the cache {self.cache_dir}")
-                state.update(joints=full["joints"], seed=full["context_seed"])
+                load()
             pctx = make_context(task_class, int(state["seed"][0]), held=held)
             world = world_for(pctx)
             a, b = state["joints"][top], state["joints"][target]

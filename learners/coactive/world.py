@@ -22,7 +22,7 @@ import numpy as np
 
 __all__ = [
     "ATTRIBUTES", "BLOCKS", "CONCEPTS", "FEATURE_LAYOUT", "N_E", "N_O", "Context",
-    "ObjectSpec", "SyntheticWorld", "TASK_CLASSES", "attribute_mask",
+    "ObjectSpec", "SyntheticWorld", "TASK_CLASSES", "attribute_mask", "pooled",
 ]
 
 ATTRIBUTES: tuple[str, ...] = ("heavy", "fragile", "sharp", "hot", "liquid", "electronic")
@@ -107,6 +107,30 @@ class Context:
         return (self.mask[None, :, None] * self.phi[:, None, :]).reshape(self.n, -1)
 
 
+def pooled(contexts: list[Context],
+           correct: Callable[[int, int, float], list[np.ndarray]] | None = None) -> Context:
+    """One task's labelled pool: the candidates of several samples of the same task (class,
+    object, environment) as one context, ranked again at every iteration.
+
+    Why: Table 2.1 was measured on datasets of expert-labelled trajectories (1300 for 16
+    grocery tasks, 2100 for 35 household ones: 60-80 per task), so its 20 feedbacks on a
+    task re-rank that task's labelled set; they are not fresh samples (section 2.6.1).
+    ``correct`` edits pool candidates (indices into the pool), if the world can.
+    """
+    if not contexts:
+        raise ValueError("a pool needs at least one context of the task")
+    first = contexts[0]
+    for c in contexts[1:]:
+        if (c.task_class, c.obj, c.environment) != (first.task_class, first.obj,
+                                                    first.environment):
+            raise ValueError(f"cannot pool {c.key} with {first.key}: a pool holds samples of "
+                             "one task (the same class, object and environment)")
+    return Context(f"{first.key}+pool{len(contexts)}", first.task_class, first.obj,
+                   first.environment, np.concatenate([c.phi_O for c in contexts]),
+                   np.concatenate([c.phi_E for c in contexts]),
+                   np.concatenate([c.length for c in contexts]), correct=correct)
+
+
 OBJECTS: dict[str, tuple[ObjectSpec, ...]] = {
     "manipulation": (ObjectSpec("mug", ("liquid",)), ObjectSpec("bottle", ("liquid",)),
                      ObjectSpec("vase", ("fragile", "liquid")),
@@ -177,6 +201,13 @@ class SyntheticWorld:
         rng = np.random.default_rng(seed)
         phi_O, phi_E, length = self._candidates(rng, obj, env_objs, env_scale)
         return Context(key, task_class, obj, env_name, phi_O, phi_E, length)
+
+    def pool(self, task_class: str, obj: ObjectSpec | str, env: int, samples: list[int]
+             ) -> Context:
+        """The task's labelled pool: the candidates of ``samples`` as one context
+        (``pooled``; the synthetic world has no trajectories: corrections stay in feature
+        space)."""
+        return pooled([self.context(task_class, obj, env, s) for s in samples])
 
     def contexts(self, task_class: str, count: int, *, start: int = 0,
                  objects: list[str] | None = None, envs: list[int] | None = None

@@ -4,6 +4,12 @@
     .venv/bin/python bench/srnn_motion.py --quick    # a tiny run (seconds)
     .venv/bin/python bench/srnn_motion.py --iterations 300 --seed 1 --json out.json
     .venv/bin/python bench/srnn_motion.py --noise-scale 0   # ablation: no noise curriculum
+    .venv/bin/python bench/srnn_motion.py --nested --seed 1 --json s1.json   # selection
+    .venv/bin/python bench/srnn_motion.py --table s0.json s1.json s2.json    # mean +- s.e.
+
+``--nested`` selects the noise-curriculum scale and the stopping iteration per model, alike
+for every model, on validation clips drawn from the training clips (never the test clips);
+``--table`` prints the held-out errors of several such runs as mean +- standard error.
 
 Prints, per model, the angle error at 80 / 160 / 320 / 560 / 1000 ms after 50 seed frames
 (100 forecast), the training wall time and the parameter count, next to the chapter's
@@ -18,9 +24,17 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from learners.srnn.experiment import PAPER_TABLE_51, motion_config, run_motion  # noqa: E402
+from learners.srnn.experiment import (  # noqa: E402
+    PAPER_TABLE_51,
+    motion_config,
+    nested_config,
+    run_motion,
+    run_motion_nested,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -31,14 +45,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--noise-scale", type=float, default=None,
                     help="multiply the noise curriculum's steps (0: no noise; an ablation)")
     ap.add_argument("--json", type=Path, default=None, help="write the table as JSON here")
+    ap.add_argument("--nested", action="store_true",
+                    help="select noise scale and iterations on validation clips")
+    ap.add_argument("--table", type=Path, nargs="+", default=None, metavar="JSON",
+                    help="aggregate --nested --json runs (mean +- standard error)")
     args = ap.parse_args(argv)
-    config = motion_config(quick=args.quick, seed=args.seed)
+    if args.table:
+        return table(args.table)
+    config = (nested_config if args.nested else motion_config)(quick=args.quick,
+                                                                seed=args.seed)
     if args.iterations is not None:
         config["iterations"] = args.iterations
     if args.noise_scale is not None:
         config["noise_scale"] = args.noise_scale
     started = time.perf_counter()
-    out = run_motion(config, progress=lambda stage, done, total: print(
+    out = (run_motion_nested if args.nested else run_motion)(config, progress=lambda stage, done, total: print(
         f"  {stage}: {done}/{total}", file=sys.stderr, flush=True))
     total = time.perf_counter() - started
     d = out["data"]
@@ -46,6 +67,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{d['clips']} DeepMimic clips, {d['seconds_of_motion']} s of motion at {d['fps']} "
           f"fps; train {len(d['train_clips'])} clips, test {', '.join(d['test_clips'])} "
           f"({d['test_sequences']} seed sequences)")
+    if args.nested:
+        print(f"nested: validation clips {', '.join(d['val_clips'])} ({d['val_sequences']} "
+              f"sequences) from the training clips; noise grid {config['noise_grid']}, "
+              f"checkpoints {config['checkpoints']}; score: {config['score']}")
     print(f"sizes {config['sizes']}; {config['iterations']} iterations, batch "
           f"{config['batch']}, bptt {config['bptt']}, residual {config['residual']}, noise "
           f"scale {config['noise_scale']}")
@@ -55,12 +80,32 @@ def main(argv: list[str] | None = None) -> int:
         errs = " ".join(f"{e:>9.3f}" for e in row["error"])
         paper = PAPER_TABLE_51.get(name)
         ptxt = " ".join(f"{p:.2f}" for p in paper) if paper else "-"
-        print(f"{name:<15}{errs}  {row['wall_s']:>8.1f} {row['parameters']:>8}   {ptxt}")
+        sel = row.get("selected")
+        stxt = f"   noise {sel['noise_scale']} at {sel['iterations']}" if sel else ""
+        print(f"{name:<15}{errs}  {row['wall_s']:>8.1f} {row['parameters']:>8}   {ptxt}{stxt}")
     print(f"wall time {total:.1f} s")
     if args.json is not None:
         args.json.write_text(json.dumps({"config": config, "rows": out["rows"], "data": d,
                                          "horizons_ms": out["horizons_ms"],
                                          "wall_s": round(total, 1)}, indent=1))
+    return 0
+
+
+def table(paths: list[Path]) -> int:
+    """Mean +- standard error (over the runs) of each model's held-out error per horizon."""
+    runs = [json.loads(p.read_text()) for p in paths]
+    horizons = runs[0]["horizons_ms"]
+    print(f"{len(runs)} runs (seeds {', '.join(str(r['config']['seed']) for r in runs)}); "
+          "held-out angle error, mean +- standard error over the runs")
+    print(f"{'model':<15}" + "".join(f"{ms:>15}ms" for ms in horizons) + "   selected")
+    for name in runs[0]["rows"]:
+        errs = np.array([r["rows"][name]["error"] for r in runs])
+        se = errs.std(0, ddof=1) / np.sqrt(len(runs)) if len(runs) > 1 else 0 * errs[0]
+        cells = "".join(f"{m:>9.3f} +- {e:.3f}" for m, e in zip(errs.mean(0), se,
+                                                                 strict=True))
+        sel = [r["rows"][name].get("selected") for r in runs]
+        stxt = " ".join(f"{x['noise_scale']}@{x['iterations']}" for x in sel if x)
+        print(f"{name:<15}{cells}   {stxt}")
     return 0
 
 

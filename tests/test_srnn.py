@@ -263,3 +263,58 @@ def test_the_driver_srnn_trains_with_the_anticipation_learners_trainer() -> None
     with pytest.raises(STGraphError, match="inside features first"):
         SRNNAnticipator("frnn_el", 13, 5, ds.outside, ds.inside, hidden=4, fusion=4).fit(
             ds.X[:8], ds.y[:8])
+
+
+def test_stopping_at_a_checkpoint_is_the_shorter_run_on_the_same_curriculum() -> None:
+    from learners.srnn.train import build, fit
+
+    graph = motion_graph()
+    [walk] = load_clips(graph, ["walk"])
+    sizes = {"lstm_hidden": 4}
+    kept: dict[int, dict[str, torch.Tensor]] = {}
+    torch.manual_seed(0)
+    long = build("lstm3lr", graph, sizes, residual=True)
+    fit(long, [walk.frames], iterations=6, batch=2, bptt=8, lr=1e-2, seed=1,
+        checkpoints=[3, 6], on_checkpoint=lambda i: kept.update(
+            {i: {k: v.clone() for k, v in long.state_dict().items()}}))
+    assert sorted(kept) == [3, 6]
+    torch.manual_seed(0)
+    short = build("lstm3lr", graph, sizes, residual=True)
+    # 3 iterations with the noise curriculum of the 6-iteration run: the checkpoint's weights
+    fit(short, [walk.frames], iterations=3, batch=2, bptt=8, lr=1e-2, seed=1, schedule=6)
+    for k, v in short.state_dict().items():
+        assert torch.allclose(v, kept[3][k]), k
+    with pytest.raises(ValueError, match="checkpoints within 1..3"):
+        fit(short, [walk.frames], iterations=3, batch=2, bptt=8, lr=1e-2, seed=1,
+            checkpoints=[4])
+
+
+def test_validation_clips_come_from_the_training_clips_only() -> None:
+    from learners.srnn.experiment import TEST_CLIPS, validation_split
+
+    train = [n for n in clip_names() if n not in TEST_CLIPS]
+    inner, val = validation_split(train, 3, seed=5)
+    assert len(val) == 3 and sorted(inner + val) == sorted(train)
+    assert not set(val) & set(TEST_CLIPS) and validation_split(train, 3, 5) == (inner, val)
+    assert validation_split(train, 3, 6) != (inner, val)  # the seed draws them
+    with pytest.raises(ValueError, match="val_clips must be in 1..10"):
+        validation_split(train, 11, 0)
+
+
+def test_nested_motion_run_selects_on_validation_and_tests_once() -> None:
+    from learners.srnn.experiment import nested_config, run_motion_nested
+
+    config = {**nested_config(quick=True, seed=2), "iterations": 4, "checkpoints": [2, 4],
+              "noise_grid": [0.0, 1.0], "horizon": 25}
+    out = run_motion_nested(config, models=("lstm3lr",))
+    d, row = out["data"], out["rows"]["lstm3lr"]
+    assert sorted(d["inner_train_clips"] + d["val_clips"]) == sorted(d["train_clips"])
+    assert not set(d["val_clips"]) & set(d["test_clips"])
+    # every (noise scale, checkpoint) is scored on the validation clips; the best one is kept
+    assert [(p["noise_scale"], p["iterations"]) for p in row["grid"]] == \
+        [(0.0, 2), (0.0, 4), (1.0, 2), (1.0, 4)]
+    best = min(row["grid"], key=lambda p: p["val_score"])
+    assert row["selected"] == {"noise_scale": best["noise_scale"],
+                               "iterations": best["iterations"]}
+    assert row["val_error"] == best["val_error"] and len(row["error"]) == 5
+    assert out["rows"]["zero_velocity"]["error"] != out["rows"]["zero_velocity"]["val_error"]

@@ -25,7 +25,8 @@ from learners.srnn.motion import (
 from learners.srnn.stgraph import STGraph, motion_graph
 from learners.srnn.train import MODELS, build, fit, forecast, timed, zero_velocity
 
-__all__ = ["PAPER_TABLE_51", "TEST_CLIPS", "motion_config", "run_motion"]
+__all__ = ["NOISE_GRID", "PAPER_TABLE_51", "TEST_CLIPS", "motion_config", "nested_config",
+           "run_motion", "run_motion_nested", "validation_split"]
 
 TEST_CLIPS = ("walk", "run", "dance_b", "punch")
 # Table 5.1, walking activity (H3.6m, test subject S5): 80, 160, 320, 560, 1000 ms
@@ -114,3 +115,126 @@ def _run(config: Mapping[str, Any], graph: STGraph, models: tuple[str, ...],
             "seconds_of_motion": round(sum(c.seconds for c in clips), 1), "fps": FPS}
     return {"rows": rows, "horizons_ms": list(HORIZONS_MS), "data": data, "nets": nets,
             "layout": layout}
+
+
+# ---- nested selection of the noise curriculum and the stopping iteration -------------------
+
+NOISE_GRID = (0.0, 0.3, 1.0)  # scales of the chapter's curriculum (0: no noise, 1: as written)
+
+
+def nested_config(*, quick: bool = False, seed: int = 0) -> dict[str, Any]:
+    """``motion_config`` plus the selection: the noise-scale grid, the checkpoints scored,
+    how many of the training clips are held out as validation clips (chosen by ``seed``)."""
+    config = motion_config(quick=quick, seed=seed)
+    its = int(config["iterations"])
+    return {**config, "noise_grid": [0.0, 1.0] if quick else list(NOISE_GRID),
+            "checkpoints": [its] if quick else [its // 3, 2 * its // 3, its],
+            "val_clips": 2 if quick else 3, "val_seeds_per_clip": 2 if quick else 4,
+            "score": "mean validation angle error over the five horizons"}
+
+
+def validation_split(train_names: list[str], count: int, seed: int) -> tuple[list[str],
+                                                                            list[str]]:
+    """(inner training clips, validation clips): ``count`` of the training clips, drawn by
+    ``seed``; the test clips are never among them (the caller passes training clips only)."""
+    if not 1 <= count < len(train_names):
+        raise ValueError(f"val_clips must be in 1..{len(train_names) - 1} (the training clips "
+                         f"less at least one to train on), got {count}")
+    pick = np.random.default_rng(seed).choice(len(train_names), count, replace=False)
+    val = sorted(train_names[i] for i in pick)
+    return [n for n in train_names if n not in val], val
+
+
+def run_motion_nested(config: Mapping[str, Any], *, graph: STGraph | None = None,
+                      models: tuple[str, ...] = MODELS,
+                      progress: Callable[[str, int, int], None] | None = None
+                      ) -> dict[str, Any]:
+    """Table 5.1 analogue with the noise curriculum and the stopping iteration selected per
+    model, alike for every model, on validation clips drawn from the training clips: each
+    (noise scale, checkpoint) is scored on the validation clips only; the selected net (trained
+    on the inner training clips) then forecasts the held-out test clips once."""
+    graph = graph or motion_graph()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _run_nested(config, graph, models, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run_nested(config: Mapping[str, Any], graph: STGraph, models: tuple[str, ...],
+                progress: Callable[[str, int, int], None] | None) -> dict[str, Any]:
+    import copy
+
+    layout = frame_layout(graph)
+    test_names = list(config["test_clips"])
+    clips = {c.name: c for c in load_clips(graph, length=int(config["train_frames"]))}
+    missing = sorted(set(test_names) - set(clips))
+    if missing:
+        raise ValueError(f"test clips {missing} are not among the clips {sorted(clips)}")
+    train_names = [n for n in clips if n not in test_names]
+    inner, val = validation_split(train_names, int(config["val_clips"]), int(config["seed"]))
+    stacked = np.concatenate([clips[n].frames for n in inner])
+    mean, std = stacked.mean(0), stacked.std(0)  # inner training clips only
+    s, h = int(config["seed_frames"]), int(config["horizon"])
+    steps = [int(round(ms / 1000 * FPS)) - 1 for ms in HORIZONS_MS]
+
+    def windows(names: list[str], count: int, horizon: int) -> np.ndarray:
+        return np.concatenate([seed_windows(clips[n], count, s, horizon,
+                                            period_frames=int(round(clips[n].seconds * FPS)))
+                               for n in names])
+
+    vwin = windows(val, int(config["val_seeds_per_clip"]), steps[-1] + 1)
+    twin = windows(test_names, int(config["seeds_per_clip"]), h)
+
+    def errors(net: Any, win: np.ndarray, horizon: int) -> list[float]:
+        if net is None:
+            pred = zero_velocity(win[:, :s], horizon)
+        else:
+            pred = forecast(net, win[:, :s], horizon)
+        err = euler_error(pred, win[:, s:s + horizon], layout)
+        return [round(float(err[i]), 4) for i in steps]
+
+    rows: dict[str, dict[str, Any]] = {"zero_velocity": {
+        "error": errors(None, twin, h), "val_error": errors(None, vwin, steps[-1] + 1),
+        "wall_s": 0.0, "parameters": 0}}
+    its, marks = int(config["iterations"]), [int(c) for c in config["checkpoints"]]
+
+    def select(kind: str) -> dict[str, Any]:
+        grid: list[dict[str, Any]] = []
+        best: dict[str, Any] = {}
+        wall = 0.0
+        for scale in config["noise_grid"]:
+            torch.manual_seed(int(config["seed"]))
+            net = Normalized(build(kind, graph, config["sizes"], bool(config["residual"])),
+                             mean, std)
+
+            def score(done: int, net: Any = net, scale: float = float(scale)) -> None:
+                v = errors(net, vwin, steps[-1] + 1)
+                point = {"noise_scale": scale, "iterations": done, "val_error": v,
+                         "val_score": round(float(np.mean(v)), 4)}
+                grid.append(point)
+                if not best or point["val_score"] < best["point"]["val_score"]:
+                    best.update(point=point, state=copy.deepcopy(net.state_dict()))
+                if progress is not None:
+                    progress(f"srnn motion {kind} noise {scale}", done, its)
+
+            _, w = timed(lambda net=net, scale=scale, score=score: fit(
+                net, [clips[n].frames for n in inner], iterations=its,
+                batch=int(config["batch"]), bptt=int(config["bptt"]), lr=float(config["lr"]),
+                seed=int(config["seed"]), noise_scale=float(scale), checkpoints=marks,
+                on_checkpoint=score))
+            wall += w
+        net.load_state_dict(best["state"])  # the selected (noise, iteration), inner clips
+        return {"error": errors(net, twin, h), "val_error": best["point"]["val_error"],
+                "selected": {k: best["point"][k] for k in ("noise_scale", "iterations")},
+                "grid": grid, "wall_s": round(wall, 2), "parameters": n_parameters(net)}
+
+    for kind in models:
+        rows[kind] = select(kind)
+    data = {"clips": len(clips), "train_clips": train_names, "inner_train_clips": inner,
+            "val_clips": val,
+            "test_clips": test_names, "test_sequences": int(len(twin)),
+            "val_sequences": int(len(vwin)),
+            "seconds_of_motion": round(sum(c.seconds for c in clips.values()), 1), "fps": FPS}
+    return {"rows": rows, "horizons_ms": list(HORIZONS_MS), "data": data, "layout": layout}

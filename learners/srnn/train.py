@@ -56,8 +56,22 @@ def build(kind: str, graph: STGraph, sizes: Mapping[str, int], residual: bool) -
 
 def fit(net: nn.Module, sequences: Sequence[np.ndarray], *, iterations: int, batch: int,
         bptt: int, lr: float, seed: int, noise_scale: float = 1.0,
+        schedule: int | None = None, checkpoints: Sequence[int] = (),
+        on_checkpoint: Callable[[int], None] | None = None,
         progress: Callable[[int, int], None] | None = None) -> list[float]:
-    """Train ``net`` on random ``bptt + 1``-frame windows of ``sequences``; the loss curve."""
+    """Train ``net`` on random ``bptt + 1``-frame windows of ``sequences``; the loss curve.
+
+    ``schedule`` is the run length the noise curriculum is scaled to (default
+    ``iterations``), so a run stopped early keeps the curriculum of the longer run it was
+    selected from; ``on_checkpoint(i)`` is called after iteration ``i`` for each ``i`` in
+    ``checkpoints`` (the nested selection of the stopping iteration scores the net there).
+    """
+    length = iterations if schedule is None else int(schedule)
+    bad = [c for c in checkpoints if not 1 <= int(c) <= iterations]
+    if length < 1 or bad:
+        raise ValueError(f"fit: schedule must be >= 1 (got {length}) and checkpoints within "
+                         f"1..{iterations} iterations (got {list(checkpoints)})")
+    marks = {int(c) for c in checkpoints}
     gen = np.random.default_rng(seed)
     torch.manual_seed(seed)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
@@ -76,7 +90,7 @@ def fit(net: nn.Module, sequences: Sequence[np.ndarray], *, iterations: int, bat
             wins.append(s[a:a + bptt + 1])
         w = torch.from_numpy(np.stack(wins))
         x, y = w[:, :-1], w[:, 1:]
-        std = noise_at(it, iterations, noise_scale)
+        std = noise_at(it, length, noise_scale)
         if std:
             unit = getattr(net, "noise_unit", 1.0)  # Normalized nets: in units of each spread
             x = x + std * unit * torch.randn(x.shape, generator=torch.Generator().manual_seed(
@@ -93,6 +107,9 @@ def fit(net: nn.Module, sequences: Sequence[np.ndarray], *, iterations: int, bat
                 p.grad.clamp_(-5.0, 5.0)
         opt.step()
         losses.append(loss.item())
+        if on_checkpoint is not None and it + 1 in marks:
+            on_checkpoint(it + 1)
+            net.train()
         if progress is not None and (it + 1) % max(1, iterations // 10) == 0:
             progress(it + 1, iterations)
     return losses

@@ -282,6 +282,21 @@ def test_a_batch_runs_the_golden_queries_once_and_holds_only_the_feed_that_break
     assert graph_signature(engine.store) == live
 
 
+def test_a_run_counts_every_held_feed_and_records_the_feeds_after_each(engine: Engine) -> None:
+    """Two feeds of one batch held, each followed by a fine one: the report counts both held
+    feeds, and each feed after a held one is recorded with its own ops (once)."""
+    red = {"source": "painter2", "nodes": [{"handle": "mug", "props": {"color": "red"}}]}
+    docs = submit_feeds(engine.kb, [REPAINT, fine_feed(5), red, fine_feed(6)])
+    report = engine.drain()
+    assert (report.applied, report.held, report.rejected) == (2, 2, 0)
+    assert [engine.kb.get(d.id).status for d in docs] == ["held", "applied", "held", "applied"]
+    assert (report.nodes, report.edges) == (2, 2)  # part5 and part6, each with its HasPart
+    for d in (docs[1], docs[3]):
+        kinds = sorted(op.kind for _, _, ops in engine.kb.ops(d.id) for op in ops)
+        assert kinds == ["+e", "+n", "~n"], kinds  # cup gains a source; a part; its edge
+    assert engine.store.get_nodes(["mug"])["mug"].props["color"] == "white"
+
+
 def test_a_rejected_feed_in_a_guarded_batch_changes_nothing(engine: Engine) -> None:
     dangling = {"source": "x", "nodes": [{"handle": "cup"}],
                 "edges": [{"src": "cup", "type": "NoSuchType", "dst": "cup"}]}

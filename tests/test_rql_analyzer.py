@@ -51,3 +51,16 @@ def test_path_limits_hold_on_every_edge() -> None:
     e = error_of("fetch (a) -[]-> (b) -[*3..1]-> (c)")
     assert e["message"] == "path length range 3..1 is empty"
     assert e["hint"] == "write the smaller bound first: [*1..3]"
+
+
+def test_an_unbound_parameter_shows_where_and_names_the_ones_given() -> None:
+    with pytest.raises(RQLAnalysisError) as info:
+        rql.analyze("fetch (v {name: $n})", params={})
+    e = info.value.to_dict()
+    assert (e["message"], e["line"], e["column"]) == ("the parameter $n is not bound", 1, 17)
+    assert e["excerpt"] == "fetch (v {name: $n})\n                ^^"
+    assert e["expected"] == ["a value for $n"]
+    assert e["hint"] == "pass it: params={'n': ...} (CLI: --param n=...)"
+    with pytest.raises(RQLAnalysisError) as info:
+        rql.analyze("fetch (v {name: $n})", params={"m": 1, "a": 2})
+    assert info.value.to_dict()["expected"] == ["$a", "$m"]

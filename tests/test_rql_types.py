@@ -63,6 +63,34 @@ CASES = [
     (f"map (λr → r.p.start - 1) {FETCH_PATH}", 1, 11, "'-' needs numbers, not a node", None),
     (f"map (λr → r.p.edges - 1) {FETCH_PATH}", 1, 11,
      "'-' needs numbers, not a list of edges", None),
+    # the kinds operators give (found by mutation testing, docs/mutation.md)
+    ("(flatten [1]).name", 1, 1, "a list has no field 'name'",
+     "take it from each element: map (λx → x.name) ..."),
+    ("([1] + [2]).name", 1, 1, "a list has no field 'name'",
+     "take it from each element: map (λx → x.name) ..."),
+    ("('a' + 'b') - 1", 1, 1, "'-' needs numbers, not a string", None),
+    ("(1 + 2).name", 1, 1, "a number has no field 'name'", None),
+    ("(1 != 2) - 1", 1, 1, "'-' needs numbers, not a boolean", None),
+    ("[1] <= 2", 1, 1, "'<=' compares numbers or strings, not a list of numbers",
+     "compare a field, e.g. v.belief > 0.5"),
+    ("1 in (λx → x)", 1, 7, "'in' needs a list, a string or a map on its right, not a function",
+     None),
+    (f"map (λr → 1 in r.e) {FETCH_EDGE}", 1, 16,
+     "'in' needs a list, a string or a map on its right, not an edge", None),
+    (f"map (λr → 1 in r.p) {FETCH_PATH}", 1, 16,
+     "'in' needs a list, a string or a map on its right, not a path", None),
+    (f"map (λr → 1 in r.u) {FETCH_EDGE}", 1, 16,
+     "'in' needs a list, a string or a map on its right, not a node", None),
+    # calls: a call inside a call is followed; arguments of unknown kind are not named
+    ("f x := x - 1\ng y := f y\ng 'a'", 3, 1, "in this call of 'g' (y is a string): in this "
+     "call of 'f' (x is a string): '-' needs numbers, not a string", None),
+    ("f x y := y - 1\nf $p 'a'", 2, 1, "in this call of 'f' (y is a string): '-' needs "
+     "numbers, not a string", None),
+    # the built-ins' argument kinds
+    ("sort_by 1 [1, 2]", 1, 9, "'sort_by' expects a function or a property name here, not a "
+     "number", None),
+    ("take 'a' [1]", 1, 6, "'take' expects a number here, not a string", None),
+    ("similar (fetch (v)) 'x'", 1, 21, "'similar' expects a number here, not a string", None),
 ]
 
 
@@ -91,7 +119,7 @@ def test_a_missing_record_or_path_field_lists_the_fields():
     assert (got["message"], got["expected"]) == ("the record has no field 'nope'",
                                                  ["'u'", "'e'", "'v'"])  # template order
     got = type_error(f"map (λr → r.p.nope) {FETCH_PATH}").to_dict()
-    assert got["message"] == "a path has no field 'nope'"
+    assert (got["message"], got["line"], got["column"]) == ("a path has no field 'nope'", 1, 11)
     assert got["expected"] == ["'nodes'", "'edges'", "'length'", "'belief'", "'start'",
                                "'end'"]
 
@@ -101,9 +129,36 @@ WELL_TYPED = [
     "'a' in 'abc'", f"map (λr → r.e.belief + 1) {FETCH_EDGE}",
     f"map (λr → r.p.length * 2) {FETCH_PATH}", f"map (λr → r.u.name + '!') {FETCH_EDGE}",
     "f x := x + 1\nf 2", "f x := x.name\nmap f (fetch (v))",
+    "'a' != 'b'", "'a' <= 'b'", "null < 1", "1 >= null", "map (λx → (x + x).name) []",
+    "map $f [1]", "sort_by $k [1]", "sort_by 'name' (fetch (v))", "take $n [1]",
 ]
 
 
 @pytest.mark.parametrize("program", WELL_TYPED, ids=[case_id(p) for p in WELL_TYPED])
 def test_well_typed_programs_pass(program: str) -> None:
     rql.analyze(rql.parse(program))
+
+
+def test_a_call_error_keeps_the_expected_fields_of_the_inner_error() -> None:
+    got = type_error("f x := x.nope\nf (find (λr → true) (fetch (u) -[e]-> (v)))").to_dict()
+    assert got["message"] == ("in this call of 'f' (x is a record): the record has no field "
+                              "'nope'")
+    assert got["expected"] == ["'u'", "'e'", "'v'"]
+
+
+def _chain(depth: int) -> str:
+    """f0 x := x - 1, f1 x := f0 x, ... and a call of the last with a string."""
+    lines = ["f0 x := x - 1", *(f"f{i} x := f{i - 1} x" for i in range(1, depth)),
+             f"f{depth - 1} 'a'"]
+    return "\n".join(lines)
+
+
+def test_the_type_pass_follows_calls_33_deep_then_leaves_it_to_the_run() -> None:
+    # the cap keeps the pass linear on long chains of definitions; past it the interpreter
+    # still refuses the value when the program runs
+    from engine.memory import MemoryStore
+
+    assert type_error(_chain(33)).message.startswith("in this call of 'f32' (x is a string)")
+    rql.analyze(rql.parse(_chain(34)))
+    with pytest.raises(RQLTypeError, match="'-' needs numbers, not the string 'a'"):
+        rql.execute(MemoryStore(), _chain(34))

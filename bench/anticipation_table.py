@@ -60,6 +60,14 @@ PUBLISHED = {
     # Table 4.3 has F-RNN-EL only (its AIO-HMM 77.4 / 71.2 is on the 13-dim features)
     "all-16": {"frnn_el": (90.5, 87.4, 3.16)},
 }
+# dissertation Table 4.2: false positive predictions (%) per setting
+_FPP = {"svm": (15.3, 13.3, 24.0), "random_forest": (16.2, 12.9, 17.5),
+        "hmm_e": (36.2, 33.3, 63.8), "hmm_f": (23.1, 23.3, 11.5), "hmm_ef": (30.0, 21.2, 40.7),
+        "iohmm": (28.4, 25.0, 40.0), "aio_hmm": (24.6, 20.0, 30.7),
+        "simple_rnn": (16.2, 16.7, 19.2), "frnn_ul": (19.2, 25.0, 21.5),
+        "frnn_el": (10.8, 23.3, 27.7)}
+FPP_PUBLISHED = {s: {m: v[i] for m, v in _FPP.items()}
+                 for i, s in enumerate(("lane-13", "turns-13", "all-13"))}
 OUT = ROOT / "bench" / "results"
 
 
@@ -77,6 +85,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="seeds of the RNN methods (default: --seeds), e.g. 0,1,2")
     ap.add_argument("--road-hidden", type=int, default=0,
                     help="F-RNN road-stream LSTM size; 0 = road features into the fusion layer")
+    ap.add_argument("--iohmm-covariance", default="full", choices=("full", "diag"),
+                    help="(A)IO-HMM emission covariance (diag: the first version's)")
+    ap.add_argument("--iohmm-min-vars", default="0.01,0.03,0.1,0.3",
+                    help="(A)IO-HMM emission variance floors, chosen like the states "
+                         "(0.01 alone: the first version's)")
     ap.add_argument("--epochs", type=int, default=60)
     ap.add_argument("--copies", type=int, default=4)
     ap.add_argument("--quick", action="store_true", help="2 folds, small nets, 4 epochs")
@@ -101,7 +114,9 @@ def main(argv: list[str] | None = None) -> int:
            "road_hidden": args.road_hidden,
            "eval_every": 2 if args.quick else 5, "copies": 1 if args.quick else args.copies,
            "iohmm_states": (2,) if args.quick else (2, 3, 4),
-           "iohmm_iters": 5 if args.quick else 40}
+           "iohmm_iters": 5 if args.quick else 40, "iohmm_covariance": args.iohmm_covariance,
+           "iohmm_min_vars": (0.1,) if args.quick else
+           tuple(float(v) for v in args.iohmm_min_vars.split(","))}
     sizes: dict[str, int] = {}
     if any(m in RNN_KINDS for m in methods):
         import torch
@@ -137,10 +152,12 @@ def main(argv: list[str] | None = None) -> int:
                 conf = r.confusion
         P, Y = np.concatenate(probs), np.concatenate(ys)
         curves[m] = [scores(Y, *anticipate(P, p))["f1"] for p in THRESHOLDS]
+        # argmax accuracy after each step, pooled nested test folds: how early a model knows
+        step_acc = [float(v) for v in (P.argmax(-1) == Y[:, None]).mean(0)]
         results[m] = {"nested": summarize(nested), "authors": summarize(authors),
                       "released": summarize(released), "folds_nested": nested,
                       "folds_authors": authors, "folds_released": released, "wall_s": wall,
-                      "seeds": m_seeds, "parameters": sizes.get(m),
+                      "seeds": m_seeds, "parameters": sizes.get(m), "step_accuracy": step_acc,
                       "confusion_first_seed": first_conf}
         sn, sa = results[m]["nested"], results[m]["authors"]
         print(f"  {m:<14} nested Pr {_cell(sn, 'precision')} Re {_cell(sn, 'recall')} "
@@ -148,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{_cell(sa, 'precision')} Re {_cell(sa, 'recall')} | F1 nested "
               f"{_cell(sn, 'f1')} authors {_cell(sa, 'f1')} | chosen p_th "
               f"{sorted({r['p_th'] for r in nested})} epoch/variant "
-              f"{sorted({r['epoch'] for r in nested})} ({len(m_seeds)} seeds, {wall:.0f} s)",
+              f"{sorted({r['epoch'] for r in nested})} ({len(m_seeds)} seeds, {wall:.0f} s); "
+              f"accuracy after each step {' '.join(f'{v:.2f}' for v in step_acc)}",
               flush=True)
     total = time.perf_counter() - t0
     pub = PUBLISHED[args.setting]
@@ -181,6 +199,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {m} | {_cell(sn, 'macro_precision')} | {_cell(sn, 'macro_recall')} | "
               f"{_cell(sr, 'macro_precision')} | {_cell(sr, 'macro_recall')} | "
               f"{_cell(sr, 'macro_time_s', False)} | {ptxt} |")
+    fpp_pub = FPP_PUBLISHED.get(args.setting, {})
+    print("\nTable 4.2 analogue: false positive predictions, % of the driving straight events "
+          "given a maneuver")
+    print("| method | nested fpp | authors' fpp | paper fpp |")
+    print("|---|---|---|---|")
+    for m in methods:
+        print(f"| {m} | {_cell(results[m]['nested'], 'fpp_rate')} | "
+              f"{_cell(results[m]['authors'], 'fpp_rate')} | {fpp_pub.get(m, '-')} |")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"setting": args.setting, "seeds": seeds,

@@ -101,6 +101,8 @@ def test_algorithm_3_and_the_section_4_9_3_metrics_by_hand() -> None:
     y = np.array([1, 2, 0])  # tp, missed, false positive
     s = scores(y, pred, first)
     assert (s["tp"], s["fp"], s["fpp"], s["mp"]) == (1, 0, 1, 1)
+    assert s["fpp_rate"] == 1.0  # Table 4.2: the one straight event got a prediction
+    assert scores(np.array([0, 0, 1]), pred, first)["fpp_rate"] == pytest.approx(0.5)
     assert s["precision"] == pytest.approx(0.5) and s["recall"] == pytest.approx(0.5)
     assert s["time_to_maneuver_s"] == pytest.approx(6.0 - 0.8)
     # the released scripts' macro metric: left is 1/1 called right and 1/1 found, right is

@@ -35,7 +35,11 @@ def anticipate(probs: np.ndarray, p_th: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def scores(y: np.ndarray, pred: np.ndarray, first: np.ndarray) -> dict[str, float]:
-    """Precision, recall, F1, time-to-maneuver (s) and counts of section 4.9.3."""
+    """Precision, recall, F1, time-to-maneuver (s) and counts of section 4.9.3.
+
+    ``fpp_rate`` is Table 4.2's false positive predictions: the share of the driving
+    straight events for which a maneuver was predicted (0 when there are none).
+    """
     maneuver = y != 0
     predicted = pred != 0
     tp = int((maneuver & predicted & (pred == y)).sum())
@@ -47,8 +51,10 @@ def scores(y: np.ndarray, pred: np.ndarray, first: np.ndarray) -> dict[str, floa
     f1 = 2 * pr * re / (pr + re) if pr + re else 0.0
     hit = maneuver & predicted & (pred == y)
     ttm = float(np.mean(WINDOW_S - STEP_S * (first[hit] + 1))) if hit.any() else 0.0
+    straight = int((~maneuver).sum())
     return {"precision": pr, "recall": re, "f1": f1, "time_to_maneuver_s": ttm,
-            "tp": tp, "fp": fp, "fpp": fpp, "mp": mp, **macro_scores(y, pred, first)}
+            "tp": tp, "fp": fp, "fpp": fpp, "mp": mp,
+            "fpp_rate": fpp / straight if straight else 0.0, **macro_scores(y, pred, first)}
 
 
 def macro_scores(y: np.ndarray, pred: np.ndarray, first: np.ndarray) -> dict[str, float]:

@@ -27,8 +27,8 @@ __all__ = ["BASELINES", "METHODS", "CVResult", "make_model", "run_cv", "summariz
 
 BASELINES = ("chance", "svm", "random_forest", "hmm_e", "hmm_f", "hmm_ef", "iohmm", "aio_hmm")
 METHODS = (*BASELINES, "simple_rnn", "frnn_ul", "frnn_el")
-METRICS = ("precision", "recall", "f1", "time_to_maneuver_s", "fpp", "macro_precision",
-           "macro_recall", "macro_f1", "macro_time_s")
+METRICS = ("precision", "recall", "f1", "time_to_maneuver_s", "fpp", "fpp_rate",
+           "macro_precision", "macro_recall", "macro_f1", "macro_time_s")
 
 
 def make_model(method: str, ds: Dataset, config: Mapping[str, Any], seed: int) -> Any:
@@ -47,7 +47,10 @@ def make_model(method: str, ds: Dataset, config: Mapping[str, Any], seed: int) -
 
         return IOHMMAnticipator(ds.inside, ds.outside, c, autoregressive=method == "aio_hmm",
                                 states=tuple(config.get("iohmm_states", (2, 3, 4))),
-                                iters=int(config.get("iohmm_iters", 40)), seed=seed)
+                                iters=int(config.get("iohmm_iters", 40)), seed=seed,
+                                covariance=str(config.get("iohmm_covariance", "full")),
+                                min_vars=tuple(config.get("iohmm_min_vars",
+                                                          (0.01, 0.03, 0.1, 0.3))))
     if method in ("simple_rnn", "frnn_ul", "frnn_el"):
         from learners.anticipation.models import RNNAnticipator
 

@@ -65,11 +65,12 @@ class IOHMM:
     min_var: float = 1e-2
     newton_steps: int = 3
     seed: int = 0
+    covariance: str = "diag"  # "diag" (K, Dz) or "full" (K, Dz, Dz): appendix B's Sigma_i
     log_pi: np.ndarray | None = None
     w: np.ndarray | None = None  # (K, K, 1 + Dx): row i = leaving state i
     mu: np.ndarray | None = None  # (K, Dz)
     coef: np.ndarray | None = None  # (K, Du): [a_i, b_i]
-    var: np.ndarray | None = None  # (K, Dz)
+    var: np.ndarray | None = None  # (K, Dz) diagonal, or (K, Dz, Dz) full covariances
     history: list[float] = field(default_factory=list)
 
     # ---- the model -------------------------------------------------------------------
@@ -90,8 +91,22 @@ class IOHMM:
         u = self._u(x, z)
         s = 1.0 + u @ np.asarray(self.coef).T
         diff = z[:, :, None, :] - s[..., None] * self.mu
-        log_b = -0.5 * ((diff ** 2 / self.var).sum(-1) + (np.log(self.var) + _LOG2PI).sum(-1))
+        if self.covariance == "full":
+            chol = np.linalg.cholesky(self.var)  # (K, Dz, Dz)
+            sol = np.linalg.solve(chol[None, None], diff[..., None])[..., 0]
+            logdet = 2 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(-1)
+            log_b = -0.5 * ((sol ** 2).sum(-1) + logdet + diff.shape[-1] * _LOG2PI)
+        else:
+            log_b = -0.5 * ((diff ** 2 / self.var).sum(-1)
+                            + (np.log(self.var) + _LOG2PI).sum(-1))
         return log_a, log_b, s, u
+
+    def _precision(self) -> np.ndarray:
+        """(K, Dz, Dz) inverse covariances (diagonal ones as matrices)."""
+        assert self.var is not None
+        if self.covariance == "full":
+            return np.linalg.inv(self.var)
+        return np.stack([np.diag(1.0 / v) for v in self.var])
 
     def _penalty(self) -> float:
         assert self.w is not None and self.coef is not None and self.log_pi is not None
@@ -113,11 +128,18 @@ class IOHMM:
         self.w = np.zeros((k, k, x.shape[2] + 1))
         self.mu = flat[rng.choice(flat.shape[0], size=k, replace=flat.shape[0] < k)].copy()
         self.coef = np.zeros((k, du))
-        self.var = np.tile(np.maximum(flat.var(0), self.min_var), (k, 1))
+        if self.covariance == "full":
+            self.var = np.tile(_floor_eigen(np.cov(flat.T).reshape(dz, dz), self.min_var),
+                               (k, 1, 1))
+        else:
+            self.var = np.tile(np.maximum(flat.var(0), self.min_var), (k, 1))
 
     def fit(self, x: np.ndarray, z: np.ndarray) -> IOHMM:
         """EM on N whole sequences: ``x`` (N, T, Dx) outside, ``z`` (N, T, Dz) inside."""
         x, z = np.asarray(x, float), np.asarray(z, float)
+        if self.covariance not in ("diag", "full"):
+            raise ValueError(f"IOHMM covariance must be 'diag' or 'full', got "
+                             f"{self.covariance!r}")
         if x.ndim != 3 or z.ndim != 3 or x.shape[:2] != z.shape[:2] or x.shape[0] == 0:
             raise ValueError(f"IOHMM.fit needs x (N, T, Dx) and z (N, T, Dz) with the same N, "
                              f"T and N > 0; got {x.shape} and {z.shape}")
@@ -149,18 +171,24 @@ class IOHMM:
         s = 1.0 + uf @ np.asarray(self.coef).T  # (M, K)
         self.mu = ((g * s).T @ zf) / np.maximum((g * s * s).sum(0), 1e-12)[:, None]
         # (a, b) given mu and sigma: a ridge least squares per state
-        q = (self.mu ** 2 / self.var).sum(1)  # (K,)
+        pm = np.einsum("kde,ke->kd", self._precision(), self.mu)  # Sigma_i^-1 mu_i
+        q = (self.mu * pm).sum(1)  # (K,)
         r = zf[:, None, :] - self.mu[None]  # (M, K, Dz)
-        e = (r * (self.mu / self.var)[None]).sum(-1)  # (M, K)
+        e = (r * pm[None]).sum(-1)  # (M, K)
         eye = np.eye(uf.shape[1])
         for i in range(k):
             lhs = q[i] * (uf * g[:, i:i + 1]).T @ uf + self.l2 * eye
             self.coef[i] = np.linalg.solve(lhs, uf.T @ (g[:, i] * e[:, i]))
         # sigma given mu and (a, b), floored (the constrained maximum)
         s = 1.0 + uf @ self.coef.T
-        res = (zf[:, None, :] - s[..., None] * self.mu[None]) ** 2
-        self.var = np.maximum((g[..., None] * res).sum(0) / np.maximum(g.sum(0), 1e-12)[:, None],
-                              self.min_var)
+        res = zf[:, None, :] - s[..., None] * self.mu[None]  # (M, K, Dz)
+        mass = np.maximum(g.sum(0), 1e-12)
+        if self.covariance == "full":
+            scatter = np.einsum("mk,mkd,mke->kde", g, res, res) / mass[:, None, None]
+            self.var = np.stack([_floor_eigen(c, self.min_var) for c in scatter])
+        else:
+            self.var = np.maximum((g[..., None] * res ** 2).sum(0) / mass[:, None],
+                                  self.min_var)
         self._transition_step(_bias(x[:, 1:]).reshape(-1, x.shape[2] + 1),
                               xi.reshape(-1, k, k))
 
@@ -204,23 +232,38 @@ class IOHMM:
                 i = h[m, s]
                 reg = np.concatenate([x[m, s], prev]) if self.autoregressive else x[m, s]
                 scale = 1.0 + reg @ self.coef[i]
-                z[m, s] = scale * self.mu[i] + rng.normal(size=dz) * np.sqrt(self.var[i])
+                noise = (np.linalg.cholesky(self.var[i]) @ rng.normal(size=dz)
+                         if self.covariance == "full" else
+                         rng.normal(size=dz) * np.sqrt(self.var[i]))
+                z[m, s] = scale * self.mu[i] + noise
                 prev = z[m, s]
         return z, h
 
 
-def _variant_key(states: int, road: bool) -> int:
-    return 10 * states + int(road)
+def _floor_eigen(cov: np.ndarray, floor: float) -> np.ndarray:
+    """The covariance nearest ``cov`` with every eigenvalue >= ``floor``: the constrained
+    maximum of the Gaussian likelihood (so the M-step stays a maximisation)."""
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    return (vecs * np.maximum(vals, floor)) @ vecs.T
+
+
+def _variant_key(states: int, road: bool, floor_index: int = 0) -> int:
+    return 100 * floor_index + 10 * states + int(road)
 
 
 @dataclass
 class IOHMMAnticipator:
     """IOHMM / AIO-HMM behind the baselines' interface: one model per maneuver, Bayes' rule.
 
-    ``fit`` trains every variant of the grid (number of states x prior) and reports each
-    through ``on_checkpoint(key, self)`` with key ``10 * states + road``, so the shared
-    evaluation chooses the variant like an RNN's epoch: on validation events (nested) or on
-    the test fold (the authors' protocol). The prior is uniform (appendix B.1.2) or the
+    ``fit`` trains every variant of the grid (emission variance floor x number of states x
+    prior) and reports each through ``on_checkpoint(key, self)`` with key ``100 * j + 10 *
+    states + road`` (``j`` indexes ``min_vars``), so the shared evaluation chooses the
+    variant like an RNN's epoch: on validation events (nested) or on the test fold (the
+    authors' protocol). Emissions have full covariances by default (appendix B's
+    ``Sigma_i``; the ``|S| |z|^3`` of its complexity is their inversion), floored at
+    ``min_var`` per eigenvalue: with a low floor the face features' states shrink onto a
+    few frames and every step's likelihood ratio is overconfident, so the floor is chosen
+    like the number of states. The prior is uniform (appendix B.1.2) or the
     road-context prior ``P(M | r_t)``: r_t says which binary outside features (lane on the
     left / right, near an intersection) were on in the observed prefix, counted over the
     training prefixes with add-one smoothing. It brings back the evidence of ``x`` about the
@@ -235,6 +278,8 @@ class IOHMMAnticipator:
     priors: Sequence[bool] = (False, True)
     iters: int = 40
     seed: int = 0
+    covariance: str = "full"
+    min_vars: Sequence[float] = (0.01, 0.03, 0.1, 0.3)
     checkpoints: dict[int, list[IOHMM]] = field(default_factory=dict)
     active: int | None = None
     road_cols: tuple[int, ...] = ()
@@ -249,21 +294,34 @@ class IOHMMAnticipator:
         missing = [c for c in range(self.classes) if not (y == c).any()]
         if missing:
             raise ValueError(f"IOHMM: no training events of classes {missing}")
+        if not all(1 <= k <= 9 for k in self.states) or not self.min_vars \
+                or min(self.min_vars) <= 0:
+            raise ValueError(f"IOHMM: states must be 1..9 (they are a digit of the variant "
+                             f"key) and min_vars positive; got states {list(self.states)}, "
+                             f"min_vars {list(self.min_vars)}")
         outside = list(self.outside)
         self.road_cols = tuple(c for c in outside if np.isin(X[..., c], (0.0, 1.0)).all())
         self.road_table = self._road_table(X, y)
         xs, zs = X[..., outside], X[..., list(self.inside)]
-        for k in self.states:
-            models = [IOHMM(k, self.autoregressive, iters=self.iters,
-                            seed=self.seed * 1000 + 10 * k + c).fit(xs[y == c], zs[y == c])
-                      for c in range(self.classes)]
-            for road in self.priors:
-                key = _variant_key(k, road)
-                self.checkpoints[key] = models
-                self.active = key
-                if on_checkpoint is not None:
-                    on_checkpoint(key, self)
+        for j, floor in enumerate(self.min_vars):
+            for k in self.states:
+                models = [IOHMM(k, self.autoregressive, iters=self.iters,
+                                seed=self.seed * 1000 + 10 * k + c, min_var=float(floor),
+                                covariance=self.covariance).fit(xs[y == c], zs[y == c])
+                          for c in range(self.classes)]
+                for road in self.priors:
+                    key = _variant_key(k, road, j)
+                    self.checkpoints[key] = models
+                    self.active = key
+                    if on_checkpoint is not None:
+                        on_checkpoint(key, self)
         return self
+
+    def describe(self, key: int) -> dict[str, Any]:
+        """What variant ``key`` is: states, prior and emission variance floor."""
+        j, k = divmod(key // 10, 10)
+        return {"states": k, "prior": "road" if key % 10 else "uniform",
+                "min_var": float(self.min_vars[j])}
 
     def _patterns(self, X: np.ndarray) -> np.ndarray:
         """(N, T) index of the road-feature pattern seen so far (OR over the prefix)."""
@@ -279,7 +337,7 @@ class IOHMMAnticipator:
         return np.log(counts / counts.sum(1, keepdims=True))
 
     def select(self, key: int) -> IOHMMAnticipator:
-        """Use variant ``key`` (``10 * states + road``) of the trained grid."""
+        """Use variant ``key`` (``100 * floor index + 10 * states + road``) of the grid."""
         if key not in self.checkpoints:
             raise ValueError(f"no IOHMM variant {key} (have {sorted(self.checkpoints)})")
         self.active = key

@@ -14,6 +14,7 @@ from pydantic import BaseModel, ValidationError
 from engine import input_policy as policy
 from engine.kb import KB, Submitted, canonical_json
 from engine.perf import gc_paused
+from ingest.bulk import fast_body
 from ingest.errors import FeedError, FeedIssue
 from ingest.legacy import is_legacy, legacy_to_native
 from ingest.schema import POLICY_CHECKED, Feed
@@ -137,15 +138,25 @@ def feed_body(feed: Feed) -> dict[str, Any]:
     return feed.model_dump(mode="json", exclude_defaults=True)
 
 
-def submit_feeds(kb: KB, feeds: Iterable[ParsedFeed | Feed | dict[str, Any]]) -> list[Submitted]:
-    """Store feeds in the KB and queue them, in one transaction (all or nothing)."""
+def submit_feeds(kb: KB, feeds: Iterable[ParsedFeed | Feed | dict[str, Any]], *,
+                 bulk: bool = True) -> list[Submitted]:
+    """Store feeds in the KB and queue them, in one transaction (all or nothing). ``bulk``
+    off validates every dict with the schema, field by field (the reference path)."""
     with gc_paused():
-        return kb.submit_many([_document(item) for item in feeds], seal=True)
+        return kb.submit_many([_document(item, bulk=bulk) for item in feeds], seal=True)
 
 
-def _document(item: ParsedFeed | Feed | dict[str, Any]) -> tuple:
-    """The KB document (kind, body, source, meta, original) of one feed."""
+def _document(item: ParsedFeed | Feed | dict[str, Any], *, bulk: bool = True) -> tuple:
+    """The KB document (kind, body, source, meta, original) of one feed. A dict is checked in
+    bulk first (``ingest.bulk``: the same body, without a validator call per field); what
+    that fast path leaves (``bulk`` off: all) is validated by the schema."""
     if isinstance(item, dict):
+        body = fast_body(item) if bulk else None
+        if body is not None:
+            meta = {"format": "native", "source_version": body.get("source_version", ""),
+                    "source_url": body.get("source_url", ""),
+                    "feed_type": body.get("feed_type", "generic"), "validated": VALIDATED}
+            return ("feed", body, body["source"], meta, None)
         item = ParsedFeed(validate(item), "native", None)
     elif isinstance(item, Feed):
         item = ParsedFeed(item, "native", None)

@@ -16,6 +16,7 @@ from rich.table import Table
 import rql
 from api.definitions import DefinitionLibrary
 from api.golden import GoldenInputError, prepare_golden, standing
+from engine.books import open_book_db
 from engine.gaps import GAPS_FILE, GapBook
 from engine.golden import KIND, GoldenError, retire_body
 from engine.golden_guard import NotHeld
@@ -118,7 +119,7 @@ def register(app: typer.Typer) -> None:
             if value is not None:
                 expect[key] = value
         engine = open_engine(ctx)
-        library = DefinitionLibrary(engine.kb.path)
+        library = DefinitionLibrary(engine.kb)
         try:
             try:
                 body, _ = prepare_golden(engine.store, library, name, definition=definition,
@@ -212,7 +213,8 @@ def register(app: typer.Typer) -> None:
              as_json: Annotated[bool, typer.Option("--json")] = False) -> None:
         """The most-asked RQL questions answered empty, most asked first (GET /gaps also
         asks each again and drops the ones answered since)."""
-        book = GapBook(Path(settings_of(ctx).data_dir) / GAPS_FILE)
+        settings = settings_of(ctx)
+        book = GapBook(open_book_db(settings.kb, Path(settings.data_dir), GAPS_FILE))
         try:
             rows = [g.to_dict() for g in book.top(limit)]
         finally:

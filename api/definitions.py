@@ -1,9 +1,11 @@
 """The server-side library of saved RQL definitions (``affordances n := fetch ...``).
 
-Where it lives: an append-only table ``rql_definitions`` in the KB's SQLite file. Every save
-or delete is a new row (who, when, the text), so history is kept and several API processes
-share one library through SQLite; the current library is the latest row per name. It is not a
-graph document, so a rebuild of the graph neither needs nor touches it.
+Where it lives: an append-only table ``rql_definitions`` in the KB's database (engine.books:
+the SQLite KB's file, or the PostgreSQL KB's database, so API replicas on several hosts share
+one library). Every save or delete is a new row (who, when, the text), so history is kept; the
+current library is the latest row per name, and every process picks up another's change at
+its next ``refresh`` (the server's sync thread calls it every ``sync_interval_s``). It is not
+a graph document, so a rebuild of the graph neither needs nor touches it.
 
 Every query runs with the library in scope: its definitions, in the order they were first
 saved, form a prelude ahead of the caller's program (``prelude()``). A saved source is exactly
@@ -15,7 +17,6 @@ the prelude.
 from __future__ import annotations
 
 import re
-import sqlite3
 import threading
 import time
 from dataclasses import dataclass
@@ -23,19 +24,23 @@ from pathlib import Path
 from typing import Any
 
 import rql
+from engine.books import BookDB, SqliteBookDB
+from engine.kb_protocol import KBProtocol
 from rql import ast as A
 
+# "user" quoted: a reserved word in PostgreSQL (SQLite reads the quoted name as the column)
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS rql_definitions (
-    seq     INTEGER PRIMARY KEY AUTOINCREMENT,
+    seq     {serial},
     name    TEXT NOT NULL,
     source  TEXT NOT NULL,            -- the definition as written; '' when deleted
-    user    TEXT NOT NULL,
-    at      REAL NOT NULL,
+    "user"  TEXT NOT NULL,
+    at      {real} NOT NULL,
     deleted INTEGER NOT NULL DEFAULT 0
 );
 CREATE INDEX IF NOT EXISTS rql_definitions_name ON rql_definitions(name);
 """
+LOCK = "rql_definitions"  # writers in turn: seq grows in commit order (engine.books)
 
 NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")  # a path pattern: pydantic's Rust regex, where $ is the end of text
 
@@ -90,13 +95,17 @@ def definition_head(source: str) -> tuple[str, list[str]] | None:
 
 
 class DefinitionLibrary:
-    """Saved definitions in the KB file; ``refresh`` picks up other processes' changes."""
+    """Saved definitions in the KB's database; ``refresh`` picks up other processes' (and
+    other hosts') changes.
 
-    def __init__(self, kb_path: Path) -> None:
+    ``where``: the KB (its ``open_books``), a book database, or the path of an SQLite KB
+    file (as before the books moved behind the KB protocol)."""
+
+    def __init__(self, where: KBProtocol | BookDB | Path) -> None:
         self._lock = threading.RLock()
-        self._db = sqlite3.connect(kb_path, check_same_thread=False, isolation_level=None,
-                                   timeout=30.0)
-        self._db.executescript(SCHEMA)
+        self._db = (where if isinstance(where, BookDB) else
+                    SqliteBookDB(where) if isinstance(where, Path) else where.open_books())
+        self._db.schema(SCHEMA)
         self.version = -1
         self._current: dict[str, Definition] = {}
         self._prelude = ""
@@ -109,13 +118,11 @@ class DefinitionLibrary:
     def refresh(self) -> bool:
         """Reload when the table changed; True if it did. One indexed query when it did not."""
         with self._lock:
-            (top,) = self._db.execute("SELECT COALESCE(MAX(seq), 0) FROM rql_definitions"
-                                      ).fetchone()
+            [(top,)] = self._db.rows("SELECT COALESCE(MAX(seq), 0) FROM rql_definitions")
             if top == self.version:
                 return False
-            rows = self._db.execute(
-                "SELECT seq, name, source, user, at, deleted FROM rql_definitions ORDER BY seq"
-            ).fetchall()
+            rows = self._db.rows('SELECT seq, name, source, "user", at, deleted '
+                                 "FROM rql_definitions ORDER BY seq")
             first_at: dict[str, tuple[int, float]] = {}
             current: dict[str, Definition] = {}
             for seq, name, source, user, at, deleted in rows:
@@ -160,18 +167,17 @@ class DefinitionLibrary:
 
     def history(self, name: str) -> list[dict[str, Any]]:
         with self._lock:
-            rows = self._db.execute(
-                "SELECT seq, source, user, at, deleted FROM rql_definitions WHERE name=? "
-                "ORDER BY seq", (name,)).fetchall()
+            rows = self._db.rows('SELECT seq, source, "user", at, deleted FROM '
+                                 "rql_definitions WHERE name=? ORDER BY seq", (name,))
         return [{"version": s, "source": src, "user": u, "at": at, "deleted": bool(d)}
                 for s, src, u, at, d in rows]
 
     # -- writing --------------------------------------------------------------------------
     def save(self, name: str, source: str, *, user: str) -> Definition:
         with self._lock:
-            self._db.execute(
-                "INSERT INTO rql_definitions (name, source, user, at) VALUES (?, ?, ?, ?)",
-                (name, source.strip(), user, time.time()))
+            self._db.write([('INSERT INTO rql_definitions (name, source, "user", at) '
+                             "VALUES (?, ?, ?, ?)", (name, source.strip(), user, time.time()))],
+                           lock=LOCK)
             self.refresh()
             return self._current[name]
 
@@ -180,8 +186,7 @@ class DefinitionLibrary:
             self.refresh()
             if name not in self._current:
                 return False
-            self._db.execute(
-                "INSERT INTO rql_definitions (name, source, user, at, deleted) "
-                "VALUES (?, '', ?, ?, 1)", (name, user, time.time()))
+            self._db.write([('INSERT INTO rql_definitions (name, source, "user", at, deleted) '
+                             "VALUES (?, '', ?, ?, 1)", (name, user, time.time()))], lock=LOCK)
             self.refresh()
             return True

@@ -10,7 +10,6 @@ import sqlite3
 import threading
 import weakref
 from collections import OrderedDict
-from pathlib import Path
 from typing import Any
 
 import rql
@@ -47,11 +46,12 @@ def normalize(program: str) -> str:
 
 
 def gap_book(service: Any) -> GapBook:
-    """The service's gap book (``gaps.sqlite`` in the data dir), opened on first use."""
+    """The service's gap book, in its KB's database (``gaps.sqlite`` beside the SQLite KB, a
+    table of the PostgreSQL KB: engine.books), opened on first use."""
     with _lock:
         book = service.cache.get("gaps")
         if book is None:
-            book = GapBook(Path(service.settings.data_dir) / GAPS_FILE)
+            book = GapBook(service.engine.kb.open_books(GAPS_FILE))
             service.cache["gaps"] = book
             weakref.finalize(service, book.close)
         return book
@@ -69,9 +69,13 @@ def observe_kind(service: Any, program: str, params: dict[str, Any], kind: str |
                  ) -> None:
     """``observe`` for an answer whose gap kind is known (an answer of the RQL slow lane,
     api/rql_lane.py, which reports the kind instead of sending the answer twice)."""
+    book: GapBook | None = None
     try:
-        gap_book(service).observe(normalize(program), dict(params), kind)
-    except sqlite3.Error as exc:  # the count is a by-product: the robot still gets its answer
+        book = gap_book(service)
+        book.observe(normalize(program), dict(params), kind)
+    except Exception as exc:  # the count is a by-product: the robot still gets its answer
+        if not isinstance(exc, (sqlite3.Error, ConnectionError, *(book.errors if book else ()))):
+            raise
         log.warning("could not count a gap: %s", exc)
 
 

@@ -177,7 +177,7 @@ class Service:
         from api.search import SearchIndex
 
         self.search = SearchIndex()
-        self.definitions = DefinitionLibrary(engine.kb.path)
+        self.definitions = DefinitionLibrary(engine.kb)  # in the KB's database
         self.add_listener(self.search.apply_ops_for(engine.store))
         from api.rql_lane import SlowLane
 

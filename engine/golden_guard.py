@@ -15,8 +15,6 @@ edge types pass through.
 
 from __future__ import annotations
 
-import sqlite3
-import threading
 import time
 from collections.abc import Callable, Collection, Iterable, Iterator
 from dataclasses import dataclass
@@ -24,9 +22,11 @@ from typing import TYPE_CHECKING, Any
 
 import orjson
 
+from engine.books import BookDB
 from engine.documents import BuildError, Op
 from engine.golden import KIND, Golden, goldens_in_force, judge
-from engine.kb import KB, Document
+from engine.kb import Document
+from engine.kb_protocol import KBProtocol
 from engine.model import Edge, EdgeKey, Node
 from engine.store import Direction, GraphStore
 
@@ -41,12 +41,13 @@ CREATE TABLE IF NOT EXISTS golden_holds (
     doc_id      TEXT PRIMARY KEY,
     goldens     TEXT NOT NULL,            -- JSON list of the golden queries it broke
     reason      TEXT NOT NULL,
-    held_at     REAL NOT NULL,
+    held_at     {real} NOT NULL,
     released    TEXT,                     -- NULL while held; approved | golden changed
     released_by TEXT,
-    released_at REAL
+    released_at {real}
 );
 """
+_HOLD_COLUMNS = "doc_id, goldens, reason, held_at, released, released_by, released_at"
 
 
 class Held(Exception):
@@ -83,52 +84,47 @@ class Hold:
 
 
 class HoldBook:
-    """Why each feed was held, and who released it: a table in the KB's SQLite file (review
-    records, not graph state: a rebuild neither needs nor touches them)."""
+    """Why each feed was held, and who released it: a table in the KB's database (engine.books:
+    every builder and API replica, on any host, sees one book, so a feed approved through one
+    is not held again by a builder that takes over on another). Review records, not graph
+    state: a rebuild neither needs nor touches them."""
 
-    def __init__(self, kb: KB) -> None:
+    def __init__(self, kb: KBProtocol) -> None:
         self.kb = kb
-        self._lock = threading.Lock()
-        self._db = sqlite3.connect(kb.path, check_same_thread=False, isolation_level=None,
-                                   timeout=30.0)
-        self._db.execute("PRAGMA synchronous=NORMAL")  # as the KB's own connection (WAL)
-        self._db.executescript(HOLDS_SCHEMA)
+        self._db: BookDB = kb.open_books()
+        self._db.schema(HOLDS_SCHEMA)
 
     def close(self) -> None:
-        with self._lock:
-            self._db.close()
+        self._db.close()
 
     def hold(self, doc_id: str, goldens: list[str], reason: str) -> None:
         """Record why, then mark the document held (a crash between leaves it queued: it is
-        checked again)."""
-        with self._lock:
-            self._db.execute(
-                "INSERT OR REPLACE INTO golden_holds (doc_id, goldens, reason, held_at) "
-                "VALUES (?, ?, ?, ?)", (doc_id, orjson.dumps(goldens).decode(), reason,
-                                        time.time()))
+        checked again). Holding it again starts a new record (the old release is cleared)."""
+        self._db.write([(
+            "INSERT INTO golden_holds (doc_id, goldens, reason, held_at) VALUES (?, ?, ?, ?) "
+            "ON CONFLICT (doc_id) DO UPDATE SET goldens=excluded.goldens, "
+            "reason=excluded.reason, held_at=excluded.held_at, released=NULL, "
+            "released_by=NULL, released_at=NULL",
+            (doc_id, orjson.dumps(goldens).decode(), reason, time.time()))])
         self.kb.mark_held(doc_id, reason)
 
     def get(self, doc_id: str) -> Hold | None:
         """Why ``doc_id`` was held (and how it was released), None if it never was."""
-        with self._lock:
-            row = self._db.execute("SELECT * FROM golden_holds WHERE doc_id=?",
-                                   (doc_id,)).fetchone()
-        return _hold(row) if row else None
+        rows = self._db.rows(f"SELECT {_HOLD_COLUMNS} FROM golden_holds WHERE doc_id=?",
+                             (doc_id,))
+        return _hold(rows[0]) if rows else None
 
     def list(self, *, open_only: bool = True, limit: int = 100) -> list[Hold]:
         """The holds, oldest first: the ones still held, or (``open_only`` off) all."""
         where = "WHERE released IS NULL " if open_only else ""
-        with self._lock:
-            rows = self._db.execute(f"SELECT * FROM golden_holds {where}ORDER BY held_at, "
-                                    "doc_id LIMIT ?", (limit,)).fetchall()
+        rows = self._db.rows(f"SELECT {_HOLD_COLUMNS} FROM golden_holds {where}ORDER BY "
+                             "held_at, doc_id LIMIT ?", (limit,))
         return [_hold(r) for r in rows]
 
     def approved(self, doc_id: str) -> bool:
         """Whether an admin released ``doc_id``: the guard then applies it unchecked."""
-        with self._lock:
-            row = self._db.execute("SELECT released FROM golden_holds WHERE doc_id=?",
-                                   (doc_id,)).fetchone()
-        return bool(row) and row[0] == "approved"
+        rows = self._db.rows("SELECT released FROM golden_holds WHERE doc_id=?", (doc_id,))
+        return bool(rows) and rows[0][0] == "approved"
 
     def approve(self, doc_id: str, *, user: str) -> Hold:
         """Release a held feed: it is queued again and applied without the golden check."""
@@ -154,10 +150,8 @@ class HoldBook:
         return out
 
     def _release(self, doc_id: str, how: str, user: str) -> None:
-        with self._lock:
-            self._db.execute(
-                "UPDATE golden_holds SET released=?, released_by=?, released_at=? "
-                "WHERE doc_id=?", (how, user, time.time(), doc_id))
+        self._db.write([("UPDATE golden_holds SET released=?, released_by=?, released_at=? "
+                         "WHERE doc_id=?", (how, user, time.time(), doc_id))])
         self.kb.requeue_held(doc_id)
 
 
@@ -265,7 +259,8 @@ class Guard:
     """Called by the builder's loop for the queued documents (``apply_all``); replays (start-up,
     followers, rebuild) apply without it: what they replay was checked when first applied."""
 
-    def __init__(self, kb: KB, run: Runner | None, *, holds: HoldBook | None = None) -> None:
+    def __init__(self, kb: KBProtocol, run: Runner | None, *, holds: HoldBook | None = None
+                 ) -> None:
         self.kb = kb
         self.run = run
         self.holds = holds or HoldBook(kb)

@@ -24,6 +24,7 @@ import orjson
 
 from engine import input_policy
 from engine import lease as _lease
+from engine.books import BookDB, SqliteBookDB
 from engine.lease import Lease
 from engine.oplog import OpRecord, parse_op
 from engine.oplog import to_json as ops_json
@@ -154,6 +155,12 @@ class KB:
                     pass
             _lease.forget(self.holder)
             self._db.close()
+
+    def open_books(self, sqlite_file: str | None = None) -> BookDB:
+        """A connection of its own for a review book (engine.books): this KB's file, or
+        ``sqlite_file`` beside it (the gap book keeps ``gaps.sqlite``, as it always has)."""
+        return SqliteBookDB(self.path if sqlite_file is None else
+                            self.path.with_name(sqlite_file))
 
     # -- the builder lease ----------------------------------------------------------------
     def acquire_builder(self) -> Lease:

@@ -19,7 +19,8 @@ import secrets
 import threading
 import time
 import weakref
-from collections.abc import Callable, Iterator
+import zlib
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,7 @@ import psycopg
 from psycopg.pq import TransactionStatus
 
 from engine import lease as _lease
+from engine.books import LOCK_CLASS, BookDB, Dialect, Statement
 from engine.kb import SEAL, Document, Submitted, _digest, canonical_json
 from engine.lease import BuilderBusy, Lease, LeaseLost
 from engine.oplog import OpRecord, parse_op
@@ -108,8 +110,10 @@ class PostgresKB:
     """A KB in a PostgreSQL database; the public methods are those of ``engine.kb.KB``.
 
     One connection and a lock per object (safe between threads); a second connection renews
-    the builder lease. ``path``: a file in the data dir for what stays per host (the RQL
-    definitions library and the golden-hold book open their SQLite tables there)."""
+    the builder lease. The review books (RQL definitions, golden holds, gaps) are tables of
+    the same database (``open_books``), so every replica on every host shares them.
+    ``path``: a name in the data dir for this KB on this host (no book is kept there; an
+    older version kept the definitions and holds in it)."""
 
     def __init__(self, url: str, *, data_dir: Path, lease_s: float = _lease.DEFAULT_TTL_S
                  ) -> None:
@@ -134,6 +138,11 @@ class PostgresKB:
 
     def __repr__(self) -> str:
         return f"PostgresKB({_redact(self.url)})"
+
+    def open_books(self, sqlite_file: str | None = None) -> BookDB:
+        """A connection of its own for a review book (engine.books), in this database
+        (``sqlite_file`` is the SQLite KB's name for a book's own file: not used here)."""
+        return PostgresBookDB(self.url)
 
     def close(self) -> None:
         with self._lock:
@@ -531,3 +540,63 @@ class _Heartbeat:
         self._stop.set()
         if wait and self._thread is not threading.current_thread():
             self._thread.join(timeout=5)
+
+
+class PostgresBookDB(BookDB):
+    """A review book (engine.books) in this KB's database. A dropped connection (a restart,
+    a fail-over) is opened again; reads are repeated once on the new one, writes are not (the
+    caller cannot tell whether the first try committed)."""
+
+    dialect: Dialect = "postgresql"
+    errors = (psycopg.Error, ConnectionError)
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self._lock = threading.RLock()
+        self._closed = False
+        self._conn = _connect(url)
+
+    def _db(self) -> psycopg.Connection:
+        if self._conn.broken and not self._closed:
+            self._conn = _connect(self.url)
+        return self._conn
+
+    @staticmethod
+    def _sql(sql: str) -> str:
+        return sql.replace("?", "%s")  # the books' SQL has no '?' or '%' of its own
+
+    def schema(self, ddl: str) -> None:
+        # as the KB's own schema: two processes creating tables at once would collide in
+        # PostgreSQL's catalog, so creation runs under the KB's schema lock
+        with self._lock:
+            db = self._db()
+            with db.transaction():
+                db.execute("SELECT pg_advisory_xact_lock(%s)", (_SCHEMA_LOCK,))
+                db.execute(self._ddl(ddl))
+
+    def add_column(self, table: str, column: str, decl: str) -> None:
+        self.schema(f"ALTER TABLE {table} ADD COLUMN IF NOT EXISTS {column} {decl}")
+
+    def rows(self, sql: str, args: Sequence[Any] = ()) -> list[tuple]:
+        with self._lock:
+            try:
+                return self._db().execute(self._sql(sql), tuple(args)).fetchall()
+            except psycopg.OperationalError:
+                if not self._conn.broken or self._closed:
+                    raise
+                return self._db().execute(self._sql(sql), tuple(args)).fetchall()
+
+    def write(self, statements: list[Statement], *, lock: str | None = None) -> list[int]:
+        with self._lock:
+            db = self._db()
+            with db.transaction():
+                if lock is not None:
+                    db.execute("SELECT pg_advisory_xact_lock(%s, %s)",
+                               (LOCK_CLASS, zlib.crc32(lock.encode()) - 2**31))
+                return [db.execute(self._sql(sql), tuple(args)).rowcount
+                        for sql, args in statements]
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._conn.close()

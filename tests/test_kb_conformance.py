@@ -36,11 +36,14 @@ def kb_url(request: pytest.FixtureRequest) -> str:
 
 @pytest.fixture
 def open_one(kb_url: str, tmp_path: Path) -> Iterator[Opener]:
-    """Opens KB objects on one store (two objects: two would-be builders); closes them."""
+    """Opens KB objects on one store (two objects: two would-be builders); closes them.
+    ``host``: with PostgreSQL, a data dir of that host's own (as a replica on another machine
+    has); the SQLite KB is its file, so every host there is the one data dir."""
     opened: list[KBProtocol] = []
 
-    def opener(**kw: float) -> KBProtocol:
-        kb = open_kb(kb_url, tmp_path / "data", **kw)
+    def opener(*, host: str = "a", **kw: float) -> KBProtocol:
+        data = tmp_path / ("data" if kb_url == "sqlite" or host == "a" else f"data-{host}")
+        kb = open_kb(kb_url, data, **kw)
         opened.append(kb)
         return kb
 
@@ -457,3 +460,86 @@ def test_a_builder_killed_on_another_host_frees_the_lease_at_once_on_postgresql(
         proc.kill()
         proc.wait()
         kb.close()
+
+
+# -- the review books (engine.books): one per deployment, whichever host writes -----------------
+AFFORDANCES = "affordances n := fetch ({name: n}) -['HasAffordance']-> (v)"
+
+
+def test_a_definition_saved_through_one_kb_is_seen_through_another(open_one: Opener) -> None:
+    from api.definitions import DefinitionLibrary
+
+    here, there = DefinitionLibrary(open_one()), DefinitionLibrary(open_one(host="b"))
+    try:
+        here.refresh()
+        there.refresh()
+        saved = here.save("affordances", AFFORDANCES, user="ann")
+        assert there.get("affordances") is None  # not before its refresh
+        assert there.refresh() and not there.refresh()  # changed once, then unchanged
+        seen = there.get("affordances")
+        assert seen == saved and (seen.params, seen.user) == (["n"], "ann")
+        assert there.prelude() == here.prelude() and there.version == here.version
+        here.save("uses", "uses n := fetch ({name: n}) -['CanUse']-> (v)", user="ann")
+        assert there.delete("affordances", user="bob")
+        assert here.refresh() and [d.name for d in here.list()] == ["uses"]
+        assert [(h["user"], h["deleted"]) for h in here.history("affordances")] == [
+            ("ann", False), ("bob", True)]
+    finally:
+        here.close()
+        there.close()
+
+
+def test_a_hold_approved_through_one_kb_is_approved_through_another(open_one: Opener) -> None:
+    from engine.golden_guard import HoldBook, NotHeld
+
+    a, b = open_one(), open_one(host="b")
+    doc = a.submit("feed", feed(1), source="t").id
+    builder, admin = HoldBook(a), HoldBook(b)
+    try:
+        builder.hold(doc, ["q1"], "golden 'q1' broke: cup missing")
+        assert [h.doc_id for h in admin.list()] == [doc] and not admin.approved(doc)
+        assert admin.get(doc).reason == "golden 'q1' broke: cup missing"
+        released = admin.approve(doc, user="root")
+        assert (released.released, released.released_by) == ("approved", "root")
+        assert builder.approved(doc) and builder.get(doc) == released
+        assert builder.list() == [] and builder.list(open_only=False) == [released]
+        assert [d.id for d in a.queued(5)] == [doc]  # queued again, for the builder
+        with pytest.raises(NotHeld, match="is queued, not held"):
+            builder.approve(doc, user="root")
+        builder.hold(doc, ["q2"], "golden 'q2' broke")  # held again: a new record
+        assert not admin.approved(doc) and admin.get(doc).goldens == ["q2"]
+        assert admin.release_for("q2", user="root") == [doc] and not builder.approved(doc)
+        assert builder.get(doc).released == "golden changed"
+    finally:
+        builder.close()
+        admin.close()
+
+
+def test_gaps_counted_through_one_kb_are_one_work_list_and_close_anywhere(
+        open_one: Opener) -> None:
+    from engine import gaps as gaps_module
+    from engine.gaps import GAPS_FILE, GapBook
+
+    a, b = open_one(), open_one(host="b")
+    here, there = GapBook(a.open_books(GAPS_FILE)), GapBook(b.open_books(GAPS_FILE))
+    try:
+        for book in (here, there, here):
+            book.observe("p1", {"h": "egg"}, "empty")
+        there.observe("p2", {}, "low belief")
+        assert [(g.program, g.asked) for g in here.top()] == [("p1", 3), ("p2", 1)]
+        assert here.top() == there.top() and here.count_open() == there.count_open() == 2
+        assert there.refresh() == 2  # p1 through `here` and its growth: read once
+        assert there.refresh() == 0  # nothing new: one indexed query, no rows
+        assert there.observe("p1", {"h": "egg"}, None) is not None  # answered over there
+        assert [g.program for g in here.top()] == ["p2"]
+        # an answer within REFRESH_S of the last read does not look; after it, it does
+        here.observe("p3", {}, "empty")
+        there.refresh()
+        here.observe("p4", {}, "empty")
+        assert there.observe("p4", {}, None) is None  # not read yet: nothing written
+        there._read_at -= gaps_module.REFRESH_S  # noqa: SLF001 (as if a second went by)
+        assert there.observe("p4", {}, None) is not None
+        assert {g.program for g in here.top()} == {"p2", "p3"}
+    finally:
+        here.close()
+        there.close()

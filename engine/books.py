@@ -1,0 +1,136 @@
+"""Where the review books live: the RQL definitions library (``api.definitions``), the
+golden-hold book (``engine.golden_guard.HoldBook``) and the gap book (``engine.gaps``).
+
+Why here and not in a file per host: these books are shared state of the whole deployment
+(a definition saved through one API replica must answer on another; a feed an admin approved
+must stay approved after the builder fails over to another host), so they live in the KB's
+own database: the SQLite KB's file (the gap book in ``gaps.sqlite`` beside it, as before), or
+tables of the PostgreSQL KB's database. A book gets a :class:`BookDB` from its KB
+(``KBProtocol.open_books``; the PostgreSQL one is ``engine.kb_postgres.PostgresBookDB``)
+and writes its SQL once, in the subset both dialects run: ``?`` placeholders, ``INSERT ...
+ON CONFLICT ... DO UPDATE``, and ``{serial}`` / ``{real}`` / ``{bigint}`` in a schema for
+the only type names that differ. tests/test_kb_conformance.py runs the books on both KBs.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+__all__ = ["BookDB", "SqliteBookDB", "open_book_db", "LOCK_CLASS", "TYPES"]
+
+Dialect = Literal["sqlite", "postgresql"]
+Statement = tuple[str, Sequence[Any]]
+TYPES: dict[str, dict[str, str]] = {
+    "sqlite": {"serial": "INTEGER PRIMARY KEY AUTOINCREMENT", "real": "REAL",
+               "bigint": "INTEGER"},
+    "postgresql": {"serial": "BIGSERIAL PRIMARY KEY", "real": "DOUBLE PRECISION",
+                   "bigint": "BIGINT"},
+}
+# pg_advisory_xact_lock(class, key): the class of the books' locks (the KB's schema lock is
+# a one-key lock, a different space), the key the book's name.
+LOCK_CLASS = 0x424F4F4B - 2**31  # 'BOOK', as a signed int4
+
+
+class BookDB:
+    """One connection of one book onto its KB's database, with a lock (thread-safe).
+
+    ``rows`` reads; ``write`` runs statements in one transaction, serialized against every
+    other writer of the same ``lock`` name in any process on any host: an ``{serial}`` or
+    ``MAX(rev) + 1`` counter then grows in commit order, so a reader polling it never skips
+    a row committed late with a smaller number (PostgreSQL hands out sequence values at
+    insert, not at commit)."""
+
+    dialect: Dialect
+    errors: tuple[type[BaseException], ...]  # the driver's errors (a caller may log them)
+
+    def schema(self, ddl: str) -> None:
+        """Create the book's tables (``{serial}``, ``{real}``, ``{bigint}`` spelled per
+        dialect); a no-op on an existing database."""
+        raise NotImplementedError
+
+    def add_column(self, table: str, column: str, decl: str) -> None:
+        """Add a column a newer version of a book needs to a table an older one made."""
+        raise NotImplementedError
+
+    def rows(self, sql: str, args: Sequence[Any] = ()) -> list[tuple]:
+        raise NotImplementedError
+
+    def write(self, statements: list[Statement], *, lock: str | None = None) -> list[int]:
+        """Run ``statements`` in one transaction; the row count of each."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def _ddl(self, ddl: str) -> str:
+        return ddl.format(**TYPES[self.dialect])
+
+
+class SqliteBookDB(BookDB):
+    """A book in an SQLite file (WAL: the KB's readers and writers do not block it)."""
+
+    dialect: Dialect = "sqlite"
+    errors = (sqlite3.Error,)
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.RLock()
+        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None,
+                                   timeout=30.0)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA synchronous=NORMAL")
+
+    def schema(self, ddl: str) -> None:
+        with self._lock:
+            self._db.executescript(self._ddl(ddl))
+
+    def add_column(self, table: str, column: str, decl: str) -> None:
+        with self._lock:
+            have = {row[1] for row in self._db.execute(f"PRAGMA table_info({table})")}
+            if column not in have:
+                try:
+                    self._db.execute(f"ALTER TABLE {table} ADD COLUMN {column} "
+                                     f"{self._ddl(decl)}")
+                except sqlite3.OperationalError as exc:  # another process added it first
+                    if "duplicate column" not in str(exc):
+                        raise
+
+    def rows(self, sql: str, args: Sequence[Any] = ()) -> list[tuple]:
+        with self._lock:
+            return self._db.execute(sql, tuple(args)).fetchall()
+
+    def write(self, statements: list[Statement], *, lock: str | None = None) -> list[int]:
+        # BEGIN IMMEDIATE takes SQLite's one write lock: writers are serialized anyway.
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                counts = [self._db.execute(sql, tuple(args)).rowcount
+                          for sql, args in statements]
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
+            return counts
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+
+def open_book_db(kb: str, data_dir: Path, sqlite_file: str) -> BookDB:
+    """A book's database for the ``ROBOBRAIN_KB`` setting ``kb`` without opening the KB
+    (a CLI command that only reads a book): 'sqlite' is ``data_dir/sqlite_file``, a
+    postgresql:// URL that database."""
+    if kb == "sqlite":
+        return SqliteBookDB(Path(data_dir) / sqlite_file)
+    if kb.startswith(("postgresql://", "postgres://")):
+        from engine.kb_postgres import PostgresBookDB  # psycopg only for this KB (as open_kb)
+
+        return PostgresBookDB(kb)
+    raise ValueError(f"KB '{kb[:40]}' is not known: use 'sqlite' or "
+                     "postgresql://user:password@host:port/database (ROBOBRAIN_KB)")

@@ -35,6 +35,7 @@ from learners.srnn.experiment import (  # noqa: E402
     run_motion,
     run_motion_nested,
 )
+from learners.srnn.train import MODELS  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,6 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny sizes and 3 iterations")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--batch", type=int, default=None)
+    ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
     ap.add_argument("--noise-scale", type=float, default=None,
                     help="multiply the noise curriculum's steps (0: no noise; an ablation)")
     ap.add_argument("--json", type=Path, default=None, help="write the table as JSON here")
@@ -56,10 +59,16 @@ def main(argv: list[str] | None = None) -> int:
                                                                 seed=args.seed)
     if args.iterations is not None:
         config["iterations"] = args.iterations
+        if args.nested:  # the checkpoints scored: a third, two thirds and the whole run
+            config["checkpoints"] = sorted({max(1, args.iterations * k // 3)
+                                            for k in (1, 2, 3)})
+    if args.batch is not None:
+        config["batch"] = args.batch
     if args.noise_scale is not None:
         config["noise_scale"] = args.noise_scale
     started = time.perf_counter()
-    out = (run_motion_nested if args.nested else run_motion)(config, progress=lambda stage, done, total: print(
+    run = run_motion_nested if args.nested else run_motion
+    out = run(config, models=tuple(args.models), progress=lambda stage, done, total: print(
         f"  {stage}: {done}/{total}", file=sys.stderr, flush=True))
     total = time.perf_counter() - started
     d = out["data"]

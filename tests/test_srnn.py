@@ -318,3 +318,18 @@ def test_nested_motion_run_selects_on_validation_and_tests_once() -> None:
                                "iterations": best["iterations"]}
     assert row["val_error"] == best["val_error"] and len(row["error"]) == 5
     assert out["rows"]["zero_velocity"]["error"] != out["rows"]["zero_velocity"]["val_error"]
+
+
+def test_split_legs_graph_gives_each_leg_its_own_node_rnn(engine: Engine) -> None:
+    graph = motion_graph(split_legs=True)
+    _store(engine, graph)
+    assert read_stgraph(engine.store, graph.name) == graph  # knowledge, not code
+    assert frame_layout(graph) == frame_layout(motion_graph())  # the same frames
+    torch.manual_seed(4)
+    a = SRNN(graph, edge_fc=4, edge_hidden=4, node_hidden=4, node_fc=4)
+    b = SRNN(graph, edge_fc=4, edge_hidden=4, node_hidden=4, node_fc=4)
+    assert sorted(a.node_rnns) == ["arm", "left_leg", "right_leg", "spine"]
+    h = hybrid(a, b, "left_leg")  # Fig. 5.9: only the left leg's nodeRNN is swapped
+    for key, value in h.state_dict().items():
+        want = (b if key.startswith("node_rnns.left_leg.") else a).state_dict()[key]
+        assert torch.equal(value, want), key

@@ -217,22 +217,30 @@ def _edges(pairs: Sequence[tuple[str, str, str]]) -> tuple[STEdge, ...]:
     return tuple(STEdge(t, (a, b) if b else (a,)) for t, a, b in pairs)
 
 
-def motion_graph() -> STGraph:
-    """Fig. 5.5a: spine, two arms, two legs; arms and legs share nodeRNNs by type."""
+def motion_graph(*, split_legs: bool = False) -> STGraph:
+    """Fig. 5.5a: spine, two arms, two legs; arms and legs share nodeRNNs by type.
+
+    ``split_legs``: the left and the right leg get nodeRNNs of their own (node types
+    ``left_leg`` / ``right_leg``, so their edges get their own types too), as the chapter
+    models them for the hybrid motion of Fig. 5.9 (``human_motion_split_legs``)."""
+    lt, rt = ("left_leg", "right_leg") if split_legs else ("leg", "leg")
     nodes = (STNode("spine", "spine", 6, {"joints": ["chest", "neck"]}),
              STNode("right_arm", "arm", 4, {"joints": ["right_shoulder", "right_elbow"]}),
              STNode("left_arm", "arm", 4, {"joints": ["left_shoulder", "left_elbow"]}),
-             STNode("right_leg", "leg", 7, {"joints": ["right_hip", "right_knee",
-                                                        "right_ankle"]}),
-             STNode("left_leg", "leg", 7, {"joints": ["left_hip", "left_knee", "left_ankle"]}))
-    return STGraph("human_motion", nodes, _edges([
+             STNode("right_leg", rt, 7, {"joints": ["right_hip", "right_knee",
+                                                    "right_ankle"]}),
+             STNode("left_leg", lt, 7, {"joints": ["left_hip", "left_knee", "left_ankle"]}))
+    r, lft = ("_right", "_left") if split_legs else ("", "")
+    return STGraph("human_motion_split_legs" if split_legs else "human_motion", nodes, _edges([
         ("spine_arm", "spine", "right_arm"), ("spine_arm", "spine", "left_arm"),
-        ("spine_leg", "spine", "right_leg"), ("spine_leg", "spine", "left_leg"),
+        (f"spine{r}_leg", "spine", "right_leg"), (f"spine{lft}_leg", "spine", "left_leg"),
         ("arm_arm", "right_arm", "left_arm"), ("leg_leg", "right_leg", "left_leg"),
-        ("arm_leg", "right_arm", "right_leg"), ("arm_leg", "left_arm", "left_leg"),
+        (f"arm{r}_leg", "right_arm", "right_leg"), (f"arm{lft}_leg", "left_arm", "left_leg"),
         ("spine_t", "spine", ""), ("arm_t", "right_arm", ""), ("arm_t", "left_arm", ""),
-        ("leg_t", "right_leg", ""), ("leg_t", "left_leg", "")]),
-        "human motion (dissertation Fig. 5.5a): DeepMimic joints as exponential maps").check()
+        (f"{rt}_t", "right_leg", ""), (f"{lt}_t", "left_leg", "")]),
+        "human motion (dissertation Fig. 5.5a): DeepMimic joints as exponential maps"
+        + ("; left and right leg with nodeRNNs of their own (Fig. 5.9)" if split_legs
+           else "")).check()
 
 
 def activity_graph(objects: int = 3, dims_h: int = 8, dims_o: int = 6) -> STGraph:

@@ -90,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--iohmm-min-vars", default="0.01,0.03,0.1,0.3",
                     help="(A)IO-HMM emission variance floors, chosen like the states "
                          "(0.01 alone: the first version's)")
+    ap.add_argument("--augment", default="window", choices=("window", "subset"),
+                    help="training sub-sequences: the authors' contiguous runs after step 0 "
+                         "(window) or the first version's ordered subsets (subset)")
     ap.add_argument("--epochs", type=int, default=60)
     ap.add_argument("--copies", type=int, default=4)
     ap.add_argument("--quick", action="store_true", help="2 folds, small nets, 4 epochs")
@@ -111,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     rnn_seeds = [int(s) for s in (args.rnn_seeds or args.seeds).split(",")]
     cfg = {"folds": 2 if args.quick else 5, "epochs": 4 if args.quick else args.epochs,
            "hidden": 8 if args.quick else 64, "fusion": 8 if args.quick else 64,
-           "road_hidden": args.road_hidden,
+           "road_hidden": args.road_hidden, "augment": args.augment,
            "eval_every": 2 if args.quick else 5, "copies": 1 if args.quick else args.copies,
            "iohmm_states": (2,) if args.quick else (2, 3, 4),
            "iohmm_iters": 5 if args.quick else 40, "iohmm_covariance": args.iohmm_covariance,

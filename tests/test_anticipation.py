@@ -89,6 +89,28 @@ def test_augmentation_keeps_the_first_step_pads_left_and_balances(ds13) -> None:
     assert all(x.tobytes() in rows for x in X)
 
 
+def test_the_authors_augmentation_is_step_0_then_a_contiguous_run(ds13) -> None:
+    """createData of the authors' code: ll = [0] + range(s0, s1), a contiguous window from a
+    random start (NeuralModels' sampleSubSequences), so early contexts end the sequence."""
+    X = np.arange(7, dtype=np.float32)[None, :, None].repeat(40, 0) + 1.0  # step k holds k + 1
+    y = np.repeat([0, 1], 20)
+    Xa, _ = augment(X, y, copies=5, min_len=4, seed=1, scheme="window")
+    ends = set()
+    for seq in Xa[:, :, 0]:
+        steps = seq[seq > 0].astype(int) - 1
+        assert steps.size >= 4 and steps[0] == 0
+        run = steps[1:] if steps.size > 1 and steps[1] != 1 else steps
+        assert (np.diff(run) == 1).all(), steps  # contiguous after the kept first step
+        ends.add(int(steps[-1]))
+    assert min(ends) <= 4  # runs that stop before the last step (early contexts) occur
+    # the first version's subsets skip steps; "window" never does
+    Xs, _ = augment(X, y, copies=5, min_len=4, seed=1, scheme="subset")
+    gaps = [np.diff(s[s > 0]).max() for s in Xs[:, :, 0]]
+    assert max(gaps) > 1
+    with pytest.raises(DataError, match="unknown augmentation scheme 'shuffle'"):
+        augment(X, y, scheme="shuffle")
+
+
 def test_algorithm_3_and_the_section_4_9_3_metrics_by_hand() -> None:
     # 3 events, 2 steps, classes (straight, left, right)
     probs = np.array([

@@ -2,9 +2,9 @@
 
 The released features are 7 steps of 0.8 s before each maneuver (README of the data). Folds
 are stratified over all events with a fixed seed, never the authors' single released split.
-Augmentation follows the authors' anticipation code as we read it: each training event also
-appears as random order-preserving sub-sequences of at least ``min_len`` steps that keep the
-first step, left zero-padded to the full length, so the model sees short contexts; balancing
+Augmentation follows the authors' anticipation code: each training event also appears as
+random contiguous runs of at least ``min_len`` steps with the first step kept before them,
+left zero-padded to the full length, so the model sees short (early) contexts; balancing
 replicates those samples so every maneuver contributes the same number of sequences.
 """
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DATA_FILES", "STEP_S", "STRAIGHT", "Dataset", "DataError", "augment",
+__all__ = ["AUGMENT_SCHEMES", "DATA_FILES", "STEP_S", "STRAIGHT", "Dataset", "DataError", "augment",
            "data_dir", "load", "stratified_folds", "validation_split"]
 
 STEP_S = 0.8
@@ -127,17 +127,28 @@ def validation_split(idx: np.ndarray, y: np.ndarray, share: float = 0.2,
     return np.setdiff1d(idx, val_arr), val_arr
 
 
+AUGMENT_SCHEMES = ("window", "subset")
+
+
 def augment(X: np.ndarray, y: np.ndarray, *, copies: int = 10, min_len: int = 4,
-            balance: bool = True, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+            balance: bool = True, seed: int = 0, scheme: str = "subset"
+            ) -> tuple[np.ndarray, np.ndarray]:
     """Training sequences: each event as itself plus random sub-sequences, class-balanced.
 
-    A sub-sequence keeps step 0 and an ordered random subset of the later steps (``min_len``
-    steps at least), placed at the end of the window with zeros before it. With ``balance``
-    every class gets as many sequences as the largest one (more copies of rarer classes).
+    ``window`` is the authors' (``createData`` of their anticipation code, NeuralModels'
+    ``sampleSubSequences`` with ``copy_start_state``): a contiguous run of ``l`` steps,
+    ``min_len <= l <= T``, from a random start, with step 0 put before it when the run
+    starts later, so short *early* contexts end where the loss weighs most. ``subset`` (the
+    first version's reading) keeps step 0 and an ordered random subset of the later steps,
+    ``min_len`` steps at least. Either is placed at the end of the window with zeros
+    before it. With ``balance`` every class gets as many sequences as the largest one.
     """
     n, t, _ = X.shape
     if not 1 <= min_len <= t:
         raise DataError(f"min_len must be in 1..{t}, got {min_len}")
+    if scheme not in AUGMENT_SCHEMES:
+        raise DataError(f"unknown augmentation scheme {scheme!r}; one of "
+                        f"{', '.join(AUGMENT_SCHEMES)}")
     rng = np.random.default_rng(seed)
     counts = np.bincount(y)
     target = int(counts.max()) * (copies + 1)
@@ -151,11 +162,26 @@ def augment(X: np.ndarray, y: np.ndarray, *, copies: int = 10, min_len: int = 4,
             if j < members.size:
                 out_x.append(X[i])  # every event once as it is
             else:
-                length = int(rng.integers(min_len, t + 1))
-                later = np.sort(rng.choice(np.arange(1, t), size=length - 1, replace=False))
+                steps = _window(rng, t, min_len) if scheme == "window" else \
+                    _subset(rng, t, min_len)
                 seq = np.zeros_like(X[i])
-                seq[t - length:] = X[i][np.concatenate(([0], later))]
+                seq[t - steps.size:] = X[i][steps]
                 out_x.append(seq)
             out_y.append(int(c))
     order = rng.permutation(len(out_y))
     return np.stack(out_x)[order], np.array(out_y, dtype=np.int64)[order]
+
+
+def _window(rng: np.random.Generator, t: int, min_len: int) -> np.ndarray:
+    """Step 0, then a contiguous run [start, start + l) (just the run when it starts at 0)."""
+    length = int(rng.integers(min_len, t + 1))
+    start = int(rng.integers(0, t - length + 1))
+    run = np.arange(start, start + length)
+    return run if start == 0 else np.concatenate(([0], run))
+
+
+def _subset(rng: np.random.Generator, t: int, min_len: int) -> np.ndarray:
+    """Step 0 and an ordered random subset of the later steps, ``min_len`` steps in all."""
+    length = int(rng.integers(min_len, t + 1))
+    later = np.sort(rng.choice(np.arange(1, t), size=length - 1, replace=False))
+    return np.concatenate(([0], later))

@@ -113,7 +113,7 @@ def run_cv(ds: Dataset, method: str, config: Mapping[str, Any], seed: int = 0,
         train = np.setdiff1d(np.arange(ds.y.size), test)
         fit, val = validation_split(train, ds.y, 0.2, seed=seed * 100 + f)
         Xa, ya = augment(ds.X[fit], ds.y[fit], copies=int(config.get("copies", 4)),
-                         seed=seed * 100 + f)
+                         seed=seed * 100 + f, scheme=str(config.get("augment", "window")))
         model = make_model(method, ds, config, seed * 100 + f)
         snaps = _snapshots(model, Xa, ya, ds.X[val], ds.X[test])
         yv, yt = ds.y[val], ds.y[test]

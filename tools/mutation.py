@@ -46,7 +46,7 @@ MODULES: dict[str, tuple[str, ...]] = {
     "engine/inference/": ("tests/test_inference.py", "tests/test_inference_explain.py",
                           "tests/test_inference_morphy.py", "tests/test_inference_undo.py",
                           "tests/test_inference_scores.py", "tests/test_inference_checks.py",
-                          "tests/test_inference_resolve.py",
+                          "tests/test_inference_resolve.py", "tests/test_inference_media.py",
                           "tests/test_inference_fig63.py",
                           "tests/test_inference_same_feed.py", "tests/test_handlers.py",
                           "tests/test_beliefs.py", "tests/test_documents.py",

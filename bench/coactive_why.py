@@ -16,9 +16,17 @@ decide the comparison:
 3. Candidates per context (``--part candidates``, on the synthetic world's training seed,
    which samples in milliseconds): with more candidates, the first one better than the top
    is further from the best, and MMP's "optimal demonstration" is wrong more often.
+4. The protocol (``--part protocol``): fresh candidates at every iteration vs the task's
+   labelled pool re-ranked at every iteration (Table 2.1 was measured on expert-labelled
+   datasets, 60-80 trajectories per task). On a pool MMP-online's demonstrations contradict
+   each other (a later click on another trajectory of the same set: section 2.6.2's
+   "contradictory training examples"); with fresh candidates they never can. Also the
+   earlier Manual (the users' shared-structure coefficients 3.0 / 2.0) beside the one
+   written from task knowledge.
 
     .venv/bin/python bench/coactive_why.py            # 4 users x 3 classes x 2 tasks
     .venv/bin/python bench/coactive_why.py --part candidates
+    .venv/bin/python bench/coactive_why.py --part protocol
     .venv/bin/python bench/coactive_why.py --quick
 """
 
@@ -36,10 +44,10 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from learners.coactive import experiments as ex  # noqa: E402
-from learners.coactive.algorithms import TPP, MMPOnline, ranking  # noqa: E402
+from learners.coactive.algorithms import TPP, Geometric, Manual, MMPOnline, ranking  # noqa: E402
 from learners.coactive.session import run_online  # noqa: E402
 from learners.coactive.users import Feedback, User  # noqa: E402
-from learners.coactive.world import TASK_CLASSES, Context  # noqa: E402
+from learners.coactive.world import LIFT, TASK_CLASSES, UPRIGHT, Context  # noqa: E402
 
 KINDS = ("click-one-to-replace-top", "click-one-from-5", "waypoint-correction",
          "approximate-argmax")
@@ -77,18 +85,20 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="2 users x 1 task per class")
     ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache")
     ap.add_argument("--part", nargs="*", default=["feedback", "units"],
-                    choices=["feedback", "units", "candidates"],
+                    choices=["feedback", "units", "candidates", "protocol"],
                     help="which diagnostics (default: feedback and units, on the pybullet "
                     "world)")
     ap.add_argument("--json", type=Path, default=None, help="default: bench/results/"
                     "coactive_why.json (coactive_why_candidates.json for that part alone)")
     args = ap.parse_args()
     if args.json is None:
-        alone = args.part == ["candidates"]
+        alone = args.part in (["candidates"], ["protocol"])
         args.json = ROOT / "bench" / "results" / (
-            "coactive_why_candidates.json" if alone else "coactive_why.json")
+            f"coactive_why_{args.part[0]}.json" if alone else "coactive_why.json")
     if "candidates" in args.part:
         candidates(args)
+    if "protocol" in args.part:
+        protocol(args)
     if {"feedback", "units"} & set(args.part):
         pybullet(args)
 
@@ -128,6 +138,84 @@ def candidates(args: argparse.Namespace) -> None:
     args.json.parent.mkdir(parents=True, exist_ok=True)
     path = args.json if args.part == ["candidates"] else args.json.with_name(
         args.json.stem + "_candidates.json")
+    path.write_text(json.dumps(out, indent=1))
+
+
+class EarlierManual:
+    """The Manual baseline before this change, for comparison only: ``3.0 x upright -
+    2.0 x lift - length``, the coefficients of the users' shared structure (users.py)."""
+
+    name = "Manual (users' coefficients)"
+
+    def scores(self, ctx: Context) -> np.ndarray:
+        s = -ctx.length.copy()
+        if "liquid" in ctx.obj.attributes:
+            s += 3.0 * ctx.phi_E[:, UPRIGHT].sum(axis=1)
+        if "fragile" in ctx.obj.attributes:
+            s -= 2.0 * ctx.phi_E[:, LIFT].sum(axis=1)
+        return s
+
+
+def contradiction_share(user: User, stream: list[Context], c: float, scale: np.ndarray
+                        ) -> float:
+    """In MMP-online's own session: the share of its demonstrations that a later one
+    contradicts (another trajectory of the same candidate set taken as the optimum)."""
+    mmp = MMPOnline(C=c, scale=scale)
+    demos: list[tuple[str, int]] = []
+    for ctx in stream:
+        order = ranking(mmp, ctx)
+        fb = user.feedback(ctx, order, ex.REPLACE_TOP)
+        demos.append((ctx.key, int(fb.index) if fb.index is not None else int(order[0])))
+        mmp.update(ctx, int(order[0]), fb)
+    hit = [any(b[0] == a[0] and b[1] != a[1] for b in demos[i + 1:])
+           for i, a in enumerate(demos)]
+    return float(np.mean(hit))
+
+
+def protocol(args: argparse.Namespace) -> None:
+    """Part 4: fresh candidates vs a labelled pool on the pybullet training world."""
+    users_n, tasks = (2, 1) if args.quick else (4, 2)
+    out: dict = {}
+    print("4. protocol (pybullet training world 100, click-one-to-replace-top, nDCG@1 mean "
+          "over 20 feedbacks per class manipulation / environment / human, and mean):")
+    for pool in (0, 4):
+        cfg = ex.Config(world=ex.ManipulationWorld.name, cache_dir=str(args.cache),
+                        seeds=(100,), users=users_n, candidates=15, tasks_per_class=tasks,
+                        train_seeds=(100,), pool=pool)
+        scale = ex.learner_scale(cfg)
+        runs = list(ex._runs(cfg, cfg.seeds))
+        streams = {(cls, t): ex._task_stream(runs[0][1], cls, t, cfg.iterations,
+                                             50_000 + 10_000 * t, pool=pool)
+                   for cls in TASK_CLASSES for t in range(tasks)}
+        makers: dict = {"Geometric": Geometric, "Manual": Manual,
+                        "Manual (users' coefficients)": EarlierManual,
+                        "TPP": lambda sc=scale: TPP(scale=sc)}
+        for c in ex.C_GRID:
+            makers[f"MMP-online C={c:g}"] = lambda c=c, sc=scale: MMPOnline(C=c, scale=sc)
+        label = f"pool of {pool} x 15" if pool else "fresh 15 per iteration"
+        res: dict = {}
+        for name, make in makers.items():
+            per = {cls: [] for cls in TASK_CLASSES}
+            for _, _, user in runs:
+                for (cls, _t), stream in streams.items():
+                    per[cls].append(run_online(make(), user, stream,
+                                               ex.REPLACE_TOP).mean()["ndcg@1"])
+            row = [float(np.mean(per[cls])) for cls in TASK_CLASSES]
+            res[name] = row + [float(np.mean(row))]
+            print(f"  {label:<24} {name:<30} " + " ".join(f"{v:.3f}" for v in res[name]),
+                  flush=True)
+        best = max((k for k in res if k.startswith("MMP")), key=lambda k: res[k][-1])
+        c_best = float(best.split("=")[1])
+        share = [contradiction_share(u, st, c_best, scale)
+                 for _, _, u in runs for st in streams.values()]
+        res["mmp_best"] = best
+        res["mmp_contradicted"] = float(np.mean(share))
+        print(f"  {label:<24} MMP-online's demonstrations contradicted by a later one "
+              f"({best}): {np.mean(share):.1%}")
+        out[label] = res
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    path = args.json if args.part == ["protocol"] else args.json.with_name(
+        args.json.stem + "_protocol.json")
     path.write_text(json.dumps(out, indent=1))
 
 

@@ -99,7 +99,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(OUT / "anticipation_table.json"))
     ap.add_argument("--figures-from", metavar="JSON",
                     help="only redraw the PNGs of an earlier run from its JSON")
+    ap.add_argument("--fpp-from", metavar="JSON", nargs="+",
+                    help="only print Table 4.2 (fpp rates) from earlier runs' JSON")
     args = ap.parse_args(argv)
+    if args.fpp_from:
+        fpp_from([Path(p) for p in args.fpp_from])
+        return 0
     if args.figures_from:
         figures_from(Path(args.figures_from))
         print(f"redrew the figures of {args.figures_from}")
@@ -260,6 +265,30 @@ def _figures(stem: Path, classes: tuple[str, ...], curves: dict[str, list[float]
     fig.tight_layout()
     fig.savefig(f"{stem}_confusion.png", dpi=120)
     plt.close(fig)
+
+
+def fpp_from(paths: list[Path]) -> None:
+    """Table 4.2 from runs saved before ``fpp_rate`` was a metric: each fold's fpp count over
+    its driving straight events (the folds rebuilt from the run's setting and seeds)."""
+    from learners.anticipation.data import stratified_folds
+
+    print("| setting | method | nested fpp (%) | authors' fpp (%) | paper fpp (%) |")
+    print("|---|---|---|---|---|")
+    for path in paths:
+        d = json.loads(path.read_text())
+        setting, dims = d["setting"].split("-")
+        ds = load(setting, int(dims))
+        k = int(d["config"].get("folds", 5))
+        pub = FPP_PUBLISHED.get(d["setting"], {})
+        for m, r in d["results"].items():
+            straight = [int((ds.y[f] == 0).sum()) for seed in r.get("seeds") or d["seeds"]
+                        for f in stratified_folds(ds.y, k, seed)]
+            cells = []
+            for rows in (r["folds_nested"], r["folds_authors"]):
+                v = np.array([row["fpp"] / n for row, n in zip(rows, straight, strict=True)])
+                se = v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0
+                cells.append(f"{100 * v.mean():.1f}±{100 * se:.1f}")
+            print(f"| {d['setting']} | {m} | {cells[0]} | {cells[1]} | {pub.get(m, '-')} |")
 
 
 def figures_from(path: Path) -> None:

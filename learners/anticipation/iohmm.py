@@ -93,7 +93,7 @@ class IOHMM:
         diff = z[:, :, None, :] - s[..., None] * self.mu
         if self.covariance == "full":
             chol = np.linalg.cholesky(self.var)  # (K, Dz, Dz)
-            sol = np.linalg.solve(chol[None, None], diff[..., None])[..., 0]
+            sol = np.einsum("ntkd,ked->ntke", diff, np.linalg.inv(chol))  # L^-1 (z - mean)
             logdet = 2 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(-1)
             log_b = -0.5 * ((sol ** 2).sum(-1) + logdet + diff.shape[-1] * _LOG2PI)
         else:

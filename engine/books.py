@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import sqlite3
 import threading
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
-__all__ = ["BookDB", "SqliteBookDB", "open_book_db", "LOCK_CLASS", "TYPES"]
+__all__ = ["BookDB", "SqliteBookDB", "open_book_db", "lock_key", "LOCK_CLASS", "TYPES"]
 
 Dialect = Literal["sqlite", "postgresql"]
 Statement = tuple[str, Sequence[Any]]
@@ -33,6 +34,11 @@ TYPES: dict[str, dict[str, str]] = {
 # pg_advisory_xact_lock(class, key): the class of the books' locks (the KB's schema lock is
 # a one-key lock, a different space), the key the book's name.
 LOCK_CLASS = 0x424F4F4B - 2**31  # 'BOOK', as a signed int4
+
+
+def lock_key(name: str) -> int:
+    """The advisory lock key of the writers of book ``name`` (a signed int4)."""
+    return zlib.crc32(name.encode()) - 2**31
 
 
 class BookDB:

@@ -19,7 +19,6 @@ import secrets
 import threading
 import time
 import weakref
-import zlib
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
@@ -30,7 +29,7 @@ import psycopg
 from psycopg.pq import TransactionStatus
 
 from engine import lease as _lease
-from engine.books import LOCK_CLASS, BookDB, Dialect, Statement
+from engine.books import LOCK_CLASS, BookDB, Dialect, Statement, lock_key
 from engine.kb import SEAL, Document, Submitted, _digest, canonical_json
 from engine.lease import BuilderBusy, Lease, LeaseLost
 from engine.oplog import OpRecord, parse_op
@@ -592,7 +591,7 @@ class PostgresBookDB(BookDB):
             with db.transaction():
                 if lock is not None:
                     db.execute("SELECT pg_advisory_xact_lock(%s, %s)",
-                               (LOCK_CLASS, zlib.crc32(lock.encode()) - 2**31))
+                               (LOCK_CLASS, lock_key(lock)))
                 return [db.execute(self._sql(sql), tuple(args)).rowcount
                         for sql, args in statements]
 

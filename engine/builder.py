@@ -85,6 +85,10 @@ class GraphBuilder:
         self.edge_types = EdgeTypes()
         # Checks each queued document against the golden queries (set by the runtime).
         self.guard: Guard | None = None
+        # Shortcuts for the common records of a large feed (a new node or edge built with
+        # what its spec asserts at once); off, every record takes the general merge path
+        # (tests/test_builder_fastpath.py: both give the same graph and ops).
+        self.bulk = True
 
     # -- driving --------------------------------------------------------------------------
     def run(
@@ -205,6 +209,7 @@ class GraphBuilder:
         """Each spec's node, merged with what the spec asserts: (the stored records read,
         the merged records by handle, ref -> handle). Appends ``+n`` ops."""
         store, resolver, doc_id, at = self.store, self.resolver, doc.id, doc.received_at
+        bulk = self.bulk
         # Exact handles first, in one batched read; then names (which may refer to them).
         exact = [s for s in specs if s.get("handle")]
         named = [s for s in specs if not s.get("handle")]
@@ -223,6 +228,14 @@ class GraphBuilder:
                 else:
                     old = existing[handle] = store.get_nodes([handle]).get(handle)
                 if old is None:
+                    type_ = spec.get("type") or DEFAULT_NODE_TYPE
+                    if bulk and type_ in NODE_TYPES and "media" not in spec:  # a new node,
+                        props = spec.get("props")  # built with what the spec asserts at once
+                        pending[handle] = Node(
+                            handle, spec.get("name") or display_name(handle), type_, 0.5,
+                            dict(props) if props else {}, [], [doc_id], at, at)
+                        ops.append(NodeOp("+n", handle))
+                        continue
                     node = self._new_node(handle, spec, at)
                     ops.append(NodeOp("+n", handle))
                 else:
@@ -257,18 +270,23 @@ class GraphBuilder:
         """The feed's edges by key, as this document alone asserts them."""
         doc_id, at = doc.id, doc.received_at
         known = self.edge_types.known
+        checked: set[str] = set()  # the feed's edge types found in the registry
         edges: dict[EdgeKey, Edge] = {}
         for spec in specs:
             type_ = spec["type"]
-            if not known(type_):
-                raise BuildError(str(UnknownEdgeType(type_, known=self.edge_types.names())))
+            if type_ not in checked:
+                if not known(type_):
+                    raise BuildError(str(UnknownEdgeType(type_, known=self.edge_types.names())))
+                checked.add(type_)
             src, dst = ref_handle[spec["src"]], ref_handle[spec["dst"]]
             key = (src, type_, dst)
+            props = spec.get("props")
             edge = edges.get(key)
             if edge is None:
-                edge = edges[key] = Edge(src, type_, dst, fresh, {}, [doc_id], at, at)
-            if "props" in spec:
-                edge.props.update(spec["props"])
+                edges[key] = Edge(src, type_, dst, fresh, dict(props) if props else {},
+                                  [doc_id], at, at)
+            elif props:
+                edge.props.update(props)
         return edges
 
     def _settle_edges(self, doc: Document, edges: dict[EdgeKey, Edge], ops: list[Op]) -> list[Edge]:
@@ -276,6 +294,9 @@ class GraphBuilder:
         ``+e`` and ``~e`` ops)."""
         doc_id = doc.id
         old_edges = self.store.get_edges(edges)
+        if not old_edges and self.bulk:  # all new (a source's first feed): nothing to merge
+            ops.extend([EdgeOp("+e", *key) for key in edges])
+            return list(edges.values())
         changed: list[Edge] = []
         for key, new in edges.items():
             old = old_edges.get(key)

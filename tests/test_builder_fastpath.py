@@ -16,10 +16,12 @@ from engine.kb import KB, canonical_json
 from engine.memory import MemoryStore
 from engine.model import Edge, Node
 from engine.normalize import name_key
+from engine.runtime import Engine
+from engine.settings import Settings
 from engine.store import graph_signature
 from ingest.bulk import fast_body
 from ingest.errors import FeedError
-from ingest.parser import feed_body, submit_feeds, validate
+from ingest.parser import _document, feed_body, submit_feeds, validate
 from ingest.wordnet import wordnet_feeds
 
 
@@ -239,3 +241,42 @@ def test_bulk_body_of_every_near_miss_string_is_the_schemas_or_none(where, key):
             assert slow is not None, value
             assert canonical_json(fast) == canonical_json(slow), value
     assert taken or key == "type"  # some are kept as they are (none is a type)
+
+
+# -- the builder's bulk union, end to end -------------------------------------------------
+def _ingest(tmp_path, name: str, feeds: list[dict], *, fast: bool) -> tuple:
+    """(graph signature, ops log) of ``feeds`` submitted and built through one path."""
+    engine = Engine(Settings(data_dir=tmp_path / name, starter_knowledge="none"))
+    try:
+        engine.builder.bulk = fast
+        # submit_feeds' documents, received at one time in both runs (timestamps are data)
+        engine.kb.submit_many([_document(f, bulk=fast) for f in feeds], seal=True,
+                              received_at=1.7e9)
+        report = engine.drain()
+        assert report.rejected == 0
+        ops = [(doc_id, [op.to_json() for op in doc_ops]) for _, doc_id, doc_ops in engine.kb.ops()]
+        return graph_signature(engine.store), ops
+    finally:
+        engine.close()
+
+
+def test_wordnet_slice_gives_the_same_graph_through_the_fast_and_the_per_record_path(tmp_path):
+    """Exact feeds (new nodes, then a second source over the same synsets: merges, beliefs)
+    and names-only feeds (the inference's resolution, merges and splits) through the bulk
+    validation and the builder's shortcuts, and through the schema and the general merge
+    path one record at a time: the same nodes, edges, beliefs, handles and ops."""
+    exact = list(wordnet_feeds(chunk_size=120, limit=360))
+    again = [{**f, "source": "wordnet-mirror"} for f in wordnet_feeds(chunk_size=90, limit=180)]
+    named = list(wordnet_feeds(names_only=True, chunk_size=60, seeds=["mug.n.04"], limit=120))
+    named += wordnet_feeds(names_only=True, chunk_size=40, seeds=["plant.n.02", "bank.n.01"],
+                           limit=120)
+    feeds = exact + again + named
+    fast = _ingest(tmp_path, "fast", feeds, fast=True)
+    slow = _ingest(tmp_path, "slow", feeds, fast=False)
+    assert fast[0] == slow[0]
+    assert fast[1] == slow[1]
+    nodes, edges = fast[0]
+    assert len(nodes) > 1000 and len(edges) > 1000
+    assert any(len(n["sources"]) > 1 for n in nodes)  # the second source merged into nodes
+    kinds = {op["op"] for _, ops in fast[1] for op in ops}
+    assert {"~n", "~e", "=n", "merge", "split"} <= kinds  # evidence merged, names resolved

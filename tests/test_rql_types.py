@@ -162,3 +162,59 @@ def test_the_type_pass_follows_calls_33_deep_then_leaves_it_to_the_run() -> None
     rql.analyze(rql.parse(_chain(34)))
     with pytest.raises(RQLTypeError, match="'-' needs numbers, not the string 'a'"):
         rql.execute(MemoryStore(), _chain(34))
+
+
+ONE_NODE = "(find (λx → true) (fetch (v)))"
+# the kind each built-in gives back, seen through the error of using it as a number (or a
+# record); '$x' has no known kind, so only what the built-in itself promises shows
+RESULT_KINDS = [
+    ("(map (λx → x + 1) [1]) - 1", "'-' needs numbers, not a list of numbers"),
+    ("(map $f [1]) - 1", "'-' needs numbers, not a list"),
+    ("(filter (λx → true) [1]) - 1", "'-' needs numbers, not a list of numbers"),
+    ("(filter (λx → true) $xs) - 1", "'-' needs numbers, not a list"),
+    ("(take 1 [1]) - 1", "'-' needs numbers, not a list of numbers"),
+    ("(sort_by 'a' [1]) - 1", "'-' needs numbers, not a list of numbers"),
+    ("(rank [1]) - 1", "'-' needs numbers, not a list of numbers"),
+    ("(distinct [1]) - 1", "'-' needs numbers, not a list of numbers"),
+    ("(reverse [1]) - 1", "'-' needs numbers, not a list of numbers"),
+    ("(reverse $x) - 1", "'-' needs numbers, not a list"),
+    ("(rank $x) - 1", "'-' needs numbers, not a list"),
+    ("(distinct $x) - 1", "'-' needs numbers, not a list"),
+    ("(find (λx → true) [1]).name", "a number has no field 'name'"),
+    ("(flatten [[1]]) - 1", "'-' needs numbers, not a list of numbers"),
+    ("(flatten $x) - 1", "'-' needs numbers, not a list"),
+    ("(nodes $x) - 1", "'-' needs numbers, not a list of nodes"),
+    ("(similar $x 1) - 1", "'-' needs numbers, not a list of nodes"),
+    ("(edges $x) - 1", "'-' needs numbers, not a list of edges"),
+    ("(count [1]).name", "a number has no field 'name'"),
+    ("(name $x) - 1", "'-' needs numbers, not a string"),
+    ("(props $x) - 1", "'-' needs numbers, not a map"),
+    ("(node $x) - 1", "'-' needs numbers, not a node"),
+    # a lambda's body is checked with the element's kind
+    ("filter (λx → x.name) [1]", "a number has no field 'name'"),
+    ("find (λx → x.name) [1]", "a number has no field 'name'"),
+    ("sort_by (λx → x.name) [1]", "a number has no field 'name'"),
+    ("map (λx → x.name) [1]", "a number has no field 'name'"),
+]
+
+
+@pytest.mark.parametrize(("program", "message"), RESULT_KINDS,
+                         ids=[case_id(c[0]) for c in RESULT_KINDS])
+def test_what_each_builtin_gives_back(program: str, message: str) -> None:
+    assert type_error(program).message == message
+
+
+@pytest.mark.parametrize(("program", "message", "hint"), [
+    ("count 1", "'count' expects a list here, not a number", None),
+    (f"count {ONE_NODE}", "'count' expects a list here, not a node",
+     "count works on lists; wrap one value as [x]"),
+    ("count (find (λx → true) (fetch (u) -[e]-> (v))).e",
+     "'count' expects a list here, not an edge", "count works on lists; wrap one value as [x]"),
+    ("count (find (λx → true) (fetch p = (u)-[*1..2]->(v))).p",
+     "'count' expects a list here, not a path", "count works on lists; wrap one value as [x]"),
+    (f"take {ONE_NODE} [1]", "'take' expects a number here, not a node", None),
+], ids=["number", "node", "edge", "path", "take_a_node"])
+def test_wrap_one_value_is_suggested_only_where_a_list_is_wanted(program: str, message: str,
+                                                                 hint: str | None) -> None:
+    got = type_error(program).to_dict()
+    assert (got["message"], got["hint"]) == (message, hint)

@@ -303,6 +303,28 @@ def test_a_key_is_known_elsewhere_unless_its_nodes_are_only_leaves_of_this_node(
     assert [b[0] for b in brief(ops)] == ["split"]
 
 
+def test_a_leaf_is_a_leaf_whichever_way_its_edge_points(world):
+    leaf = world([trophy_cup(), Node("gold", "Gold")], [Edge("gold", "IsPartOf", "cup")])
+    _, ops = leaf.feed([mention(["coffee", "saucer", "milk"])])
+    assert brief(ops) == []
+
+
+def test_a_key_is_looked_up_in_its_first_five_nodes_and_their_first_four_edges(world):
+    # five nodes named Gold, each a leaf of cup, and a sixth that is not: not looked at
+    golds = [Node("gold" if i == 0 else f"gold.{i}", "Gold") for i in range(6)]
+    edges = [Edge("cup", "MadeOf", g.handle) for g in golds[:5]]
+    w = world([trophy_cup(), *golds, Node("ring", "Ring")],
+              [*edges, Edge("ring", "MadeOf", "gold.5")])
+    _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    assert brief(ops) == []
+    # gold has four edges to cup (read) and a fifth to the ring (not read): still a leaf
+    many = [Edge("gold", t, "cup") for t in ("HasPart", "IsPartOf", "MadeOf", "SimilarTo")]
+    w = world([trophy_cup(), Node("gold", "Gold"), Node("ring", "Ring")],
+              [*many, Edge("gold", "Touches", "ring")])
+    _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    assert brief(ops) == []
+
+
 # -- where a split-off part goes ------------------------------------------------------------------
 def test_a_part_joins_the_node_of_its_name_whose_context_matches(world):
     w = world([trophy_cup(), Node("gold", "Gold"), cup("cup.2", ["trophy", "gold", "prize"])])
@@ -330,9 +352,10 @@ def test_the_best_same_name_home_wins_ties_by_handle(world):
     _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
     # 2 / 3 for cup.2 (trophy, gold of three), 2 / 3 for cup.3 and cup.4 too: cup.2 first
     assert [(b[1], b[2]) for b in brief(ops) if b[0] == "merge"] == [("cup.concept", "cup.2")]
-    w = world([trophy_cup(), Node("gold", "Gold"), cup("cup.3", ["gold", "x", "y"]),
+    w = world([trophy_cup(), Node("gold", "Gold"), cup("cup.3", ["gold"]),
                cup("cup.4", ["trophy", "gold"])])
     _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    # cup.3: {gold} 1 / 2 = 0.5, enough; cup.4: 2 / 3, better
     assert [(b[1], b[2], b[3]) for b in brief(ops) if b[0] == "merge"] == [
         ("cup.concept", "cup.4", 0.666667)]
 
@@ -341,6 +364,11 @@ def test_a_home_the_part_must_stay_apart_from_is_passed_over(world):
     # cup.2 was named by t0 too (one document, two nodes): not the part's home
     w = world([trophy_cup(), Node("gold", "Gold"),
                cup("cup.2", ["trophy", "gold", "prize"], sources=["cup.2#0", "t0"])])
+    _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    assert [b[0] for b in brief(ops)] == ["split"]
+    # an undo separated cup and cup.2: the part of cup does not go there either
+    w = world([trophy_cup(), Node("gold", "Gold"), cup("cup.2", ["trophy", "gold", "prize"])])
+    w.b.cannot_link.add(frozenset(("cup", "cup.2")))
     _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
     assert [b[0] for b in brief(ops)] == ["split"]
 
@@ -358,16 +386,20 @@ def attractor_world(world, *, ctx: list[str], more: list[Node] = (),
 
 
 def test_a_part_joins_a_node_of_another_name_that_shares_its_neighbours(world):
-    w = attractor_world(world, ctx=["gold", "winner"])
+    # the rest's own edge to the shelf (cup#0), which Trophy shares, is not the part's
+    w = attractor_world(world, ctx=["gold", "winner"], more=[Node("shelf", "Shelf")],
+                        more_edges=[Edge("cup", "HasLocation", "shelf", sources=["cup#0"]),
+                                    Edge("trophy", "HasLocation", "shelf", sources=["x"])])
     _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
     # Trophy shares gold and winner with the part (2 >= max(2, 2 / 2)); the part's
-    # {gold, winner} against Trophy's profile {gold, winner}: 2 / 3 >= 0.5
+    # {gold, winner} against Trophy's profile {gold, winner, shelf}: 2 / 3 >= 0.5
     assert brief(ops) == [
         ("split", "cup", "cup.concept", ["t0"], {"rest": 0.0, "trophy": 0.666667},
          "mentions from 1 document(s) overlap the rest of the node by 0.0 < 0.5"),
         ("merge", "cup.concept", "trophy", 0.666667, "shares 2 neighbor(s) of the part")]
     assert {e.key for e in w.store.iter_edges()} == {
-        ("trophy", "MadeOf", "gold"), ("winner", "Has", "trophy")}
+        ("trophy", "MadeOf", "gold"), ("winner", "Has", "trophy"),
+        ("cup", "HasLocation", "shelf"), ("trophy", "HasLocation", "shelf")}
     assert w.store.get_edges([("trophy", "MadeOf", "gold")])[
         ("trophy", "MadeOf", "gold")].sources == ["x", "t0"]
 
@@ -393,32 +425,67 @@ def test_an_attractor_needs_two_shared_neighbours_and_a_matching_context(world):
 
 
 def test_an_attractor_shares_half_the_parts_neighbours(world):
-    # the part has 6 neighbours; Trophy shares 2 of them (< 6 / 2), Prize shares 3
+    # the part has 6 neighbours: Trophy shares 2 of them (< 6 / 2) and is not enough ...
     extra = [Node(f"n{i}", f"N{i}") for i in range(4)]
     extra_edges = [Edge("cup", "Has", f"n{i}", sources=["t0"]) for i in range(4)]
+    w = attractor_world(world, ctx=["gold", "winner", "n0"], more=extra, more_edges=extra_edges)
+    _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    assert [b[0] for b in brief(ops)] == ["split"]
+    # ... Prize shares 3 (gold, winner, n0): {gold, winner, n0} against its own: 3 / 4
     prize = [Node("prize", "Prize"), Edge("prize", "MadeOf", "gold", sources=["x"]),
              Edge("winner", "Has", "prize", sources=["x"]),
              Edge("prize", "Has", "n0", sources=["x"])]
     w = attractor_world(world, ctx=["gold", "winner", "n0"], more=[*extra, prize[0]],
                         more_edges=[*extra_edges, *prize[1:]])
     _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
-    # Prize: {gold, winner, n0} against {gold, winner, n0}: 3 / 4; Trophy is not counted
     assert [(b[0], b[2], b[3]) for b in brief(ops) if b[0] == "merge"] == [
         ("merge", "prize", 0.75)]
-    assert "trophy" not in inferred(ops)[0].info["scores"]
+
+
+def test_attractors_are_ranked_by_shared_neighbours_and_at_most_twenty_are_scored(world):
+    # 20 nodes (a00 ... a19) share gold only; Trophy shares gold and winner: ranked first
+    decoys = [Node(f"a{i:02d}", f"A{i:02d}") for i in range(20)]
+    w = attractor_world(world, ctx=["gold", "winner"], more=decoys,
+                        more_edges=[Edge(d.handle, "MadeOf", "gold", sources=["x"])
+                                    for d in decoys])
+    _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    assert [(b[0], b[2]) for b in brief(ops) if b[0] == "merge"] == [("merge", "trophy")]
+
+
+def test_only_neighbor_scan_neighbours_of_a_parts_neighbour_are_read(world):
+    # gold has 50 neighbours by HasPart before Trophy's MadeOf: Trophy shares winner only
+    filler = [Node(f"f{i:02d}", f"F{i:02d}") for i in range(50)]
+    w = attractor_world(world, ctx=["gold", "winner"], more=filler,
+                        more_edges=[Edge("gold", "HasPart", f.handle) for f in filler])
+    _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    assert [b[0] for b in brief(ops)] == ["split"]
 
 
 def test_an_attractor_of_another_type_or_kept_apart_is_passed_over(world):
-    # Trophy is an Object here: a Concept's part does not join it; Award (a Concept) does
-    w = attractor_world(world, ctx=["gold", "winner"],
-                        more=[Node("award", "Award")],
-                        more_edges=[Edge("award", "MadeOf", "gold", sources=["y"]),
-                                    Edge("winner", "Has", "award", sources=["y"])])
-    w.store.put_nodes([Node("trophy", "Trophy", "Object")])
+    # Medal (an Object, ranked before Trophy by handle) shares both neighbours too: a
+    # Concept's part does not join it, and the next one is still scored
+    w = attractor_world(world, ctx=["gold", "winner"], more=[Node("medal", "Medal", "Object")],
+                        more_edges=[Edge("medal", "MadeOf", "gold", sources=["y"]),
+                                    Edge("winner", "Has", "medal", sources=["y"])])
     _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
     assert [(b[0], b[2]) for b in brief(ops)] == [("split", "cup.concept"),
-                                                  ("merge", "award")]
+                                                  ("merge", "trophy")]
+    # Trophy named by t0 as well: the feed said they are two
     apart = attractor_world(world, ctx=["gold", "winner"])
     apart.store.put_nodes([Node("trophy", "Trophy", sources=["t0"])])
     _, ops = apart.feed([mention(["coffee", "saucer", "milk"])])
     assert [b[0] for b in brief(ops)] == ["split"]
+    # an undo separated cup and Trophy
+    undone = attractor_world(world, ctx=["gold", "winner"])
+    undone.b.cannot_link.add(frozenset(("cup", "trophy")))
+    _, ops = undone.feed([mention(["coffee", "saucer", "milk"])])
+    assert [b[0] for b in brief(ops)] == ["split"]
+
+
+def test_a_merge_an_undo_forbade_is_not_made_again_by_a_new_part_of_that_handle(world):
+    # the part gets the handle cup.concept, whose merge into Trophy an undo reversed: the
+    # candidate filter looks at cup, so the merge itself checks the pair once more
+    w = attractor_world(world, ctx=["gold", "winner"])
+    w.b.cannot_link.add(frozenset(("cup.concept", "trophy")))
+    _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    assert [b[0] for b in brief(ops)] == ["split"] and "cup.concept" in w.handles()

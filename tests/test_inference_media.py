@@ -122,6 +122,9 @@ def test_a_part_looks_like_the_rest_of_its_node_by_the_images_only_it_asserts(me
     # images 0 and 1 the rest's (d1; one of them also d2), image 2 only the part's (d2)
     pictured(store, media, "cup", [[1.0, 0.0], [1.0, 0.0], [0.8, 0.6]],
              sources=[["d1"], ["d1", "d2"], ["d2"]])
+    # the part's image is similar to another feature: not its own, not counted
+    store.put_nodes([Node("other.feat", "f", "DeepFeature", media=[put(media, [0.0, 1.0])])])
+    store.put_edges([Edge("cup.img2", "SimilarTo", "other.feat", sources=["d2"])])
     sig = MediaSignal(media)
     cup = store.get_nodes(["cup"])["cup"]
     assert sig.split_look(store, cup, frozenset({"d2"})) == pytest.approx(0.6)

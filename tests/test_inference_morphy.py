@@ -77,3 +77,20 @@ def test_without_the_files_no_rule_is_applied(tmp_path):
     m = Morphy(tmp_path / "nowhere")
     assert not m.available and m.exceptions == {"n": {}, "v": {}, "a": {}, "r": {}}
     assert m.base_forms("glasses") == [] and m.lemma("Glasses") == "glasses"
+
+
+def test_a_collocation_is_lemmatized_by_its_last_word(tmp_path):
+    """When no rule takes the whole phrase, its head noun (the last word) is lemmatized and
+    the phrase with that base form must be a lemma: ``field_mice`` -> ``field_mouse``."""
+    (tmp_path / "index.noun").write_text(
+        LICENSE + "mouse n\nfield_mouse n\nbig_blue_mouse n\nhouse_mice n\nhouse_mouse n\n"
+        "jean n\n", encoding="latin-1")
+    (tmp_path / "noun.exc").write_text("mice mouse\ncaf\xe9s caf\xe9\n", encoding="latin-1")
+    m = Morphy(tmp_path)
+    assert m.exceptions["n"]["caf\xe9s"] == ["caf\xe9"]  # the exception files are Latin-1 too
+    assert m.base_forms("field mice") == ["field_mouse"]
+    assert m.base_forms("field mice", "v") == []  # the last word's forms in the same part
+    assert m.base_forms("big blue mice") == ["big_blue_mouse"]  # the last word, not the first
+    assert m.base_forms("house mice") == ["house_mice"]  # a lemma itself: no collocation rule
+    assert m.base_forms("wool jeans") == []  # wool_jean is no lemma
+    assert m.lemma("Field Mice") == "field_mouse"

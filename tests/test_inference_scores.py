@@ -232,8 +232,9 @@ def test_free_handle_takes_key_then_key_type_then_a_number():
     assert free_handle(store, "Coffee Cup", "Concept") == "coffee_cup.concept"
     store.put_nodes([Node("coffee_cup.concept", "Coffee Cup")])
     assert free_handle(store, "Coffee Cup", "Concept") == "coffee_cup.concept.2"
-    store.put_nodes([Node("coffee_cup.concept.2", "Coffee Cup"),
-                     Node("coffee_cup.concept.3", "Coffee Cup")])
+    store.put_nodes([Node("coffee_cup.concept.2", "Coffee Cup")])
+    assert free_handle(store, "Coffee Cup", "Concept") == "coffee_cup.concept.3"
+    store.put_nodes([Node("coffee_cup.concept.3", "Coffee Cup")])
     assert free_handle(store, "Coffee Cup", "Concept") == "coffee_cup.concept.4"
     # handles this feed has taken already count as taken
     assert free_handle(store, "Coffee Cup", "Concept",

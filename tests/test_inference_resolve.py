@@ -196,3 +196,27 @@ def test_a_builder_from_a_snapshot_decides_as_the_live_one(world, position):
         b2.apply(live.kb.get(doc_id))
     assert graph_signature(store) == graph_signature(live.store)
     assert b2.cannot_link == live.b.cannot_link
+
+
+def test_a_builder_from_a_snapshot_loads_every_undo_before_its_position(world):
+    """91 undo documents (90 of one merge, forced again and again, then one of a split):
+    the last one's constraint still holds for a builder that starts after them."""
+    from test_inference_checks import attractor_world
+
+    w = attractor_world(world, ctx=["gold", "winner"])
+    _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    split, merge = [op for op in ops if op.kind in ("split", "merge")]
+    for i in range(90):
+        w.kb.submit("undo", {"op": merge.id, "user": "u", "nonce": str(i), "force": i > 0},
+                    source="admin")
+    w.kb.submit("undo", {"op": split.id, "user": "u", "nonce": "s"}, source="admin")
+    report = w.b.run()
+    assert (report.applied, report.rejected) == (91, 0), report.rejections
+    assert w.b.pinned == {"cup"}
+    store = MemoryStore()
+    store.put_nodes(w.store.iter_nodes())
+    store.put_edges(list(w.store.iter_edges()))
+    b2 = InferenceBuilder(w.kb, store, wordnet_dir=w.b.wordnet_dir)
+    doc = w.kb.submit("feed", feed_body(["coffee"]), source="t").id
+    b2.apply(w.kb.get(doc))
+    assert (b2.pinned, b2.cannot_link) == ({"cup"}, {frozenset(("cup.concept", "trophy"))})

@@ -24,6 +24,7 @@ from engine.kb import KB
 from engine.media import LocalMediaStore
 from engine.memory import MemoryStore
 from engine.model import Edge, Node
+from engine.oplog import ResolveOp
 from engine.settings import Settings
 from ingest.publish import npz_bytes
 
@@ -203,3 +204,23 @@ def test_a_part_that_looks_like_the_rest_of_its_node_is_not_split_off(make, medi
         doc = b.kb.get(b.kb.submit("feed", {"source": "t", "nodes": []}, source="t").id)
         b._check_split(doc, "cup", ops)
         assert [op.kind for op in ops] == (["split"] if split else []), (weight, vec)
+
+
+def test_a_feeds_images_decide_which_node_its_mention_joins(make, media):
+    store = two_cups(media)
+    pictured(store, media, "cup.concept", [[0.0, 1.0]])
+    b = make(store, weight=1.0)
+    key = put(media, [0.0, 1.0])
+    feed = {"source": "t", "nodes": [
+        {"ref": "c", "name": "Cup", "type": "Concept"},
+        {"handle": "new.img", "name": "new.img", "type": "Image"},
+        {"handle": "new.feat", "name": "new.feat", "type": "DeepFeature",
+         "media": [{"key": key, "mime": "application/x-npz"}]}],
+        "edges": [{"src": "c", "type": "HasAppearance", "dst": "new.img"},
+                  {"src": "new.img", "type": "UsesFeature", "dst": "new.feat"}]}
+    doc = b.kb.submit("feed", feed, source="t").id
+    assert b.run().applied == 1
+    # no context words; the image is cup.concept's picture (look 1) and unlike cup's (0)
+    resolve = [op for _, _, ops in b.kb.ops(doc) for op in ops if isinstance(op, ResolveOp)]
+    assert [(op.handle, op.reason, op.score) for op in resolve] == [
+        ("cup.concept", "context and appearance", 1.0)]

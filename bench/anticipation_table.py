@@ -229,7 +229,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _figures(stem: Path, classes: tuple[str, ...], curves: dict[str, list[float]],
-             confusions: dict[str, Any], seeds: dict[str, int]) -> None:
+             confusions: dict[str, Any], seeds: dict[str, int],
+             thresholds: list[float]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -237,7 +238,7 @@ def _figures(stem: Path, classes: tuple[str, ...], curves: dict[str, list[float]
 
     fig, ax = plt.subplots(figsize=(5, 3.5))
     for m, f1 in curves.items():
-        ax.plot(THRESHOLDS, [100 * v for v in f1], marker="o", ms=3, label=m)
+        ax.plot(thresholds, [100 * v for v in f1], marker="o", ms=3, label=m)
     ax.set_xlabel("prediction threshold p_th")
     ax.set_ylabel("F1 (%) on test folds")
     ax.set_title("F1 vs p_th (Fig. 4.13 analogue)")
@@ -300,7 +301,8 @@ def figures_from(path: Path) -> None:
     if confusions.get("frnn_el") is None and d.get("confusion_frnn_el") is not None:
         confusions["frnn_el"] = d["confusion_frnn_el"]
     seeds = {m: (r.get("seeds") or [0])[0] for m, r in res.items()}
-    _figures(path.with_suffix(""), tuple(d["classes"]), curves, confusions, seeds)
+    _figures(path.with_suffix(""), tuple(d["classes"]), curves, confusions, seeds,
+             list(d["f1_vs_pth"]["thresholds"]))
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -25,7 +25,13 @@ from learners.anticipation.data import (
     stratified_folds,
     validation_split,
 )
-from learners.anticipation.evaluate import anticipate, best_threshold, macro_scores, scores
+from learners.anticipation.evaluate import (
+    THRESHOLDS,
+    anticipate,
+    best_threshold,
+    macro_scores,
+    scores,
+)
 from learners.anticipation.experiment import run_cv, summarize
 from learners.anticipation.producer import FRNNELProducer, predictor_from
 
@@ -139,6 +145,17 @@ def test_algorithm_3_and_the_section_4_9_3_metrics_by_hand() -> None:
     # at 0.3 event 2 fires right at step 2 (a tp): Pr 2/3, Re 1, F1 0.8; 0.75 gives 0.5
     p_th, f1 = best_threshold(probs, y, grid=(0.3, 0.6, 0.75, 0.95))
     assert p_th == 0.3 and f1 == pytest.approx(0.8)
+
+
+def test_the_threshold_grid_reaches_past_0_95() -> None:
+    """A model whose early steps are confidently wrong (0.96) and whose last step is right
+    with 0.995 needs p_th above 0.96; the first grid stopped at 0.95 and could not pick it."""
+    probs = np.array([[[0.02, 0.96, 0.02], [0.003, 0.002, 0.995]]] * 4
+                     + [[[0.02, 0.02, 0.96], [0.003, 0.995, 0.002]]] * 4)
+    y = np.array([2] * 4 + [1] * 4)
+    p_th, f1 = best_threshold(probs, y)
+    assert 0.96 <= p_th < 0.995 and f1 == pytest.approx(1.0)
+    assert max(THRESHOLDS) >= 0.99 and list(THRESHOLDS) == sorted(THRESHOLDS)
 
 
 def test_every_baseline_answers_step_probabilities(ds13) -> None:

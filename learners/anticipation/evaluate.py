@@ -19,8 +19,11 @@ __all__ = ["THRESHOLDS", "WINDOW_S", "anticipate", "best_threshold", "confusion"
            "macro_scores", "scores"]
 
 WINDOW_S = 6.0
-THRESHOLDS = tuple(round(float(v), 2) for v in np.arange(0.30, 0.96, 0.05))
-"""The grid of p_th the nested selection (and Fig. 4.13) scans."""
+THRESHOLDS = (*(round(float(v), 2) for v in np.arange(0.30, 0.96, 0.05)),
+              0.97, 0.98, 0.99, 0.995, 0.999)
+"""The grid of p_th the nested selection (and Fig. 4.13) scans. It reaches 0.999: the
+first version stopped at 0.95, which F-RNN-EL on the 16-dim features chose in 5 of 15 runs
+even on the test fold and AIO-HMM in 7 of 10 nested, so their best threshold was cut off."""
 
 
 def anticipate(probs: np.ndarray, p_th: float) -> tuple[np.ndarray, np.ndarray]:

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import rql
-from engine.books import BookDB, SqliteBookDB
+from engine.books import BookDB, SqliteBookDB, adopt
 from engine.kb_protocol import KBProtocol
 from rql import ast as A
 
@@ -106,6 +106,9 @@ class DefinitionLibrary:
         self._db = (where if isinstance(where, BookDB) else
                     SqliteBookDB(where) if isinstance(where, Path) else where.open_books())
         self._db.schema(SCHEMA)
+        # saved before the library moved into the PostgreSQL KB: kept (once per host)
+        adopt(self._db, "rql_definitions", ("name", "source", "user", "at", "deleted"),
+              lock=LOCK)
         self.version = -1
         self._current: dict[str, Definition] = {}
         self._prelude = ""

@@ -21,7 +21,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
-__all__ = ["BookDB", "SqliteBookDB", "open_book_db", "lock_key", "LOCK_CLASS", "TYPES"]
+from engine.lease import HOST
+
+__all__ = ["BookDB", "SqliteBookDB", "adopt", "open_book_db", "lock_key", "LOCK_CLASS", "TYPES"]
 
 Dialect = Literal["sqlite", "postgresql"]
 Statement = tuple[str, Sequence[Any]]
@@ -52,6 +54,8 @@ class BookDB:
 
     dialect: Dialect
     errors: tuple[type[BaseException], ...]  # the driver's errors (a caller may log them)
+    # the per-host SQLite file an older version kept this book in (``adopt`` copies it once)
+    legacy: Path | None = None
 
     def schema(self, ddl: str) -> None:
         """Create the book's tables (``{serial}``, ``{real}``, ``{bigint}`` spelled per
@@ -128,6 +132,43 @@ class SqliteBookDB(BookDB):
             self._db.close()
 
 
+def adopt(db: BookDB, table: str, columns: Sequence[str], *, unique: str | None = None,
+          lock: str | None = None) -> int:
+    """Copy the rows of ``table`` that an older version kept in this host's file
+    (``db.legacy``: ``data_dir/kb.local.sqlite`` or ``gaps.sqlite`` beside a PostgreSQL KB)
+    into the KB's database, once per host and file (a mark in the KB's ``meta`` table, in the
+    same transaction). Rows already there are skipped (``unique``: by that key; else when
+    every column is equal), so hosts that shared one file adopt it once. Why: books saved
+    before they moved into the KB must not vanish on upgrade. How many rows were copied."""
+    if db.legacy is None or not db.legacy.exists():
+        return 0
+    mark = f"books: adopted {table} from {HOST}:{db.legacy.resolve()}"
+    if db.rows("SELECT 1 FROM meta WHERE key = ?", (mark,)):
+        return 0
+    names = ", ".join(f'"{c}"' for c in columns)
+    try:
+        src = sqlite3.connect(f"file:{db.legacy}?mode=ro", uri=True)
+        try:
+            rows = src.execute(f"SELECT {names} FROM {table} ORDER BY rowid").fetchall()
+        finally:
+            src.close()
+    except sqlite3.OperationalError:  # no such table (or file) there: nothing to adopt
+        rows = []
+    marks = ", ".join("?" * len(columns))
+    if unique is not None:
+        insert = f"INSERT INTO {table} ({names}) VALUES ({marks}) ON CONFLICT ({unique}) " \
+                 "DO NOTHING"
+    else:
+        alias = ", ".join(f"c{i}" for i in range(len(columns)))
+        same = " AND ".join(f't."{c}" = v.c{i}' for i, c in enumerate(columns))
+        insert = (f"INSERT INTO {table} ({names}) SELECT * FROM (VALUES ({marks})) AS "
+                  f"v({alias}) WHERE NOT EXISTS (SELECT 1 FROM {table} t WHERE {same})")
+    counts = db.write([(insert, row) for row in rows] + [(
+        "INSERT INTO meta (key, value) VALUES (?, ?) ON CONFLICT (key) DO NOTHING",
+        (mark, str(len(rows))))], lock=lock)
+    return sum(counts[:-1])
+
+
 def open_book_db(kb: str, data_dir: Path, sqlite_file: str) -> BookDB:
     """A book's database for the ``ROBOBRAIN_KB`` setting ``kb`` without opening the KB
     (a CLI command that only reads a book): 'sqlite' is ``data_dir/sqlite_file``, a
@@ -137,6 +178,6 @@ def open_book_db(kb: str, data_dir: Path, sqlite_file: str) -> BookDB:
     if kb.startswith(("postgresql://", "postgres://")):
         from engine.kb_postgres import PostgresBookDB  # psycopg only for this KB (as open_kb)
 
-        return PostgresBookDB(kb)
+        return PostgresBookDB(kb)  # no ``legacy``: a reader leaves adopting to the servers
     raise ValueError(f"KB '{kb[:40]}' is not known: use 'sqlite' or "
                      "postgresql://user:password@host:port/database (ROBOBRAIN_KB)")

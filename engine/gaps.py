@@ -23,7 +23,7 @@ from typing import Any
 
 import orjson
 
-from engine.books import BookDB, SqliteBookDB
+from engine.books import BookDB, SqliteBookDB, adopt
 
 GAPS_FILE = "gaps.sqlite"
 MAX_PROGRAM_CHARS = 4096  # a longer program is not counted (robots' questions are short)
@@ -127,6 +127,9 @@ class GapBook:
         self._db.schema(SCHEMA)
         self._db.add_column("gaps", *REV)
         self._db.schema(REV_INDEX)
+        # counted before the book moved into the PostgreSQL KB: kept (once per host)
+        adopt(self._db, "gaps", ("key", "program", "params", "asked", "why", "first_at",
+                                 "last_at", "answered_at"), unique="key", lock=LOCK)
         self._open: set[str] = set()
         self._rev = 0  # the highest rev this book has read
         self._read_at = 0.0

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import orjson
 
-from engine.books import BookDB
+from engine.books import BookDB, adopt
 from engine.documents import BuildError, Op
 from engine.golden import KIND, Golden, goldens_in_force, judge
 from engine.kb import Document
@@ -93,6 +93,8 @@ class HoldBook:
         self.kb = kb
         self._db: BookDB = kb.open_books()
         self._db.schema(HOLDS_SCHEMA)
+        # held before the book moved into the PostgreSQL KB: kept (once per host)
+        adopt(self._db, "golden_holds", _HOLD_COLUMNS.split(", "), unique="doc_id")
 
     def close(self) -> None:
         self._db.close()

@@ -109,10 +109,8 @@ class PostgresKB:
     """A KB in a PostgreSQL database; the public methods are those of ``engine.kb.KB``.
 
     One connection and a lock per object (safe between threads); a second connection renews
-    the builder lease. The review books (RQL definitions, golden holds, gaps) are tables of
-    the same database (``open_books``), so every replica on every host shares them.
-    ``path``: a name in the data dir for this KB on this host (no book is kept there; an
-    older version kept the definitions and holds in it)."""
+    the builder lease. The review books are tables of this database too (``open_books``).
+    ``path``: where an older version kept the definitions and holds on this host."""
 
     def __init__(self, url: str, *, data_dir: Path, lease_s: float = _lease.DEFAULT_TTL_S
                  ) -> None:
@@ -139,9 +137,10 @@ class PostgresKB:
         return f"PostgresKB({_redact(self.url)})"
 
     def open_books(self, sqlite_file: str | None = None) -> BookDB:
-        """A connection of its own for a review book (engine.books), in this database
-        (``sqlite_file`` is the SQLite KB's name for a book's own file: not used here)."""
-        return PostgresBookDB(self.url)
+        """A connection of its own for a review book (engine.books), in this database; the
+        book's file in the data dir, where an older version kept it, is its ``legacy``."""
+        return PostgresBookDB(self.url, legacy=self.path if sqlite_file is None else
+                              self.path.with_name(sqlite_file))
 
     def close(self) -> None:
         with self._lock:
@@ -549,8 +548,9 @@ class PostgresBookDB(BookDB):
     dialect: Dialect = "postgresql"
     errors = (psycopg.Error, ConnectionError)
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, *, legacy: Path | None = None) -> None:
         self.url = url
+        self.legacy = legacy
         self._lock = threading.RLock()
         self._closed = False
         self._conn = _connect(url)
@@ -565,8 +565,7 @@ class PostgresBookDB(BookDB):
         return sql.replace("?", "%s")  # the books' SQL has no '?' or '%' of its own
 
     def schema(self, ddl: str) -> None:
-        # as the KB's own schema: two processes creating tables at once would collide in
-        # PostgreSQL's catalog, so creation runs under the KB's schema lock
+        # under the KB's schema lock, as its own tables (two creators would collide)
         with self._lock:
             db = self._db()
             with db.transaction():

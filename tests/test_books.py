@@ -72,6 +72,53 @@ def test_books_an_older_version_wrote_keep_working(tmp_path: Path) -> None:
         kb.close()
 
 
+def old_host(data: Path) -> Path:
+    """A data dir as a replica of the previous version left it beside a PostgreSQL KB."""
+    data.mkdir(parents=True)
+    with sqlite3.connect(data / "kb.local.sqlite") as db:
+        db.executescript(OLD_KB)
+    with sqlite3.connect(data / GAPS_FILE) as db:
+        db.executescript(OLD_GAPS)
+        db.execute("INSERT INTO gaps VALUES ('k1', 'p', '{}', 4, 'empty', 1.0, 2.0, NULL)")
+    return data
+
+
+def test_books_kept_per_host_before_are_adopted_into_the_postgresql_kb_once(
+        tmp_path: Path, postgres_url: str) -> None:
+    """Upgrading must not lose what the per-host files held: each host's rows are copied
+    into the KB's database once; hosts that shared one file (compose) add nothing twice."""
+    from engine.books import adopt
+
+    a = open_kb(postgres_url, old_host(tmp_path / "a"))
+    b = open_kb(postgres_url, old_host(tmp_path / "b"))  # the same rows, on another host
+    with sqlite3.connect(tmp_path / "b" / "kb.local.sqlite") as db:
+        db.execute("INSERT INTO rql_definitions (name, source, user, at) VALUES "
+                   "('b_only', 'b_only := 1', 'bea', 3.0)")
+    books = [DefinitionLibrary(a), HoldBook(a), GapBook(a.open_books(GAPS_FILE)),
+             DefinitionLibrary(b), HoldBook(b), GapBook(b.open_books(GAPS_FILE))]
+    try:
+        lib, holds, gaps = books[3:]
+        lib.refresh()
+        assert [(d.name, d.user) for d in lib.list()] == [("uses", "ann"), ("b_only", "bea")]
+        assert [h["user"] for h in lib.history("uses")] == ["ann"]  # not once per host
+        assert holds.get("d1").goldens == ["q1"] and len(holds.list()) == 1
+        assert [(g.program, g.asked) for g in gaps.top()] == [("p", 4)]
+        with sqlite3.connect(tmp_path / "a" / "kb.local.sqlite") as db:  # an old writer
+            db.execute("INSERT INTO rql_definitions (name, source, user, at) VALUES "
+                       "('late', 'late := 1', 'ann', 4.0)")
+        again = a.open_books()
+        try:
+            assert adopt(again, "rql_definitions", ("name", "source", "user", "at",
+                                                    "deleted")) == 0  # once per host
+        finally:
+            again.close()
+    finally:
+        for book in books:
+            book.close()
+        a.close()
+        b.close()
+
+
 def test_the_cli_reads_the_gap_book_of_the_kb_the_setting_names(tmp_path: Path,
                                                                 postgres_url: str) -> None:
     """``robobrain gaps`` opens no KB: it reads the book where the servers write it."""

@@ -68,6 +68,7 @@ def put_definition(name: NAME, service: ServiceDep, principal: Contributor,
                            details={"defined": head[0], "path": name})
     from api.routers.rql import check_library
 
+    service.definitions.refresh()  # checked against what other replicas saved, too
     check_library(service.definitions.prelude_with(name, item.source), name)
     d = service.definitions.save(name, item.source, user=principal.user)
     service.cache.pop("rql", None)

@@ -543,3 +543,31 @@ def test_gaps_counted_through_one_kb_are_one_work_list_and_close_anywhere(
     finally:
         here.close()
         there.close()
+
+
+def test_the_gap_book_reopens_with_a_fresh_count_and_stays_bounded(
+        open_one: Opener, monkeypatch: pytest.MonkeyPatch) -> None:
+    from engine import gaps as gaps_module
+    from engine.gaps import GAPS_FILE, GapBook
+
+    kb = open_one()
+    book = GapBook(kb.open_books(GAPS_FILE))
+    try:
+        book.observe("p", {}, "empty", at=10.0)
+        book.observe("p", {}, "empty", at=11.0)
+        book.observe("p", {}, None, at=12.0)
+        book.observe("p", {}, "low belief", at=13.0)  # asked again: open, counted afresh
+        assert [(g.asked, g.why, g.first_at, g.last_at) for g in book.top()] == [
+            (1, "low belief", 13.0, 13.0)]
+        monkeypatch.setattr(gaps_module, "MAX_GAPS", 3)
+        monkeypatch.setattr(gaps_module, "PRUNE_EVERY", 1)
+        for _ in range(2):
+            book.observe("asked thrice", {}, "empty")
+        for i in range(4):
+            book.observe(f"flood {i}", {}, "empty")
+        # the most asked, then the most recently asked (p, asked once at t=13, goes)
+        assert [g.program for g in book.top(10)] == ["asked thrice", "flood 3", "flood 2"]
+        book.close_gap(book.top(1)[0].key)
+        assert book.count_open() == 2 and "asked thrice" not in [g.program for g in book.top()]
+    finally:
+        book.close()

@@ -9,7 +9,8 @@ the standard error over world seeds; MMP-online's C is chosen on training worlds
 are printed beside ours. A second table repeats TPP vs MMP-online with the weakest feedback
 (approximate-argmax), and a third with waypoint corrections (an improved trajectory that is
 not among the candidates and never optimal), where the chapter's explanation of MMP's
-weakness (sub-optimal feedback taken as optimal demonstrations) should show most.
+weakness (sub-optimal feedback taken as optimal demonstrations) should show most, and a
+fourth with both, as the users of section 2.3.2 give them (re-rank, else zero-G).
 
     .venv/bin/python bench/coactive_table21.py                    # pybullet: 5 seeds x 4 users x 2 tasks
     .venv/bin/python bench/coactive_table21.py --world synthetic  # 5 seeds x 4 users x 3 tasks
@@ -82,7 +83,7 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache",
                     help="where sampled manipulation contexts are kept between runs")
     ap.add_argument("--only", nargs="*", default=None, metavar="KIND",
-                    help="only these feedback kinds' tables (default: all three)")
+                    help="only these feedback kinds' tables (default: all four)")
     ap.add_argument("--pool", type=int, default=None, metavar="SAMPLES",
                     help="samples in a task's labelled pool, re-ranked at every iteration "
                     "(default 4 on the pybullet world, 2 on the synthetic; 0: fresh "
@@ -123,7 +124,10 @@ def main() -> None:
              "pybullet: an improvement that is no candidate; MMP-online C = {c:g})",
              ("MMP-online", "TPP")),
             ("approximate-argmax", "approximate_argmax", "feedback: approximate-argmax (the "
-             "weakest; MMP-online C = {c:g})", ("MMP-online", "TPP"))):
+             "weakest; MMP-online C = {c:g})", ("MMP-online", "TPP")),
+            ("re-rank-or-zero-g", "re_rank_or_zero_g", "feedback: re-rank-or-zero-g (a click "
+             "when one of the top three shown is better, else a zero-G correction of the top, "
+             "as section 2.3.2 uses them; MMP-online C = {c:g})", ("MMP-online", "TPP"))):
         if args.only and kind not in args.only:
             continue
         tables[key] = (title, which, ex.table21(cfg, kind=kind, algorithms=which,

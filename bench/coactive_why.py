@@ -23,10 +23,15 @@ decide the comparison:
    "contradictory training examples"); with fresh candidates they never can. Also the
    earlier Manual (the users' shared-structure coefficients 3.0 / 2.0) beside the one
    written from task knowledge.
+5. MMP-online's solver (``--part solver``): Algorithm 2 retrains an SSVM on all feedback
+   after each one; ours warm-starts and stops after ``epochs`` = 60 subgradient steps. On
+   the pool, 60 vs 600 steps from scratch at each C: the SSVM objective reached at the end
+   of the session and nDCG@1, i.e. whether early stopping helps or hurts MMP-online.
 
     .venv/bin/python bench/coactive_why.py            # 4 users x 3 classes x 2 tasks
     .venv/bin/python bench/coactive_why.py --part candidates
     .venv/bin/python bench/coactive_why.py --part protocol
+    .venv/bin/python bench/coactive_why.py --part solver
     .venv/bin/python bench/coactive_why.py --quick
 """
 
@@ -85,20 +90,22 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="2 users x 1 task per class")
     ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache")
     ap.add_argument("--part", nargs="*", default=["feedback", "units"],
-                    choices=["feedback", "units", "candidates", "protocol"],
+                    choices=["feedback", "units", "candidates", "protocol", "solver"],
                     help="which diagnostics (default: feedback and units, on the pybullet "
                     "world)")
     ap.add_argument("--json", type=Path, default=None, help="default: bench/results/"
                     "coactive_why.json (coactive_why_candidates.json for that part alone)")
     args = ap.parse_args()
     if args.json is None:
-        alone = args.part in (["candidates"], ["protocol"])
+        alone = args.part in (["candidates"], ["protocol"], ["solver"])
         args.json = ROOT / "bench" / "results" / (
             f"coactive_why_{args.part[0]}.json" if alone else "coactive_why.json")
     if "candidates" in args.part:
         candidates(args)
     if "protocol" in args.part:
         protocol(args)
+    if "solver" in args.part:
+        solver(args)
     if {"feedback", "units"} & set(args.part):
         pybullet(args)
 
@@ -216,6 +223,52 @@ def protocol(args: argparse.Namespace) -> None:
     args.json.parent.mkdir(parents=True, exist_ok=True)
     path = args.json if args.part == ["protocol"] else args.json.with_name(
         args.json.stem + "_protocol.json")
+    path.write_text(json.dumps(out, indent=1))
+
+
+def ssvm_objective(mmp: MMPOnline) -> float:
+    """1/2 |w|^2 + C sum_i max_j (w.phi_j + loss_j - w.phi_demo): what Train-SSVM minimizes."""
+    w = mmp.W.ravel()
+    return float(0.5 * w @ w + mmp.C * sum(max(0.0, float(np.max(e @ w + lo) - d @ w))
+                                           for e, d, lo in mmp.examples))
+
+
+def solver(args: argparse.Namespace) -> None:
+    """Part 5: MMP-online with 60 warm-started steps vs 600 from scratch, on the pool."""
+    users_n = 2 if args.quick else 4
+    cfg = ex.Config(world=ex.ManipulationWorld.name, cache_dir=str(args.cache), seeds=(100,),
+                    users=users_n, candidates=15, tasks_per_class=1, train_seeds=(100,),
+                    pool=4)
+    scale = ex.learner_scale(cfg)
+    runs = list(ex._runs(cfg, cfg.seeds))
+    streams = [ex._task_stream(runs[0][1], cls, 0, cfg.iterations, 50_000, pool=4)
+               for cls in TASK_CLASSES]
+
+    class Converged(MMPOnline):
+        def _train(self) -> None:  # Train-SSVM(T) from scratch, 10 times the steps
+            self.W = np.zeros_like(self.W)
+            super()._train()
+
+    out: dict = {}
+    print(f"5. MMP-online's solver (pybullet training world 100, pool of 4 x 15, {users_n} "
+          "users x 3 tasks; nDCG@1 mean over 20 replace-top feedbacks, final SSVM objective):")
+    for c in ex.C_GRID:
+        for name, make in (("60 steps, warm start", lambda c=c: MMPOnline(C=c, scale=scale)),
+                           ("600 steps, from scratch",
+                            lambda c=c: Converged(C=c, epochs=600, scale=scale))):
+            nd, obj = [], []
+            for _, _, user in runs:
+                for stream in streams:
+                    m = make()
+                    nd.append(run_online(m, user, stream, ex.REPLACE_TOP).mean()["ndcg@1"])
+                    obj.append(ssvm_objective(m))
+            out[f"C={c:g} {name}"] = {"ndcg@1": float(np.mean(nd)),
+                                      "objective": float(np.mean(obj))}
+            print(f"  C={c:<5g} {name:<24} nDCG@1 {np.mean(nd):.3f}  objective "
+                  f"{np.mean(obj):.2f}", flush=True)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    path = args.json if args.part == ["solver"] else args.json.with_name(
+        args.json.stem + "_solver.json")
     path.write_text(json.dumps(out, indent=1))
 
 

@@ -111,3 +111,25 @@ def test_the_pool_on_the_pybullet_world_corrects_towards_another_sample(tmp_path
     assert not any(np.allclose(o, pool.phi[0]) for o in options)
     cfg = replace(ex.Config(), world=ManipulationWorld.name)
     assert cfg.pool == 0  # the experiments' default stays the fresh protocol; benches set it
+
+
+def test_re_rank_or_zero_g_clicks_among_the_top_three_else_corrects(
+        world: SyntheticWorld) -> None:
+    from learners.coactive.users import Feedback
+
+    [user] = population(1, seed=5, noise=0.0, task_specific=0.0)
+    ctx = world.pool("environment", "egg", 2, [0, 1])
+    true = -np.array([user.regret_terms(ctx, j, Feedback("none", None))[0]
+                      for j in range(ctx.n)])
+    by = np.argsort(-true)  # best first
+    kind = "re-rank-or-zero-g"
+    # a better trajectory at rank 2: clicked, as a re-rank
+    fb = user.feedback(ctx, np.array([by[3], by[0], *by[1:3], *by[4:]]), kind)
+    assert fb.index == by[0] and fb.phi is None
+    # the top three all worse than the top, better ones further down: a correction
+    order = np.array([by[5], by[-1], by[-2], *by[:5], *by[6:-2]])
+    fb = user.feedback(ctx, order, kind)
+    assert fb.index is None and fb.phi is not None
+    assert user.regret_terms(ctx, int(by[5]), fb)[1] > 0  # an improvement on the top
+    # the best at the top: nothing to improve
+    assert user.feedback(ctx, by, kind) == Feedback(kind, None)

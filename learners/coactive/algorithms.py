@@ -144,15 +144,23 @@ class MMPOnline(LinearModel):
         self._train()
 
     def _train(self) -> None:
+        """Batch subgradient descent, warm-started, ``epochs`` steps of size 1 / (t + n):
+        every step takes each example's loss-augmented argmax under the same w."""
         w = self.W.ravel().copy()
         n = len(self.examples)
+        k = max(len(loss) for _, _, loss in self.examples)
+        cands = np.zeros((n, k, w.size))
+        loss = np.full((n, k), -np.inf)  # padding never wins the argmax
+        for i, (expanded, _, lo) in enumerate(self.examples):
+            cands[i, :len(lo)] = expanded
+            loss[i, :len(lo)] = lo
+        demos = np.array([d for _, d, _ in self.examples])
+        rows = np.arange(n)
         for epoch in range(1, self.epochs + 1):
-            grad = w.copy()
-            for expanded, demo_x, loss in self.examples:
-                aug = expanded @ w + loss
-                j = int(np.argmax(aug))
-                if aug[j] - demo_x @ w > 0:
-                    grad += self.C * (expanded[j] - demo_x)
+            aug = cands @ w + loss
+            j = np.argmax(aug, axis=1)
+            hit = aug[rows, j] - demos @ w > 0
+            grad = w + self.C * (cands[rows[hit], j[hit]] - demos[hit]).sum(axis=0)
             w -= grad / (epoch + n)
         self.W = w.reshape(self.W.shape)
 

@@ -35,7 +35,10 @@ __all__ = ["FEEDBACK_KINDS", "Feedback", "User", "feature_scale", "likert", "pop
 
 FEEDBACK_KINDS: tuple[str, ...] = (
     "click-one-to-replace-top", "click-one-from-5", "approximate-argmax", "waypoint-correction",
+    "re-rank-or-zero-g",
 )
+#: How many of the top trajectories the re-rank screen shows (Fig. 2.1: the top three).
+SHOWN = 3
 D = N_O + N_E
 
 
@@ -154,27 +157,39 @@ class User:
             best = int(shown[np.argmax(perceived[shown])])
             return Feedback(kind, None if best == top else best)
         if kind == "waypoint-correction":
-            # Moving one waypoint improves the trajectory part of the way towards what the
-            # user has in mind (the best better candidate they perceive), never all the way.
-            if not better.any():
-                return Feedback(kind, None)
-            target = int(np.argmax(np.where(better, perceived, -np.inf)))
-            step = float(np.clip(self._rng.normal(0.45, 0.15), 0.1, 0.9))
-            if ctx.correct is None:  # no trajectories to edit: the edit in feature space
-                phi = ctx.phi[top] + step * (ctx.phi[target] - ctx.phi[top])
-                return Feedback(kind, None, phi)
-            # a real joint-space edit: of the waypoints tried, the one the user perceives
-            # best, if it truly improves on the top (else the user gives up: no feedback)
-            options = ctx.correct(top, target, step)
-            if not options:
-                return Feedback(kind, None)
-            s_opt = self._score(ctx, np.array(options))
-            seen = s_opt + self._rng.normal(0.0, self.noise * self._spread(ctx), len(options))
-            best = int(np.argmax(seen))
-            if s_opt[best] <= true[top]:
-                return Feedback(kind, None)
-            return Feedback(kind, None, np.asarray(options[best], dtype=float))
+            return self._correction(ctx, kind, true, perceived, better, top)
+        if kind == "re-rank-or-zero-g":
+            # section 2.3.2: the user re-ranks when one of the top three shown is better;
+            # zero-G "for avoiding local maxima where the top trajectories in the ranked
+            # list are all bad but ordered correctly": else one waypoint of the top moved
+            for i in ranking[1:SHOWN]:
+                if better[i] and perceived[i] > perceived[top]:
+                    return Feedback(kind, int(i))
+            return self._correction(ctx, kind, true, perceived, better, top)
         raise ValueError(f"unknown feedback kind {kind!r}: use one of {', '.join(FEEDBACK_KINDS)}")
+
+    def _correction(self, ctx: Context, kind: str, true: np.ndarray, perceived: np.ndarray,
+                    better: np.ndarray, top: int) -> Feedback:
+        """Moving one waypoint improves the trajectory part of the way towards what the
+        user has in mind (the best better candidate they perceive), never all the way."""
+        if not better.any():
+            return Feedback(kind, None)
+        target = int(np.argmax(np.where(better, perceived, -np.inf)))
+        step = float(np.clip(self._rng.normal(0.45, 0.15), 0.1, 0.9))
+        if ctx.correct is None:  # no trajectories to edit: the edit in feature space
+            phi = ctx.phi[top] + step * (ctx.phi[target] - ctx.phi[top])
+            return Feedback(kind, None, phi)
+        # a real joint-space edit: of the waypoints tried, the one the user perceives
+        # best, if it truly improves on the top (else the user gives up: no feedback)
+        options = ctx.correct(top, target, step)
+        if not options:
+            return Feedback(kind, None)
+        s_opt = self._score(ctx, np.array(options))
+        seen = s_opt + self._rng.normal(0.0, self.noise * self._spread(ctx), len(options))
+        best = int(np.argmax(seen))
+        if s_opt[best] <= true[top]:
+            return Feedback(kind, None)
+        return Feedback(kind, None, np.asarray(options[best], dtype=float))
 
     def labels(self, ctx: Context) -> np.ndarray:
         """Expert Likert labels 1-5 of every candidate (evaluation and Oracle-SVM only)."""

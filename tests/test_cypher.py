@@ -10,7 +10,7 @@ import rql
 from engine.bolt import BoltStore
 from engine.model import UnknownEdgeType
 from rql import ast as A
-from rql.cypher import INTERPRETER, RUNTIME, explain, pred_param, to_cypher
+from rql.cypher import INTERPRETER, RUNTIME, CypherQuery, explain, pred_param, to_cypher
 from rql.errors import RQLAnalysisError, RQLUnsupportedError
 
 HOSTILE = "x'}) DETACH DELETE n //"
@@ -163,6 +163,86 @@ def test_what_cannot_be_expressed_says_so() -> None:
     # a filter that does not fuse is simply not listed: its fetch runs, the lambda filters
     qs = to_cypher("filter (λv → v.props.color == 'red') (fetch (v:Object))")
     assert [q.kind for q in qs] == ["fetch"]
+
+
+# -- the golden-text API: to_cypher / explain / CypherQuery ---------------------------------------
+PROGRAM = ("fetch (o:Object)\n"
+           "map (λx → fetch (x) -> ['HasAttribute'] -> (a)) (fetch (o:Object {name: $n}))\n"
+           "filter (λv → v.belief > $b) (fetch (v))")
+
+
+def test_queries_come_in_program_order_with_their_positions() -> None:
+    qs = to_cypher(PROGRAM, {"n": "cup", "b": 0.5})
+    assert [(q.kind, q.line, q.column) for q in qs] == [
+        ("fetch", 1, 1), ("map", 2, 1), ("fetch", 2, 11), ("fetch", 2, 50), ("filter", 3, 1),
+        ("fetch", 3, 30)]
+    assert [q.params for q in qs] == [
+        {"p0": "Object", "cap": RUNTIME},
+        {"p0": "Object", "p1": "cup", "cap": RUNTIME, "inner_cap": RUNTIME},
+        {"p0": RUNTIME, "cap": RUNTIME},  # the bound node's handle: known when it runs
+        {"p0": "Object", "p1": "cup", "cap": RUNTIME},
+        {"p0": 0.5, "cap": RUNTIME},
+        {"cap": RUNTIME}]
+
+
+def test_values_not_known_before_running_show_as_run_time() -> None:
+    qs = to_cypher(PROGRAM)  # no params given
+    assert qs[1].params["p1"] == qs[3].params["p1"] == qs[4].params["p0"] == RUNTIME
+    # a filter value the interpreter would compare differently ('high' > a belief): run time
+    assert to_cypher(PROGRAM, {"n": "cup", "b": "high"})[4].params["p0"] == RUNTIME
+    # an edge property: a literal, a parameter, a list of literals, a list with a parameter
+    assert to_cypher("fetch (a) -[e {w: 2}]-> (b)")[0].params["p0"] == [2]
+    assert to_cypher("fetch (a) -[e {w: $x}]-> (b)", {"x": 1})[0].params["p0"] == [1, True]
+    assert to_cypher("fetch (a) -[e {w: $x}]-> (b)")[0].params["p0"] == RUNTIME
+    assert to_cypher("fetch (a) -[e {w: [1, 2]}]-> (b)")[0].params["p0"] == INTERPRETER
+    assert to_cypher("fetch (a) -[e {w: [1, $x]}]-> (b)", {"x": 1})[0].params["p0"] == RUNTIME
+
+
+def test_a_map_or_filter_that_cannot_be_expressed_is_left_out_not_raised() -> None:
+    qs = to_cypher("map (λx → fetch ({handle: x.name}) -> (a {k: null})) (fetch (o))")
+    assert [q.kind for q in qs] == ["fetch", "fetch"]
+    assert qs[0].params["p1"] == INTERPRETER
+
+
+def test_a_shadowed_builtin_is_not_fused() -> None:
+    fused = "filter (λv → v.belief > 1) (fetch (v))"
+    assert [q.kind for q in to_cypher(f"g f := {fused}\ng $f")] == ["filter", "fetch"]
+    assert [q.kind for q in to_cypher(f"g filter := {fused}\ng $f")] == ["fetch"]
+    assert [q.kind for q in to_cypher(f"map (λf → {fused}) [$f]")] == ["filter", "fetch"]
+    assert [q.kind for q in to_cypher(f"map (λfilter → {fused}) [$f]")] == ["fetch"]
+
+
+def test_the_path_maximum_comes_from_the_call_or_the_analysis() -> None:
+    first = "MATCH s0 = (n0:Node)-[*1..3]->(n1:Node)"
+    assert to_cypher("fetch (a) -[*]-> (b)", max_path_length=3)[0].text.split("\n")[0] == first
+    an = rql.analyze("fetch (a) -[*]-> (b)", max_path_length=3)
+    assert to_cypher(an)[0].text.split("\n")[0] == first
+    assert "-[*1..6]->" in to_cypher("fetch (a) -[*]-> (b)")[0].text  # the default
+
+
+def test_an_error_has_an_excerpt_only_where_the_program_text_is_known() -> None:
+    with pytest.raises(RQLUnsupportedError) as info:
+        to_cypher(rql.analyze(rql.parse("fetch (v)\nfetch (a {'odd key': 1})")))
+    assert (info.value.line, info.value.column, info.value.to_dict()["excerpt"]) == (2, 11, "")
+
+
+def test_a_query_prints_its_kind_position_text_and_params() -> None:
+    q = CypherQuery("fetch", "MATCH (n0:Node)\nRETURN n0", {"p0": "x", "cap": RUNTIME}, 2, 7)
+    assert str(q) == ("-- fetch (line 2, column 7)\nMATCH (n0:Node)\nRETURN n0\n"
+                      "-- params: {'p0': 'x', 'cap': '<run time>'}")
+    assert str(CypherQuery("map", "M", {}, 0, 0)) == "-- map\nM\n-- params: {}"
+
+
+def test_explain_joins_the_queries_or_says_why_there_are_none() -> None:
+    one = ("MATCH (n0:Node)\nRETURN properties(n0) AS c0, n0.handle AS o0\nORDER BY o0 LIMIT "
+           "$cap\n-- params: {'cap': '<run time>'}")
+    assert explain(rql.analyze("fetch (v)\nfetch (w)")) == (
+        f"-- fetch (line 1, column 1)\n{one}\n\n-- fetch (line 2, column 1)\n{one}")
+    assert explain(rql.analyze("fetch (v {name: $n})"), {"n": "cup"}).endswith(
+        "-- params: {'p0': 'cup', 'cap': '<run time>'}")
+    assert explain(rql.analyze("fetch (v)\nfetch (a {'odd key': 1})")) == (
+        "(not expressible in Cypher: the property 'odd key' is not an identifier, so the Bolt "
+        "store keeps it only inside the props JSON; the interpreter runs it)")
 
 
 # -- hostile values ---------------------------------------------------------------------------

@@ -516,21 +516,28 @@ def test_mmp_online_keeps_every_example_and_takes_an_accepted_top_as_one() -> No
     assert mmp.W[0, A] == pytest.approx(1 / 3) and mmp.W[0, B] == pytest.approx(-1 / 3)
 
 
-def test_manual_and_geometric_baselines_by_hand() -> None:
-    phi_e = np.zeros((2, N_E))
-    phi_e[0, UPRIGHT] = [1.0, 1.0, 0.5]  # upright throughout: 2.5
-    phi_e[1, LIFT] = [0.5, 0.5, 0.25]    # lifted 1.25 over things
-    length = np.array([3.0, 1.0])
+def test_manual_ranks_by_violation_then_length_by_hand() -> None:
+    from planners.manipulation.execute import SPILL_TILT_DEG
 
-    def ctx(attrs: tuple[str, ...]) -> Context:
-        return Context("k", "manipulation", ObjectSpec("o", attrs), "env",
-                       np.zeros((2, 6, 6, 4)), phi_e, length)
+    limit = math.cos(math.radians(SPILL_TILT_DEG))  # the least upright a liquid may be
+    phi_e = np.zeros((3, N_E))
+    phi_e[:, UPRIGHT] = [[1.0, 1.0, 1.0], [1.0, limit / 2, 1.0], [limit, 1.0, 1.0]]
+    phi_e[:, LIFT] = [[0.1, 0.15, 0.0], [0.45, 0.0, 0.0], [0.0, 0.0, 0.0]]
+    length = np.array([4.0, 1.0, 2.0])
 
-    assert Manual().scores(ctx(())).tolist() == [-3.0, -1.0]
-    assert Manual().scores(ctx(("liquid",))).tolist() == [-3.0 + 7.5, -1.0]
-    assert Manual().scores(ctx(("fragile",))).tolist() == [-3.0, -1.0 - 2.5]
-    assert Manual().scores(ctx(("liquid", "fragile"))).tolist() == [4.5, -3.5]
-    assert length.tolist() == [3.0, 1.0]  # scores never write into the context
+    def scores(attrs: tuple[str, ...]) -> list[float]:
+        return Manual().scores(Context("k", "manipulation", ObjectSpec("o", attrs), "env",
+                                       np.zeros((3, 6, 6, 4)), phi_e, length)).tolist()
+
+    # candidate 1 tilts half way past the limit (excess 0.5) and lifts 0.45 (0.30 over the
+    # 0.15 allowed: excess 2); 0 and 2 sit exactly on the limits. A violator loses
+    # span * (1 + excess), span = (4 - 1) + 1 = 4, so it never outranks a compliant path.
+    assert scores(()) == [-4.0, -1.0, -2.0]
+    assert scores(("liquid",)) == [-4.0, -1.0 - 4 * 1.5, -2.0]
+    assert scores(("fragile",)) == pytest.approx([-4.0, -1.0 - 4 * 3.0, -2.0])
+    assert scores(("liquid", "fragile")) == pytest.approx([-4.0, -1.0 - 4 * 3.5, -2.0])
+    assert length.tolist() == [4.0, 1.0, 2.0]  # scores never write into the context
+    assert Manual.FRAGILE_LIFT == 0.15
 
 
 def test_oracle_svm_learns_the_labelled_feature_and_refuses_flat_labels() -> None:

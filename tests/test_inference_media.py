@@ -126,6 +126,10 @@ def test_a_part_looks_like_the_rest_of_its_node_by_the_images_only_it_asserts(me
     # the part's image is similar to another feature: not its own, not counted
     store.put_nodes([Node("other.feat", "f", "DeepFeature", media=[put(media, [0.0, 1.0])])])
     store.put_edges([Edge("cup.img2", "SimilarTo", "other.feat", sources=["d2"])])
+    # and the node is similar to an image with features: not an appearance of its own
+    store.put_nodes([Node("x.img", "x", "Image")])
+    store.put_edges([Edge("cup", "SimilarTo", "x.img", sources=["d2"]),
+                     Edge("x.img", "UsesFeature", "other.feat", sources=["d2"])])
     sig = MediaSignal(media)
     cup = store.get_nodes(["cup"])["cup"]
     assert sig.split_look(store, cup, frozenset({"d2"})) == pytest.approx(0.6)

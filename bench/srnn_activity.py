@@ -4,6 +4,7 @@ episodes (a human and 1-5 objects), S-RNN without edgeRNNs, S-RNN, multi-task S-
     .venv/bin/python bench/srnn_activity.py            # reduced sizes (docs/srnn.md)
     .venv/bin/python bench/srnn_activity.py --quick    # seconds
     .venv/bin/python bench/srnn_activity.py --seed 1 --json out.json
+    .venv/bin/python bench/srnn_activity.py --table s0.json s1.json ...   # mean +- s.e.
 
 Prints macro F1 (%) over the 6 sub-activities and the 6 affordances, next to the chapter's
 CAD-120 rows (real data; these episodes are generated, so only the ordering compares).
@@ -17,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from learners.srnn.activity import PAPER_TABLE_52, activity_config, run_activity  # noqa: E402
@@ -27,7 +30,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--table", type=Path, nargs="+", default=None, metavar="JSON",
+                    help="aggregate --json runs: mean +- standard error, paired differences")
     args = ap.parse_args(argv)
+    if args.table:
+        return table(args.table)
     config = activity_config(quick=args.quick, seed=args.seed)
     started = time.perf_counter()
     out = run_activity(config)
@@ -46,6 +53,33 @@ def main(argv: list[str] | None = None) -> int:
     if args.json is not None:
         args.json.write_text(json.dumps({"config": config, **out, "wall_s": round(wall, 1)},
                                         indent=1))
+    return 0
+
+
+def _mean_se(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = len(values)
+    return values.mean(0), (values.std(0, ddof=1) / np.sqrt(n) if n > 1 else 0 * values[0])
+
+
+def table(paths: list[Path]) -> int:
+    """Mean +- standard error over runs (seeds), and the per-seed paired differences that
+    say whether edgeRNNs and multi-task help (each seed's variants share data and init)."""
+    runs = [json.loads(p.read_text()) for p in paths]
+    rows = {name: np.array([r["rows"][name] for r in runs]) for name in runs[0]["rows"]}
+    print(f"{len(runs)} runs (seeds {', '.join(str(r['config']['seed']) for r in runs)}); "
+          "macro F1 %, mean +- standard error")
+    print(f"{'model':<28}{'det sub':>14}{'det aff':>14}{'ant sub':>14}{'ant aff':>14}")
+    for name, v in rows.items():
+        m, se = _mean_se(v)
+        print(f"{name:<28}" + "".join(f"{a:>8.1f} +- {e:.1f}" for a, e in zip(m, se,
+                                                                              strict=True)))
+    for a, b in (("srnn", "srnn_no_edges"), ("srnn_multitask", "srnn")):
+        d = rows[a] - rows[b]
+        m, se = _mean_se(d)
+        wins = (d > 0).sum(0)
+        print(f"{a + ' - ' + b:<28}" + "".join(
+            f"{x:>+8.1f} +- {e:.1f}" for x, e in zip(m, se, strict=True))
+            + f"   (better in {'/'.join(str(int(w)) for w in wins)} of {len(runs)} seeds)")
     return 0
 
 

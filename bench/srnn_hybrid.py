@@ -12,7 +12,7 @@ walking model with the running model's leg nodeRNN (``learners.srnn.model.hybrid
 clip at twice the speed (every other frame: fast), and the fast model with the slow model's
 left-leg nodeRNN. ``--init same`` starts both models from the same initial weights
 (``independent``: each its own), so the two models' edgeRNN outputs can mean the same thing
-to a swapped nodeRNN. The PNG strip shows the sequences every 320 ms; the script prints
+to a swapped nodeRNN. The PNG strip shows the sequences (every 320 ms; 120 ms in speeds mode); the script prints
 each forecast's mean joint speed (rad/s) per leg and for the arms, so the swap's effect is
 also a number.
 """
@@ -112,7 +112,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{speed(frames, layout, 'right_leg'):>10.2f}{speed(frames, layout, 'arm'):>7.2f}")
     out = args.out or Path(f"bench/out/srnn_hybrid{'' if args.mode == 'motions' else '_speeds'}"
                            f"{'_same' if same else ''}.png")
-    path = strip(rows, layout, list(range(0, 100, 8)), out, fps=FPS)
+    # every 320 ms over the 4 s forecast; the fast gait (about 0.6 s a step cycle) every 120 ms
+    # over the first 1.5 s, where 320 ms would alias it into one pose
+    columns = list(range(0, 100, 8)) if args.mode == "motions" else list(range(0, 39, 3))
+    path = strip(rows, layout, columns, out, fps=FPS)
     print(f"wrote {path}")
     return 0
 

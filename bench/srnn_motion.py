@@ -115,6 +115,14 @@ def table(paths: list[Path]) -> int:
         sel = [r["rows"][name].get("selected") for r in runs]
         stxt = " ".join(f"{x['noise_scale']}@{x['iterations']}" for x in sel if x)
         print(f"{name:<15}{cells}   {stxt}")
+    base = runs[0]["rows"]["srnn"]["error"] if "srnn" in runs[0]["rows"] else None
+    for other in [n for n in runs[0]["rows"] if n != "srnn"] if base is not None else []:
+        d = np.array([np.subtract(r["rows"]["srnn"]["error"], r["rows"][other]["error"])
+                      for r in runs])  # paired: each run's models share data and split
+        se = d.std(0, ddof=1) / np.sqrt(len(runs)) if len(runs) > 1 else 0 * d[0]
+        cells = "".join(f"{m:>+9.3f} +- {e:.3f}" for m, e in zip(d.mean(0), se, strict=True))
+        wins = "/".join(str(int(w)) for w in (d < 0).sum(0))
+        print(f"{'srnn - ' + other:<15}{cells}   (S-RNN lower in {wins} of {len(runs)})")
     return 0
 
 

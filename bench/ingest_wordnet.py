@@ -1,8 +1,13 @@
 """Benchmark: all of WordNet 3.0 end to end (read -> parse/validate -> KB -> queue -> builder ->
 memory store), next to the floor measured in the same run: networkx ``add_edges_from`` of the
-same edge list. Also rebuild and cold-start times (from snapshot, from replay).
+same edge list. The memory snapshot is written after the batch and timed apart (end to end is
+shown without and with it). Also rebuild and cold-start times (from snapshot, from replay).
 
-    .venv/bin/python bench/ingest_wordnet.py [--limit N] [--data-dir DIR] [--json]
+``--per-record`` takes the reference path instead: every feed validated by the schema field by
+field, every record through the builder's general merge path (what the fast paths replaced;
+the snapshot is the same), for a before / after on one machine.
+
+    .venv/bin/python bench/ingest_wordnet.py [--limit N] [--per-record] [--data-dir DIR] [--json]
 """
 
 from __future__ import annotations
@@ -35,9 +40,10 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def _worker(data_dir: Path, done: Any, result: Any) -> None:
+def _worker(data_dir: Path, done: Any, result: Any, bulk: bool) -> None:
     """The graph-builder worker process: applies the queue until the producer is done."""
     engine = Engine(Settings(data_dir=data_dir, starter_knowledge="none"))
+    engine.builder.bulk = bulk
     while True:
         finished = done.is_set()
         engine.drain(snapshot_when_idle=False)
@@ -49,17 +55,17 @@ def _worker(data_dir: Path, done: Any, result: Any) -> None:
     engine.close()
 
 
-def pipelined(data_dir: Path, limit: int | None) -> tuple[float, int]:
+def pipelined(data_dir: Path, limit: int | None, bulk: bool) -> tuple[float, int]:
     """Producer (read, validate, KB) here and the builder in a worker process, at once, as
     the queue lets them run in a deployment; returns (seconds, edges)."""
     ctx = mp.get_context("fork")
     done, result = ctx.Event(), ctx.Queue()
     kb = KB(data_dir / KB_FILE)
     t0 = time.perf_counter()
-    worker = ctx.Process(target=_worker, args=(data_dir, done, result))
+    worker = ctx.Process(target=_worker, args=(data_dir, done, result, bulk))
     worker.start()
     for feed in wordnet.wordnet_feeds(limit=limit):
-        submit_feeds(kb, [feed])
+        submit_feeds(kb, [feed], bulk=bulk)
     done.set()
     _, edges = result.get()
     seconds = time.perf_counter() - t0
@@ -72,29 +78,40 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--limit", type=int, default=None, help="only the first N synsets")
     ap.add_argument("--data-dir", type=Path, default=None, help="default: a temporary dir")
+    ap.add_argument("--per-record", action="store_true",
+                    help="the reference path: schema validation and builder record by record")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args()
     data_dir = args.data_dir or Path(tempfile.mkdtemp(prefix="robobrain-bench-"))
     if data_dir.exists() and any(data_dir.iterdir()):
         sys.exit(f"{data_dir} is not empty: the benchmark needs a fresh data dir")
     settings = Settings(data_dir=data_dir, starter_knowledge="none")
-    r: dict[str, float | int | str] = {}
+    r: dict[str, float | int | str] = {"path": "per-record" if args.per_record else "fast"}
+    bulk = not args.per_record
 
-    t0 = time.perf_counter()
+    # CPU seconds of this process next to each wall time: on a loaded machine (other jobs on
+    # the cores) they move far less than wall times do.
+    cpu = time.process_time
+    t0, c0 = time.perf_counter(), cpu()
     with gc_paused():
         feeds = list(wordnet.wordnet_feeds(settings.wordnet_dir, limit=args.limit))
-    r["read_s"] = time.perf_counter() - t0
+    r["read_s"], r["read_cpu_s"] = time.perf_counter() - t0, cpu() - c0
     n_edges_spec = sum(len(f["edges"]) for f in feeds)
 
     engine = Engine(settings)
-    t1 = time.perf_counter()
+    engine.builder.bulk = bulk
+    t1, c1 = time.perf_counter(), cpu()
     for i in range(0, len(feeds), 8):
-        submit_feeds(engine.kb, feeds[i : i + 8])
-    r["parse_kb_s"] = time.perf_counter() - t1
-    t2 = time.perf_counter()
-    report = engine.drain()
-    r["build_s"] = time.perf_counter() - t2
-    r["total_s"] = time.perf_counter() - t0
+        submit_feeds(engine.kb, feeds[i : i + 8], bulk=bulk)
+    r["parse_kb_s"], r["parse_kb_cpu_s"] = time.perf_counter() - t1, cpu() - c1
+    t2, c2 = time.perf_counter(), cpu()
+    report = engine.drain(snapshot_when_idle=False)  # applied and recorded: queryable now
+    r["build_s"], r["build_cpu_s"] = time.perf_counter() - t2, cpu() - c2
+    r["total_s"], r["total_cpu_s"] = time.perf_counter() - t0, cpu() - c0
+    t_snap, c_snap = time.perf_counter(), cpu()
+    engine.save_snapshot()  # after the batch: a cache for the next start (the KB is the truth)
+    r["snapshot_s"], r["snapshot_cpu_s"] = time.perf_counter() - t_snap, cpu() - c_snap
+    r["total_with_snapshot_s"] = r["total_s"] + r["snapshot_s"]
     edges = engine.store.count_edges()
     r.update(feeds=len(feeds), nodes=engine.store.count_nodes(), edges=edges,
              edge_specs=n_edges_spec, rejected=report.rejected)
@@ -106,12 +123,14 @@ def main() -> None:
     edge_list = [(e.src, e.dst, e.type, {"e": e}) for e in engine.store.iter_edges()]
     gc.collect()
     with gc_paused():  # the floor gets the same GC treatment as the pipeline
-        t3 = time.perf_counter()
+        t3, c3 = time.perf_counter(), cpu()
         g = nx.MultiDiGraph()
         g.add_edges_from(edge_list)
-        r["floor_s"] = time.perf_counter() - t3
+        r["floor_s"], r["floor_cpu_s"] = time.perf_counter() - t3, cpu() - c3
     r["ratio_total_to_floor"] = r["total_s"] / r["floor_s"]
+    r["ratio_total_with_snapshot_to_floor"] = r["total_with_snapshot_s"] / r["floor_s"]
     r["ratio_build_to_floor"] = r["build_s"] / r["floor_s"]
+    r["cpu_ratio_total_to_floor"] = r["total_cpu_s"] / r["floor_cpu_s"]
     del g, edge_list
 
     t4 = time.perf_counter()
@@ -137,7 +156,7 @@ def main() -> None:
 
     pipe_dir = data_dir / "pipelined"
     pipe_dir.mkdir()
-    r["pipelined_s"], pipe_edges = pipelined(pipe_dir, args.limit)
+    r["pipelined_s"], pipe_edges = pipelined(pipe_dir, args.limit, bulk)
     assert pipe_edges == edges, (pipe_edges, edges)
     r["pipelined_edges_per_s"] = edges / r["pipelined_s"]
     r["ratio_pipelined_to_floor"] = r["pipelined_s"] / r["floor_s"]
@@ -147,14 +166,21 @@ def main() -> None:
     if args.json:
         print(json.dumps(r))
         return
-    print(f"WordNet 3.0: {r['feeds']} feeds, {r['nodes']:,} nodes, {r['edges']:,} edges "
-          f"({r['rejected']} rejected)")
+    print(f"WordNet 3.0 ({r['path']} path): {r['feeds']} feeds, {r['nodes']:,} nodes, "
+          f"{r['edges']:,} edges ({r['rejected']} rejected)")
     print(f"  read {r['read_s']:.2f}s | parse+validate+KB {r['parse_kb_s']:.2f}s | "
-          f"builder {r['build_s']:.2f}s | total {r['total_s']:.2f}s")
+          f"builder {r['build_s']:.2f}s | total {r['total_s']:.2f}s | then the snapshot "
+          f"{r['snapshot_s']:.2f}s")
+    print(f"  CPU of this process: read {r['read_cpu_s']:.2f}s | parse+validate+KB "
+          f"{r['parse_kb_cpu_s']:.2f}s | builder {r['build_cpu_s']:.2f}s | snapshot "
+          f"{r['snapshot_cpu_s']:.2f}s | floor {r['floor_cpu_s']:.2f}s -> end to end "
+          f"{r['cpu_ratio_total_to_floor']:.1f}x floor, {edges / r['total_cpu_s']:,.0f} edges "
+          "per CPU second")
     print(f"  end to end: {r['edges_per_s']:,.0f} edges/s; builder alone "
           f"{r['build_edges_per_s']:,.0f} edges/s")
     print(f"  floor (networkx add_edges_from, same edges): {r['floor_s']:.2f}s -> "
-          f"end-to-end {r['ratio_total_to_floor']:.1f}x floor, builder "
+          f"end-to-end {r['ratio_total_to_floor']:.1f}x floor "
+          f"({r['ratio_total_with_snapshot_to_floor']:.1f}x with the snapshot), builder "
           f"{r['ratio_build_to_floor']:.1f}x floor")
     print(f"  pipelined (producer + builder worker process at once): {r['pipelined_s']:.2f}s -> "
           f"{r['pipelined_edges_per_s']:,.0f} edges/s, {r['ratio_pipelined_to_floor']:.1f}x floor")

@@ -6,7 +6,7 @@ Why here and not in a file per host: these books are shared state of the whole d
 must stay approved after the builder fails over to another host), so they live in the KB's
 own database: the SQLite KB's file (the gap book in ``gaps.sqlite`` beside it, as before), or
 tables of the PostgreSQL KB's database. A book gets a :class:`BookDB` from its KB
-(``KBProtocol.open_books``; the PostgreSQL one is ``engine.kb_postgres.PostgresBookDB``)
+(``KBProtocol.open_books``; the PostgreSQL one is ``engine.books_postgres.PostgresBookDB``)
 and writes its SQL once, in the subset both dialects run: ``?`` placeholders, ``INSERT ...
 ON CONFLICT ... DO UPDATE``, and ``{serial}`` / ``{real}`` / ``{bigint}`` in a schema for
 the only type names that differ. tests/test_kb_conformance.py runs the books on both KBs.
@@ -73,6 +73,12 @@ class BookDB:
         """Run ``statements`` in one transaction; the row count of each."""
         raise NotImplementedError
 
+    def write_many(self, sql: str, rows: list[Sequence[Any]], *, then: Statement,
+                   lock: str | None = None) -> int:
+        """``sql`` once per row (batched: one round trip for many rows on PostgreSQL), then
+        ``then``, in one transaction; the rows ``sql`` changed in all."""
+        raise NotImplementedError
+
     def close(self) -> None:
         raise NotImplementedError
 
@@ -127,6 +133,19 @@ class SqliteBookDB(BookDB):
             self._db.execute("COMMIT")
             return counts
 
+    def write_many(self, sql: str, rows: list[Sequence[Any]], *, then: Statement,
+                   lock: str | None = None) -> int:
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                n = self._db.executemany(sql, [tuple(r) for r in rows]).rowcount
+                self._db.execute(then[0], tuple(then[1]))
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
+            return n
+
     def close(self) -> None:
         with self._lock:
             self._db.close()
@@ -163,10 +182,9 @@ def adopt(db: BookDB, table: str, columns: Sequence[str], *, unique: str | None 
         same = " AND ".join(f't."{c}" = v.c{i}' for i, c in enumerate(columns))
         insert = (f"INSERT INTO {table} ({names}) SELECT * FROM (VALUES ({marks})) AS "
                   f"v({alias}) WHERE NOT EXISTS (SELECT 1 FROM {table} t WHERE {same})")
-    counts = db.write([(insert, row) for row in rows] + [(
+    return db.write_many(insert, rows, then=(
         "INSERT INTO meta (key, value) VALUES (?, ?) ON CONFLICT (key) DO NOTHING",
-        (mark, str(len(rows))))], lock=lock)
-    return sum(counts[:-1])
+        (mark, str(len(rows)))), lock=lock)
 
 
 def open_book_db(kb: str, data_dir: Path, sqlite_file: str) -> BookDB:
@@ -176,7 +194,7 @@ def open_book_db(kb: str, data_dir: Path, sqlite_file: str) -> BookDB:
     if kb == "sqlite":
         return SqliteBookDB(Path(data_dir) / sqlite_file)
     if kb.startswith(("postgresql://", "postgres://")):
-        from engine.kb_postgres import PostgresBookDB  # psycopg only for this KB (as open_kb)
+        from engine.books_postgres import PostgresBookDB  # psycopg only for it (as open_kb)
 
         return PostgresBookDB(kb)  # no ``legacy``: a reader leaves adopting to the servers
     raise ValueError(f"KB '{kb[:40]}' is not known: use 'sqlite' or "

@@ -19,7 +19,7 @@ import secrets
 import threading
 import time
 import weakref
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
@@ -29,7 +29,8 @@ import psycopg
 from psycopg.pq import TransactionStatus
 
 from engine import lease as _lease
-from engine.books import LOCK_CLASS, BookDB, Dialect, Statement, lock_key
+from engine.books import BookDB
+from engine.books_postgres import SCHEMA_LOCK, PostgresBookDB, connect, redact
 from engine.kb import SEAL, Document, Submitted, _digest, canonical_json
 from engine.lease import BuilderBusy, Lease, LeaseLost
 from engine.oplog import OpRecord, parse_op
@@ -60,9 +61,6 @@ CREATE TABLE IF NOT EXISTS builder_lease (
 ALTER TABLE builder_lease ADD COLUMN IF NOT EXISTS backend INTEGER NOT NULL DEFAULT 0;
 INSERT INTO builder_lease VALUES ('builder', '', '', 0, 0, 0, 0, 0) ON CONFLICT DO NOTHING;
 """
-# Two processes creating the schema at once would collide in PostgreSQL's catalog: the
-# creation runs under this transaction-scoped advisory lock.
-_SCHEMA_LOCK = 0x524F424F  # 'ROBO'
 LOCAL_FILE = "kb.local.sqlite"
 # mark_applied in one statement (one round trip inside the fenced transaction): dequeue, the
 # next applied order, the status, and the ops row when there are operations.
@@ -86,25 +84,6 @@ _SUBMIT = (
 )
 
 
-def _connect(url: str) -> psycopg.Connection:
-    try:
-        return psycopg.connect(url, autocommit=True, connect_timeout=10)
-    except psycopg.OperationalError as exc:
-        raise ConnectionError(
-            f"cannot reach the PostgreSQL KB at {_redact(url)} ({str(exc).strip()[:200]}): "
-            "check ROBOBRAIN_KB (postgresql://user:password@host:port/database) and that the "
-            "server runs") from None
-
-
-def _redact(url: str) -> str:
-    """The URL without its password (errors and logs never show it)."""
-    head, sep, tail = url.rpartition("@")
-    if not sep:
-        return url
-    scheme, _, cred = head.partition("://")
-    return f"{scheme}://{cred.split(':', 1)[0]}:***@{tail}"
-
-
 class PostgresKB:
     """A KB in a PostgreSQL database; the public methods are those of ``engine.kb.KB``.
 
@@ -122,19 +101,19 @@ class PostgresKB:
         self._holding = False
         self._heartbeat: _Heartbeat | None = None
         self._lock = threading.RLock()
-        self._connection = _connect(url)
+        self._connection = connect(url)
         self._closed = False
         _lease.register(self.holder)
         weakref.finalize(self, _lease.forget, self.holder)
         with self._db.transaction():
-            self._db.execute("SELECT pg_advisory_xact_lock(%s)", (_SCHEMA_LOCK,))
+            self._db.execute("SELECT pg_advisory_xact_lock(%s)", (SCHEMA_LOCK,))
             self._db.execute(SCHEMA)
             self._db.execute("INSERT INTO seal_key (id, key) VALUES (1, %s) ON CONFLICT DO "
                              "NOTHING", (secrets.token_bytes(32),))
         self._seal_key = bytes(self._one("SELECT key FROM seal_key"))
 
     def __repr__(self) -> str:
-        return f"PostgresKB({_redact(self.url)})"
+        return f"PostgresKB({redact(self.url)})"
 
     def open_books(self, sqlite_file: str | None = None) -> BookDB:
         """A connection of its own for a review book (engine.books), in this database; the
@@ -158,7 +137,7 @@ class PostgresKB:
         """The connection, opened again when the server dropped it (a restart, a fail-over
         of the database): a replica goes on serving instead of failing every request."""
         if self._connection.broken and not self._closed:
-            self._connection = _connect(self.url)
+            self._connection = connect(self.url)
         return self._connection
 
     def _again(self, exc: psycopg.OperationalError) -> None:
@@ -538,63 +517,3 @@ class _Heartbeat:
         self._stop.set()
         if wait and self._thread is not threading.current_thread():
             self._thread.join(timeout=5)
-
-
-class PostgresBookDB(BookDB):
-    """A review book (engine.books) in this KB's database. A dropped connection (a restart,
-    a fail-over) is opened again; reads are repeated once on the new one, writes are not (the
-    caller cannot tell whether the first try committed)."""
-
-    dialect: Dialect = "postgresql"
-    errors = (psycopg.Error, ConnectionError)
-
-    def __init__(self, url: str, *, legacy: Path | None = None) -> None:
-        self.url = url
-        self.legacy = legacy
-        self._lock = threading.RLock()
-        self._closed = False
-        self._conn = _connect(url)
-
-    def _db(self) -> psycopg.Connection:
-        if self._conn.broken and not self._closed:
-            self._conn = _connect(self.url)
-        return self._conn
-
-    @staticmethod
-    def _sql(sql: str) -> str:
-        return sql.replace("?", "%s")  # the books' SQL has no '?' or '%' of its own
-
-    def schema(self, ddl: str) -> None:
-        # under the KB's schema lock, as its own tables (two creators would collide)
-        with self._lock:
-            db = self._db()
-            with db.transaction():
-                db.execute("SELECT pg_advisory_xact_lock(%s)", (_SCHEMA_LOCK,))
-                db.execute(self._ddl(ddl))
-
-    def add_column(self, table: str, column: str, decl: str) -> None:
-        self.schema(f"ALTER TABLE {table} ADD COLUMN IF NOT EXISTS {column} {decl}")
-
-    def rows(self, sql: str, args: Sequence[Any] = ()) -> list[tuple]:
-        with self._lock:
-            try:
-                return self._db().execute(self._sql(sql), tuple(args)).fetchall()
-            except psycopg.OperationalError:
-                if not self._conn.broken or self._closed:
-                    raise
-                return self._db().execute(self._sql(sql), tuple(args)).fetchall()
-
-    def write(self, statements: list[Statement], *, lock: str | None = None) -> list[int]:
-        with self._lock:
-            db = self._db()
-            with db.transaction():
-                if lock is not None:
-                    db.execute("SELECT pg_advisory_xact_lock(%s, %s)",
-                               (LOCK_CLASS, lock_key(lock)))
-                return [db.execute(self._sql(sql), tuple(args)).rowcount
-                        for sql, args in statements]
-
-    def close(self) -> None:
-        with self._lock:
-            self._closed = True
-            self._conn.close()

@@ -94,3 +94,7 @@ def test_a_collocation_is_lemmatized_by_its_last_word(tmp_path):
     assert m.base_forms("house mice") == ["house_mice"]  # a lemma itself: no collocation rule
     assert m.base_forms("wool jeans") == []  # wool_jean is no lemma
     assert m.lemma("Field Mice") == "field_mouse"
+    (tmp_path / "index.verb").write_text(LICENSE + "run v\ntake_run v\n", encoding="latin-1")
+    (tmp_path / "verb.exc").write_text("ran run\n", encoding="latin-1")
+    # the last word's verb forms ('ran' is no noun form of anything)
+    assert Morphy(tmp_path).base_forms("take ran", "v") == ["take_run"]

@@ -187,3 +187,31 @@ def test_a_gap_book_survives_the_database_dropping_its_connection(tmp_path: Path
     finally:
         book.close()
         kb.close()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def kb_url(request: pytest.FixtureRequest) -> str:
+    return "sqlite" if request.param == "sqlite" else request.getfixturevalue("postgres_url")
+
+
+def test_a_book_database_writes_in_one_transaction_on_both_kbs(kb_url: str,
+                                                               tmp_path: Path) -> None:
+    kb = open_kb(kb_url, tmp_path)
+    db = kb.open_books("scratch.sqlite")
+    try:
+        db.schema("CREATE TABLE IF NOT EXISTS scratch (k TEXT PRIMARY KEY, v {real} NOT NULL, "
+                  "n {bigint});")
+        upsert = "INSERT INTO scratch (k, v) VALUES (?, ?) ON CONFLICT (k) DO NOTHING"
+        assert db.write_many(upsert, [("a", 1.5), ("b", 2.0), ("a", 9.0)],
+                             then=("UPDATE scratch SET n = 7 WHERE k = ?", ("b",))) == 2
+        with pytest.raises(db.errors):  # the last statement fails: nothing of it is kept
+            db.write_many(upsert, [("c", 3.0)], then=("INSERT INTO scratch (k) VALUES (?)",
+                                                      ("d",)), lock="scratch")
+        with pytest.raises(db.errors):
+            db.write([(upsert, ("e", 5.0)), ("INSERT INTO nowhere VALUES (?)", (1,))])
+        assert db.rows("SELECT k, v, n FROM scratch ORDER BY k") == [("a", 1.5, None),
+                                                                      ("b", 2.0, 7)]
+        assert db.write([("DELETE FROM scratch WHERE k = ?", ("a",))], lock="scratch") == [1]
+    finally:
+        db.close()
+        kb.close()

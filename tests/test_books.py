@@ -12,7 +12,9 @@ from pathlib import Path
 import orjson
 import psycopg
 import pytest
+from typer.testing import CliRunner
 
+from api.cli import app
 from api.definitions import DefinitionLibrary
 from engine.books import LOCK_CLASS, lock_key, open_book_db
 from engine.gaps import GAPS_FILE, GapBook
@@ -133,6 +135,9 @@ def test_the_cli_reads_the_gap_book_of_the_kb_the_setting_names(tmp_path: Path,
             assert reader.count_open() == count
         finally:
             reader.close()
+    result = CliRunner().invoke(app, ["--data-dir", str(tmp_path / "cli"), "gaps", "--json"],
+                                env={"ROBOBRAIN_KB": postgres_url}, catch_exceptions=False)
+    assert result.exit_code == 0 and [g["program"] for g in orjson.loads(result.stdout)] == ["p"]
     with pytest.raises(ValueError, match="use 'sqlite' or postgresql://"):
         open_book_db("mysql://x", tmp_path, GAPS_FILE)
 

@@ -101,7 +101,9 @@ def test_producer_names_that_become_handles(name: str) -> None:
     assert check_producer(_fake(name=name)).name == name
 
 
-@pytest.mark.parametrize("name", ["", "Tpp", "1tpp", "_tpp", "tp-p", "tpp\n", "tpp "])
+@pytest.mark.parametrize("name", ["", "Tpp", "1tpp", "_tpp", "tp-p", "tpp\n", "tpp "],
+                         ids=["empty", "capital", "digit", "underscore", "dash", "newline",
+                              "space"])
 def test_producer_names_that_are_refused(name: str) -> None:
     with pytest.raises(ProducerError, match=r"producer name .* must be lowercase letters, "
                                             r"digits and '_', starting with a letter"):
@@ -120,7 +122,7 @@ def test_trust_priors_outside_it_are_refused(prior: object) -> None:
     assert str(err.value) == (f"producer 'fake': trust_prior must be in [0, 1], got {prior!r}")
 
 
-@pytest.mark.parametrize("version", ["", "  ", "\t"])
+@pytest.mark.parametrize("version", ["", "  ", "\t"], ids=["empty", "spaces", "tab"])
 def test_an_empty_version_is_refused(version: str) -> None:
     with pytest.raises(ProducerError) as err:
         check_producer(_fake(version=version))
@@ -149,7 +151,8 @@ def _set(concept: str = "fragile", edge: str = "HasTrajectory", **arrays: object
                                               "ndarray"),
     ((_set(w=np.array([1.0, np.inf])),), "array 'w' has NaN or infinite values"),
     ((_set(w=np.array([np.nan], dtype=np.float32)),), "array 'w' has NaN or infinite values"),
-])
+], ids=["no_sets", "empty_concept", "concept_twice", "edge_type", "no_arrays", "array_digit",
+        "array_newline", "array_list", "array_object", "array_inf", "array_nan32"])
 def test_check_model_names_the_parameter_set_and_the_problem(sets: tuple, message: str) -> None:
     model = Model("tpp", sets, {}, {}, T0)
     with pytest.raises(ProducerError) as err:

@@ -64,3 +64,22 @@ def test_an_unbound_parameter_shows_where_and_names_the_ones_given() -> None:
     with pytest.raises(RQLAnalysisError) as info:
         rql.analyze("fetch (v {name: $n})", params={"m": 1, "a": 2})
     assert info.value.to_dict()["expected"] == ["$a", "$m"]
+
+
+@pytest.mark.parametrize(("program", "line", "column", "message", "expected", "hint"), [
+    ("f x := f x\nf 1", 1, 8, "'f' refers to itself; RQL definitions cannot be recursive", [],
+     "use map / filter over a fetch instead of recursion"),
+    ("a := b\nb := 1\na", 1, 6, "'b' is used before its definition at line 2", [],
+     "move the definition above its first use"),
+    ("coutn [1]", 1, 1, "unknown name 'coutn'", ["'count'"], "did you mean 'count'?"),
+    # at most three suggestions, the closest first
+    ("ab1 := 1\nab2 := 2\nab3 := 3\nab4 := 4\nabx", 5, 1, "unknown name 'abx'",
+     ["'ab4'", "'ab3'", "'ab2'"], "did you mean 'ab4'?"),
+    ("qqqqqq", 1, 1, "unknown name 'qqqqqq'", [],
+     "define it first (name := ...), or pass it as a parameter ($name)"),
+], ids=["recursive", "before_definition", "one_close", "three_closest", "nothing_close"])
+def test_scope_errors_say_what_to_do(program: str, line: int, column: int, message: str,
+                                     expected: list[str], hint: str) -> None:
+    e = error_of(program)
+    assert (e["kind"], e["line"], e["column"], e["message"], e["expected"], e["hint"]) == (
+        "analysis", line, column, message, expected, hint)

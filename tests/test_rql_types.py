@@ -218,3 +218,40 @@ def test_wrap_one_value_is_suggested_only_where_a_list_is_wanted(program: str, m
                                                                  hint: str | None) -> None:
     got = type_error(program).to_dict()
     assert (got["message"], got["hint"]) == (message, hint)
+
+
+ONE_RECORD = "(find (λr → true) (fetch (u) -[e]-> (v)))"
+
+
+@pytest.mark.parametrize(("program", "line", "column", "message", "expected", "hint"), [
+    ("x := 1\nx 2", 2, 1, "a number is not a function; it cannot take arguments", [], None),
+    ("(1) 2", 1, 2, "a number is not a function; it cannot take arguments", [], None),
+    ("g x y := x\ng 1 2 3", 2, 1, "'g' takes 2 arguments but is given 3", [],
+     "parenthesize to pass a call as one argument: f (g x)"),
+    ("(λx → x.name) 1", 1, 7, "a number has no field 'name'", [], None),
+    ("belief 1", 1, 8, "'belief' expects a node, edge or path, not a number",
+     ["a node, edge or path"], None),
+    (f"belief {ONE_RECORD}", 1, 9, "'belief' expects a node, edge or path, not a record",
+     ["a node, edge or path"], None),
+    ("name 'a'", 1, 6, "'name' expects a node, not a string", ["a node"], None),
+    ("handle true", 1, 8, "'handle' expects a node, not a boolean", ["a node"], None),
+    ("handle (λx → x)", 1, 9, "'handle' expects a node, not a function", ["a node"], None),
+    ("type [1]", 1, 6, "'type' expects a node or an edge, not a list of numbers",
+     ["a node or an edge"], "apply it to each element: map type xs"),
+    ("props (λx → x)", 1, 8, "'props' expects a node or an edge, not a function",
+     ["a node or an edge"], None),
+], ids=["name_applied", "literal_applied", "plural_arguments", "lambda_applied", "belief",
+        "belief_record", "name", "handle", "handle_function", "type_list", "props"])
+def test_calls_of_what_cannot_take_them(program: str, line: int, column: int, message: str,
+                                        expected: list[str], hint: str | None) -> None:
+    got = type_error(program).to_dict()
+    assert (got["line"], got["column"], got["message"], got["expected"], got["hint"]) == (
+        line, column, message, expected, hint)
+
+
+@pytest.mark.parametrize("program", [
+    "belief null", "name $x", "belief (find (λx → true) (fetch (v)))",
+    f"type {ONE_RECORD}.e", "(λx y → x.name) 1"],
+    ids=["null", "param", "node", "edge", "partial_lambda"])
+def test_field_builtins_take_what_may_be_a_node(program: str) -> None:
+    rql.analyze(rql.parse(program))

@@ -300,7 +300,7 @@ class MemoryStore:
 
 
 def _dump(payload: dict[str, Any], f: BinaryIO) -> None:
-    """Pickle without the memo (4-5x faster on a WordNet graph: no table entry per string,
+    """Pickle without the memo (much faster on a WordNet graph: no table entry per string,
     dict and list); records are acyclic JSON values, so nothing needs it. A cycle (which
     the memo-less pickler refuses) is written with the memo instead."""
     pickler = pickle.Pickler(f, protocol=pickle.HIGHEST_PROTOCOL)

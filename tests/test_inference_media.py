@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from engine.features import FeatureError
 from engine.inference import InferenceBuilder, Thresholds
 from engine.inference.media_signal import MediaSignal, media_signal_for
 from engine.kb import KB
@@ -90,31 +91,44 @@ def test_a_feeds_mentions_look_like_the_mean_of_their_images(media):
     sig = MediaSignal(media)
     a, b, z = put(media, [1.0, 0.0]), put(media, [0.0, 2.0]), put(media, [0.0, 0.0])
     body = {"nodes": [
-        {"ref": "c", "name": "cup"}, {"ref": "x", "name": "exact", "handle": "x"},
-        {"handle": "i1", "name": "i1", "type": "Image"},
-        {"handle": "i2", "name": "i2", "type": "Image"},
-        {"handle": "i3", "name": "i3", "type": "Image"},
-        {"handle": "f1", "name": "f1", "type": "DeepFeature", "media": [{"key": a}]},
-        {"handle": "f2", "name": "f2", "type": "DeepFeature", "media": [b]},
-        {"handle": "f0", "name": "f0", "type": "DeepFeature", "media": [z]},
-        {"handle": "t1", "name": "t1", "type": "Thing", "media": [a]},
+        {"name": "cup"},  # no ref: edges name it by its name
+        {"ref": "x", "name": "exact", "handle": "x"},
+        {"handle": "i1", "name": "image one", "type": "Image"},
+        {"handle": "i2", "name": "image two", "type": "Image"},
+        {"handle": "i3", "name": "image three", "type": "Image"},
+        {"handle": "f1", "name": "feature one", "type": "DeepFeature", "media": [{"key": a}]},
+        {"handle": "f2", "name": "feature two", "type": "DeepFeature", "media": [b]},
+        {"handle": "f0", "name": "feature zero", "type": "DeepFeature", "media": [z]},
+        {"handle": "t1", "name": "thing", "type": "Thing", "media": [a]},
     ], "edges": [
-        {"src": "c", "type": "HasAppearance", "dst": "i1"},
-        {"src": "c", "type": "HasAppearance", "dst": "i2"},
-        {"src": "c", "type": "HasAppearance", "dst": "i3"},
+        {"src": "i2", "type": "UsesFeature", "dst": "t1"},  # not a DeepFeature, listed first
         {"src": "x", "type": "HasAppearance", "dst": "i1"},  # an exact spec: not a mention
+        {"src": "nowhere", "type": "HasAppearance", "dst": "i1"},  # no such spec
+        {"src": "cup", "type": "HasAppearance", "dst": "i1"},
+        {"src": "cup", "type": "HasAppearance", "dst": "i2"},
+        {"src": "cup", "type": "HasAppearance", "dst": "i3"},
         {"src": "i1", "type": "UsesFeature", "dst": "f1"},
         {"src": "i2", "type": "UsesFeature", "dst": "f2"},
         {"src": "i3", "type": "UsesFeature", "dst": "f0"},  # a zero vector says nothing
-        {"src": "i3", "type": "UsesFeature", "dst": "t1"},  # not a DeepFeature
         {"src": "i3", "type": "SimilarTo", "dst": "f1"},
-        {"src": "nowhere", "type": "HasAppearance", "dst": "i1"},
     ]}
     looks = sig.looks(body)
-    assert list(looks) == ["c"]
+    assert list(looks) == ["cup"]
     # the unit vectors [1, 0] and [0, 1]: their mean, made unit again
-    assert looks["c"] == pytest.approx(np.array([1.0, 1.0]) / np.sqrt(2))
+    assert looks["cup"] == pytest.approx(np.array([1.0, 1.0]) / np.sqrt(2))
     assert sig.looks({"nodes": [{"ref": "c", "name": "cup"}], "edges": []}) == {}
+    assert sig.looks({"edges": []}) == {}
+
+
+def test_a_feature_whose_vector_is_missing_is_named_by_its_handle(media):
+    body = {"nodes": [{"ref": "c", "name": "cup"},
+                      {"ref": "img", "handle": "image.h", "name": "i", "type": "Image"},
+                      {"ref": "feat", "handle": "feature.h", "name": "f", "type": "DeepFeature",
+                       "media": [{"key": "0" * 64}]}],
+            "edges": [{"src": "c", "type": "HasAppearance", "dst": "img"},
+                      {"src": "img", "type": "UsesFeature", "dst": "feat"}]}
+    with pytest.raises(FeatureError, match="the vector of feature.h "):
+        MediaSignal(media).looks(body)
 
 
 def test_a_part_looks_like_the_rest_of_its_node_by_the_images_only_it_asserts(media):

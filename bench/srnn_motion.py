@@ -47,6 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
     ap.add_argument("--noise-scale", type=float, default=None,
                     help="multiply the noise curriculum's steps (0: no noise; an ablation)")
+    ap.add_argument("--no-residual", action="store_true",
+                    help="forecast the frame itself, as the chapter does (not its change)")
     ap.add_argument("--json", type=Path, default=None, help="write the table as JSON here")
     ap.add_argument("--nested", action="store_true",
                     help="select noise scale and iterations on validation clips")
@@ -64,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
                                             for k in (1, 2, 3)})
     if args.batch is not None:
         config["batch"] = args.batch
+    if args.no_residual:
+        config["residual"] = False
     if args.noise_scale is not None:
         config["noise_scale"] = args.noise_scale
     started = time.perf_counter()

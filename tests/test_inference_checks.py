@@ -171,6 +171,22 @@ def test_nodes_one_document_named_or_an_undo_separated_are_never_bridged(world):
     assert brief(ops) == [] and undone.handles() == {"cup", "cup.concept"}
 
 
+def test_a_node_kept_apart_does_not_stand_in_the_way_of_another_bridge(world):
+    # cup.concept agrees best (3 / 4) but must stay apart; cup.concept.2 agrees by 2 / 3
+    nodes = [cup("cup", ["coffee", "saucer"]),
+             cup("cup.concept", ["coffee", "table", "kitchen"],
+                 sources=["cup.concept#0", "cup#0"]),
+             cup("cup.concept.2", ["table", "kitchen"])]
+    w = world(nodes)
+    _, ops = w.feed([mention(["coffee", "saucer", "table", "kitchen"])])
+    assert [(b[1], b[2], b[3]) for b in brief(ops)] == [("cup.concept.2", "cup", 0.666667)]
+    nodes[1] = cup("cup.concept", ["coffee", "table", "kitchen"])
+    w = world(nodes)
+    w.b.cannot_link.add(frozenset(("cup", "cup.concept")))  # an undo separated them
+    _, ops = w.feed([mention(["coffee", "saucer", "table", "kitchen"])])
+    assert [(b[1], b[2], b[3]) for b in brief(ops)] == [("cup.concept.2", "cup", 0.666667)]
+
+
 def test_bridges_can_be_switched_off(world):
     w = world([cup("cup", ["coffee", "saucer"]), cup("cup.concept", ["table", "kitchen"])],
               bridges=False)

@@ -55,7 +55,7 @@ def test_bad_settings_of_the_signal_are_refused(media):
     for bad in ({"weight": 1.01}, {"weight": -0.01}, {"pivot": 1.0}, {"pivot": -0.01}):
         with pytest.raises(ValueError, match="MediaSignal needs 0 <= weight <= 1 and 0 <= pivot"):
             MediaSignal(media, **bad)
-    with pytest.raises(ValueError, match="needs a media store or open_media"):
+    with pytest.raises(ValueError, match="^MediaSignal needs a media store or open_media$"):
         MediaSignal()
     MediaSignal(media, weight=0.0, pivot=0.0)  # both ends that are allowed
     MediaSignal(media, weight=1.0)
@@ -157,6 +157,8 @@ def test_the_engines_signal_follows_the_setting(tmp_path):
     assert media_signal_for(Settings(data_dir=tmp_path, inference_media=False)) is None
     sig = media_signal_for(Settings(data_dir=tmp_path, inference_media=True))
     assert isinstance(sig, MediaSignal) and (sig.weight, sig.pivot) == (1.0, 0.75)
+    # the settings' media store, opened when first needed
+    assert isinstance(sig.media, LocalMediaStore) and sig.media.root == tmp_path / "media"
 
 
 # -- decisions --------------------------------------------------------------------------------

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from engine.inference import InferenceBuilder, Thresholds, split_node
+from engine.inference import InferenceBuilder, Thresholds, merge_nodes, split_node
 from engine.inference.context import MAX_CONTEXT, MAX_NEIGHBORS, keys_of, overlap, profile
 from engine.inference.morphy import Morphy
-from engine.inference.operations import free_handle
+from engine.inference.operations import UndoConflict, free_handle, undo_record
 from engine.kb import KB
 from engine.memory import MemoryStore
 from engine.model import Edge, Node
@@ -292,3 +292,16 @@ def test_a_split_of_every_source_leaves_the_rest_its_sources():
     got = store.get_nodes(["cup", "cup.2"])
     assert got["cup"].sources == ["d1"] and got["cup.2"].sources == ["d1"]
     assert got["cup"].mentions == [] and len(got["cup.2"].mentions) == 2
+
+
+def test_an_undo_is_refused_when_an_edge_the_merge_touched_changed_since():
+    store = MemoryStore()
+    store.put_nodes([Node("mugs", "mugs"), Node("mug", "mug"), Node("table", "table")])
+    store.put_edges([Edge("mugs", "HasLocation", "table", sources=["d1"])])
+    rec = merge_nodes(store, "mugs", "mug", at=2.0, belief=lambda item: 0.5)
+    key = ("mug", "HasLocation", "table")
+    edge = store.get_edges([key])[key]
+    edge.props = {"on": "top"}
+    store.put_edges([edge])  # only the moved edge changed, no node
+    with pytest.raises(UndoConflict, match="have changed since"):
+        undo_record(store, rec)

@@ -194,6 +194,14 @@ def test_a_key_is_shared_when_any_two_profiles_have_it(make):
     # is {coffee} against cup's {coffee} -> 0.5; the others have nothing left of it
     assert b.decide("Cup", ["coffee", "gold", "tea"], cands)[3] == [
         ["cup", 0.5], ["cup.concept", 0.0], ["cup.concept.2", 0.0]]
+    # gold in the first two only (not the last): still shared; {coffee, prize} is left of
+    # the context, {coffee} of cup and {prize} of cup.concept.2: 1 / 2 each
+    store = MemoryStore()
+    store.put_nodes([cup("cup", ["coffee", "gold"]), cup("cup.concept", ["gold", "tea"]),
+                     cup("cup.concept.2", ["prize"])])
+    b = make(store)
+    assert b.decide("Cup", ["coffee", "gold", "prize"], b.candidates("cup", "Concept"))[3] == [
+        ["cup", 0.5], ["cup.concept.2", 0.5], ["cup.concept", 0.0]]
 
 
 def test_at_most_five_candidates_are_shown(make):

@@ -4,11 +4,13 @@ One model per maneuver explains the inside (driver) features ``z`` given the out
 features ``x`` through discrete driver states ``h`` (eq. B.1; ``x`` itself is not modelled):
 
 - transition ``P(h_t = j | h_{t-1} = i, x_t) = softmax_j(w_ij . [1, x_t])`` (log-linear);
-- emission ``N(z_t | s_it mu_i, diag sigma_i^2)`` with ``s_it = 1 + a_i . x_t`` (IOHMM) or
-  ``s_it = 1 + a_i . x_t + b_i . z_{t-1}`` (AIO-HMM, the autoregressive output layer).
+- emission ``N(z_t | s_it mu_i, Sigma_i)`` with ``s_it = 1 + a_i . x_t`` (IOHMM) or
+  ``s_it = 1 + a_i . x_t + b_i . z_{t-1}`` (AIO-HMM, the autoregressive output layer);
+  ``Sigma_i`` full (``covariance="full"``, what appendix B's ``|S| |z|^3`` inference cost
+  implies) or diagonal, its eigenvalues floored at ``min_var``.
 
 EM (appendix B.1.1): the E-step is a vectorised forward-backward in log space over all
-sequences at once; the M-step updates ``pi``, ``mu``, ``(a, b)`` and ``sigma`` in closed form
+sequences at once; the M-step updates ``pi``, ``mu``, ``(a, b)`` and ``Sigma`` in closed form
 (one block at a time, so every step raises the objective) and ``w`` by a few bounded-Hessian
 (Boehning) Newton steps, which also never lower it. Small ridge terms keep the regressions
 well posed; ``history`` records the penalised log-likelihood of every iteration.

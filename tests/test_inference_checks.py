@@ -273,6 +273,16 @@ def test_a_part_nothing_is_known_about_stays_and_the_next_part_is_still_checked(
     assert [(b[0], b[3]) for b in brief(ops)] == [("split", ["t0"])]
 
 
+def test_a_part_that_stays_does_not_end_the_check_of_the_next_part(world):
+    node = cup("cup", ["coffee", "saucer", "milk"], ["coffee", "saucer", "milk"])
+    node.mentions += [["p0", "cup", ["coffee", "gold"]], ["t0", "cup", ["trophy", "gold"]]]
+    w = world([node, Node("gold", "Gold")], link=0.7)
+    _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
+    # p0 overlaps the rest {coffee, saucer, milk, trophy, gold} by 2 / 3: it stays; t0
+    # overlaps {coffee, saucer, milk, gold} by 1 / 3: split off
+    assert [(b[0], b[3], b[4]) for b in brief(ops)] == [("split", ["t0"], {"rest": 0.333333})]
+
+
 def test_the_main_sense_is_the_biggest_group_and_is_never_split(world):
     # coffee is a node too: the main group's keys are known, but it is the node itself
     w = world([trophy_cup(), Node("gold", "Gold"), Node("coffee", "Coffee")])

@@ -236,6 +236,16 @@ def test_frnn_el_fetched_back_through_rql_predicts_bit_for_bit(engine: Engine) -
     assert (anticipate(mine, props["p_th"])[0] == anticipate(theirs, props["p_th"])[0]).all()
 
 
+def test_the_producer_trains_on_the_authors_augmentation_and_checks_the_key() -> None:
+    from learners.producer import ProducerError
+
+    producer = FRNNELProducer()
+    assert producer.config()["augment"] == producer.config(quick=True)["augment"] == "window"
+    bad = {**producer.config(quick=True), "augment": "shuffle"}
+    with pytest.raises(ProducerError, match=r"config.augment must be one of window, subset"):
+        producer.train(bad)
+
+
 def test_a_model_published_before_road_hidden_rebuilds_with_its_road_lstm() -> None:
     from learners.anticipation.models import RNNAnticipator
 

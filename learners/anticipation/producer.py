@@ -16,7 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from learners.anticipation.data import STEP_S, DataError, augment, load, stratified_folds
+from learners.anticipation.data import (
+    AUGMENT_SCHEMES,
+    STEP_S,
+    DataError,
+    augment,
+    load,
+    stratified_folds,
+)
 from learners.anticipation.data import validation_split as _split
 from learners.anticipation.evaluate import anticipate, best_threshold, scores
 from learners.producer import Model, ParameterSet, ProducerError, Progress
@@ -42,7 +49,8 @@ class FRNNELProducer:
         return {"model": "frnn_el", "seed": seed, "setting": "all", "dims": 13,
                 "hidden": 8 if quick else 64, "fusion": 8 if quick else 64,
                 "road_hidden": 0, "epochs": 4 if quick else 60, "eval_every": 2 if quick else 5,
-                "copies": 1 if quick else 4, "batch": 128 if quick else 64, "lr": 1e-3}
+                "copies": 1 if quick else 4, "batch": 128 if quick else 64, "lr": 1e-3,
+                "augment": "window"}
 
     def _check(self, config: Mapping[str, Any]) -> None:
         for key in ("hidden", "fusion", "epochs", "eval_every", "copies", "batch"):
@@ -53,6 +61,11 @@ class FRNNELProducer:
         if not isinstance(road, int) or road < 0:
             raise ProducerError(f"frnn_el: config.road_hidden must be an integer >= 0 (0: road "
                                 f"features straight into the fusion layer), got {road!r}")
+        scheme = config.get("augment", "subset")
+        if scheme not in AUGMENT_SCHEMES:
+            raise ProducerError(f"frnn_el: config.augment must be one of "
+                                f"{', '.join(AUGMENT_SCHEMES)} (window: the authors' contiguous "
+                                f"runs), got {scheme!r}")
         if config.get("model") != "frnn_el":
             raise ProducerError(f"frnn_el: config.model must be 'frnn_el', got "
                                 f"{config.get('model')!r}")
@@ -69,7 +82,9 @@ class FRNNELProducer:
         test = stratified_folds(ds.y, 5, seed)[0]
         train = np.setdiff1d(np.arange(ds.y.size), test)
         fit, val = _split(train, ds.y, 0.2, seed=seed)
-        Xa, ya = augment(ds.X[fit], ds.y[fit], copies=int(config["copies"]), seed=seed)
+        # configs from before the key trained on the first version's subsets
+        Xa, ya = augment(ds.X[fit], ds.y[fit], copies=int(config["copies"]), seed=seed,
+                         scheme=str(config.get("augment", "subset")))
         net = RNNAnticipator("frnn_el", ds.X.shape[2], len(ds.classes), ds.inside, ds.outside,
                              hidden=int(config["hidden"]), fusion=int(config["fusion"]),
                              road_hidden=int(config.get("road_hidden", 0)),

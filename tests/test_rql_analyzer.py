@@ -83,3 +83,60 @@ def test_scope_errors_say_what_to_do(program: str, line: int, column: int, messa
     e = error_of(program)
     assert (e["kind"], e["line"], e["column"], e["message"], e["expected"], e["hint"]) == (
         "analysis", line, column, message, expected, hint)
+
+
+TEMPLATE_ERRORS = [
+    # id, program, line, column, message, expected, hint
+    ("path_var_bound", "p := 1\nfetch p = (a) -> (b)", 2, 7, "path variable 'p' is already bound",
+     [], "use a fresh name for the path"),
+    ("path_var_builtin", "fetch count = (a) -> (b)", 1, 7,
+     "path variable 'count' is already bound", [], "use a fresh name for the path"),
+    ("path_var_is_a_node", "fetch p = (p) -> (b)", 1, 7,
+     "'p' names both the path and a part of it", [], None),
+    ("path_var_is_an_edge", "fetch p = (a) -[p]-> (b)", 1, 7,
+     "'p' names both the path and a part of it", [], None),
+    ("node_var_is_an_edge", "fetch (a) -[e]-> (e)", 1, 19,
+     "'e' is already an edge variable of this template", [], None),
+    ("node_var_builtin", "fetch (count) -> (b)", 1, 8,
+     "'count' is a built-in; pick another variable name", [], None),
+    ("edge_var_is_a_type", "fetch (a) -[IsTypeOf]-> (b)", 1, 13,
+     "'IsTypeOf' here is an edge variable, not the edge type IsTypeOf",
+     ["['IsTypeOf']", "[:IsTypeOf]"], "write ['IsTypeOf'] or [:IsTypeOf] to require the type"),
+    ("edge_var_bound", "x := 1\nfetch (a) -[x]-> (b)", 2, 13, "edge variable 'x' is already bound",
+     [], "edge variables must be fresh names"),
+    ("edge_var_builtin", "fetch (a) -[count]-> (b)", 1, 13,
+     "edge variable 'count' is already bound", [], "edge variables must be fresh names"),
+    ("edge_var_twice", "fetch (a) -[e]-> (b) -[e]-> (c)", 1, 24,
+     "'e' is used twice in this template", [], "an edge variable names one edge"),
+    ("edge_var_is_a_node", "fetch (a) -[a]-> (b)", 1, 13, "'a' is used twice in this template",
+     [], "an edge variable names one edge"),
+    ("node_pred_uses_template_var", "fetch (a {name: b}) -> (b)", 1, 17,
+     "'b' is a variable of this template; a property predicate can only use values bound "
+     "outside the fetch", [], "filter the matches afterwards: filter (λr → ...) (fetch ...)"),
+    ("edge_pred_uses_template_var", "fetch (a) -[e {w: b}]-> (b)", 1, 19,
+     "'b' is a variable of this template; a property predicate can only use values bound "
+     "outside the fetch", [], "filter the matches afterwards: filter (λr → ...) (fetch ...)"),
+    ("node_prop_twice", "fetch (a {name: 'x', name: 'y'})", 1, 22,
+     "property 'name' is given twice", [], None),
+    ("edge_prop_twice", "fetch (a) -[e {w: 1, w: 2}]-> (b)", 1, 22,
+     "property 'w' is given twice", [], None),
+]
+
+
+@pytest.mark.parametrize(("program", "line", "column", "message", "expected", "hint"),
+                         [c[1:] for c in TEMPLATE_ERRORS], ids=[c[0] for c in TEMPLATE_ERRORS])
+def test_template_variable_errors(program: str, line: int, column: int, message: str,
+                                  expected: list[str], hint: str | None) -> None:
+    e = error_of(program)
+    assert (e["kind"], e["line"], e["column"], e["message"], e["expected"], e["hint"]) == (
+        "analysis", line, column, message, expected, hint)
+
+
+def test_each_fetch_records_the_names_visible_from_inside_it() -> None:
+    an = rql.analyze("x := 1\nf y := fetch (v {name: y})\nmap (λz → fetch (z)) (fetch (w))")
+    [in_f, in_map, outer] = an.fetches
+    assert an.scopes[id(in_f)] == {"x", "y"}
+    assert an.scopes[id(in_map)] == {"x", "f", "z"}
+    assert an.scopes[id(outer)] == {"x", "f"}
+    assert an.bound_vars[id(in_map)] == ("z",) and an.fresh_vars[id(in_map)] == ()
+    assert an.fresh_vars[id(outer)] == ("w",)

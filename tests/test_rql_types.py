@@ -63,6 +63,11 @@ CASES = [
     (f"map (λr → r.p.start - 1) {FETCH_PATH}", 1, 11, "'-' needs numbers, not a node", None),
     (f"map (λr → r.p.edges - 1) {FETCH_PATH}", 1, 11,
      "'-' needs numbers, not a list of edges", None),
+    ("map (λr → r.e - 1) (fetch (u) -[e*1..2]-> (v))", 1, 11,
+     "'-' needs numbers, not a path", None),  # a variable-length edge variable is a path
+    ("(fetch ({name: 'a'}) -> ({name: 'b'})) - 1", 1, 1,
+     "'-' needs numbers, not a list of paths", None),  # nothing named: the whole path
+    ("(fetch ({name: 'a'})) - 1", 1, 1, "'-' needs numbers, not a list of nodes", None),
     # the kinds operators give (found by mutation testing, docs/mutation.md)
     ("(flatten [1]).name", 1, 1, "a list has no field 'name'",
      "take it from each element: map (λx → x.name) ..."),
@@ -254,4 +259,64 @@ def test_calls_of_what_cannot_take_them(program: str, line: int, column: int, me
     f"type {ONE_RECORD}.e", "(λx y → x.name) 1"],
     ids=["null", "param", "node", "edge", "partial_lambda"])
 def test_field_builtins_take_what_may_be_a_node(program: str) -> None:
+    rql.analyze(rql.parse(program))
+
+
+PREDICATE_OF = "the predicate 'name' needs one value, but gets "
+ONE_VALUE = ["a string, number, boolean or node"]
+LIST_HINT = "a predicate needs one value; to use each element, map over the list"
+ANCHOR_HINT = "to match by value write ({handle: x}) or ({name: x})"
+FETCH_TYPE_ERRORS = [
+    # id, program, line, column, message, expected, hint
+    ("pred_list", "fetch (a {name: [1]})", 1, 17, PREDICATE_OF + "a list of numbers", ONE_VALUE,
+     LIST_HINT),
+    ("pred_list_name", "x := fetch (v)\nfetch (a {name: x})", 2, 17,
+     PREDICATE_OF + "a list of nodes", ONE_VALUE, LIST_HINT),
+    ("pred_edge", f"fetch (a {{name: {ONE_RECORD}.e}})", 1, 17, PREDICATE_OF + "an edge",
+     ONE_VALUE, None),
+    ("pred_path", "fetch (a {name: (find (λr → true) (fetch p = (u) -[*1..2]-> (v))).p})", 1,
+     17, PREDICATE_OF + "a path", ONE_VALUE, None),
+    ("pred_record", f"fetch (a {{name: {ONE_RECORD}}})", 1, 18, PREDICATE_OF + "a record",
+     ONE_VALUE, None),
+    ("pred_map", f"fetch (a {{name: {ONE_NODE}.props}})", 1, 17, PREDICATE_OF + "a map",
+     ONE_VALUE, None),
+    ("pred_function", "fetch (a {name: (λx → x)})", 1, 18, PREDICATE_OF + "a function",
+     ONE_VALUE, None),
+    ("anchor_number", "x := 1\nfetch (x) -> (b)", 2, 8,
+     "'(x)' anchors the template at a node, but 'x' is a number", [], ANCHOR_HINT),
+    ("anchor_list", "x := [1]\nfetch (x)", 2, 8,
+     "'(x)' anchors the template at a node, but 'x' is a list of numbers", [], ANCHOR_HINT),
+    ("anchor_lambda_param", "map (λx → fetch (x) -> (b)) [1]", 1, 18,
+     "'(x)' anchors the template at a node, but 'x' is a number", [], ANCHOR_HINT),
+    ("anchor_call", "f x := fetch (x) -> (b)\nf 'cup'", 2, 1,
+     "in this call of 'f' (x is a string): '(x)' anchors the template at a node, but 'x' is a "
+     "string", [], ANCHOR_HINT),
+    ("answer_partial_call", "f x y := x\nf", 2, 1, "the answer is a function, not a value", [],
+     "apply it to its arguments, e.g. map (λx → x.name) objects"),
+    ("answer_lambda", "(λx → x)", 1, 2, "the answer is a function, not a value", [],
+     "apply it to its arguments, e.g. map (λx → x.name) objects"),
+    ("answer_defined_last", "f x := x\ny := f", 2, 1, "the answer is a function, not a value",
+     [], "apply it to its arguments, e.g. map (λx → x.name) objects"),
+    ("answer_name", "f x := x\ny := f\ny", 3, 1, "the answer is a function, not a value", [],
+     "apply it to its arguments, e.g. map (λx → x.name) objects"),
+    ("body_of_a_function", "f x := 'a' - 1\nf", 1, 8, "'-' needs numbers, not a string", [],
+     None),
+]
+
+
+@pytest.mark.parametrize(("program", "line", "column", "message", "expected", "hint"),
+                         [c[1:] for c in FETCH_TYPE_ERRORS],
+                         ids=[c[0] for c in FETCH_TYPE_ERRORS])
+def test_fetch_and_answer_type_errors(program: str, line: int, column: int, message: str,
+                                      expected: list[str], hint: str | None) -> None:
+    got = type_error(program).to_dict()
+    assert (got["line"], got["column"], got["message"], got["expected"], got["hint"]) == (
+        line, column, message, expected, hint)
+
+
+@pytest.mark.parametrize("program", [
+    "x := 1\ny := x\ny", "f v := fetch (v) -> (b)\nf (find (λx → true) (fetch (w)))",
+    "map (λx → fetch (x) -> (b)) (fetch (w))", "fetch (a {name: $n})", "y := fetch (v)"],
+    ids=["defined_value", "node_argument", "node_element", "param_pred", "defined_last"])
+def test_programs_whose_anchor_and_answer_are_fine(program: str) -> None:
     rql.analyze(rql.parse(program))

@@ -118,6 +118,13 @@ def test_a_feeds_mentions_look_like_the_mean_of_their_images(media):
     assert looks["cup"] == pytest.approx(np.array([1.0, 1.0]) / np.sqrt(2))
     assert sig.looks({"nodes": [{"ref": "c", "name": "cup"}], "edges": []}) == {}
     assert sig.looks({"edges": []}) == {}
+    # features that name no vector (no media, a media entry without a key) add nothing
+    body["nodes"] += [{"handle": "f3", "name": "no media", "type": "DeepFeature"},
+                      {"handle": "f4", "name": "no key", "type": "DeepFeature",
+                       "media": [{"uri": "elsewhere.npz"}]}]
+    body["edges"] += [{"src": "i3", "type": "UsesFeature", "dst": "f3"},
+                      {"src": "i3", "type": "UsesFeature", "dst": "f4"}]
+    assert sig.looks(body)["cup"] == pytest.approx(looks["cup"])
 
 
 def test_a_feature_whose_vector_is_missing_is_named_by_its_handle(media):

@@ -11,7 +11,7 @@ from engine.bolt import BoltStore
 from engine.model import UnknownEdgeType
 from rql import ast as A
 from rql.cypher import INTERPRETER, RUNTIME, CypherQuery, explain, pred_param, to_cypher
-from rql.errors import RQLAnalysisError, RQLUnsupportedError
+from rql.errors import RQLAnalysisError, RQLLimitError, RQLUnsupportedError
 
 HOSTILE = "x'}) DETACH DELETE n //"
 
@@ -218,6 +218,21 @@ def test_the_path_maximum_comes_from_the_call_or_the_analysis() -> None:
     an = rql.analyze("fetch (a) -[*]-> (b)", max_path_length=3)
     assert to_cypher(an)[0].text.split("\n")[0] == first
     assert "-[*1..6]->" in to_cypher("fetch (a) -[*]-> (b)")[0].text  # the default
+
+
+def test_fused_queries_get_the_path_maximum_and_the_given_params() -> None:
+    mapped = to_cypher("map (λx → fetch (x) -[*]-> (b)) (fetch (o))", max_path_length=3)
+    assert mapped[0].kind == "map" and "-[*1..3]->" in mapped[0].text
+    kept = to_cypher("filter (λr → r.b.belief > 0.5) (fetch (a) -[*]-> (b))",
+                     max_path_length=3)
+    assert kept[0].kind == "filter" and "-[*1..3]->" in kept[0].text
+    kept = to_cypher("filter (λv → v.belief > 0.5) (fetch (v {name: $n}))", {"n": "cup"})
+    assert kept[0].params == {"p0": "cup", "p1": 0.5, "cap": RUNTIME}
+    mapped = to_cypher("map (λx → fetch (x) -> (a {name: $n})) (fetch (o))", {"n": "cup"})
+    assert mapped[0].params == {"p0": "cup", "cap": RUNTIME, "inner_cap": RUNTIME}
+    # the program text is analyzed with the same maximum
+    with pytest.raises(RQLLimitError, match="path length 5 exceeds the maximum of 3"):
+        to_cypher("fetch (a) -[*1..5]-> (b)", max_path_length=3)
 
 
 def test_an_error_has_an_excerpt_only_where_the_program_text_is_known() -> None:

@@ -101,7 +101,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="only redraw the PNGs of an earlier run from its JSON")
     ap.add_argument("--fpp-from", metavar="JSON", nargs="+",
                     help="only print Table 4.2 (fpp rates) from earlier runs' JSON")
+    ap.add_argument("--compare", metavar="JSON", nargs="+",
+                    help="only pool earlier runs' JSON (e.g. one per method or seed) and "
+                         "print each method's numbers and F-RNN-EL's paired F1 differences")
     args = ap.parse_args(argv)
+    if args.compare:
+        compare([Path(p) for p in args.compare])
+        return 0
     if args.fpp_from:
         fpp_from([Path(p) for p in args.fpp_from])
         return 0
@@ -266,6 +272,41 @@ def _figures(stem: Path, classes: tuple[str, ...], curves: dict[str, list[float]
     fig.tight_layout()
     fig.savefig(f"{stem}_confusion.png", dpi=120)
     plt.close(fig)
+
+
+def compare(paths: list[Path]) -> None:
+    """Pool the fold runs of each method over several JSONs (keyed by seed, so runs of the
+    same folds pair up) and print F-RNN-EL minus each other method, paired."""
+    runs: dict[str, dict[int, list[dict]]] = {}
+    for path in paths:
+        for m, r in json.loads(path.read_text())["results"].items():
+            seeds = r.get("seeds") or [0]
+            k = len(r["folds_nested"]) // len(seeds)
+            for i, seed in enumerate(seeds):
+                for proto in ("folds_nested", "folds_authors"):
+                    runs.setdefault(m, {}).setdefault(seed, []).extend(
+                        {**row, "proto": proto} for row in r[proto][i * k:(i + 1) * k])
+    print("| method | seeds | protocol | Pr | Re | F1 | time (s) |")
+    print("|---|---|---|---|---|---|---|")
+    for m, by_seed in runs.items():
+        for proto in ("folds_nested", "folds_authors"):
+            rows = [row for seed in sorted(by_seed) for row in by_seed[seed]
+                    if row["proto"] == proto]
+            sm = summarize(rows)
+            print(f"| {m} | {sorted(by_seed)} | {proto[6:]} | {_cell(sm, 'precision')} | "
+                  f"{_cell(sm, 'recall')} | {_cell(sm, 'f1')} | "
+                  f"{_cell(sm, 'time_to_maneuver_s', False)} |")
+    if "frnn_el" not in runs:
+        return
+    for other in [m for m in runs if m != "frnn_el"]:
+        common = sorted(set(runs["frnn_el"]) & set(runs[other]))
+        for proto in ("folds_nested", "folds_authors"):
+            a, b = ([row["f1"] for s_ in common for row in runs[m][s_] if row["proto"] == proto]
+                    for m in ("frnn_el", other))
+            d = np.array(a) - np.array(b)
+            se = d.std(ddof=1) / np.sqrt(d.size) if d.size > 1 else 0.0
+            print(f"F-RNN-EL - {other}, {proto[6:]}, seeds {common}: F1 {d.mean():+.3f}"
+                  f"±{se:.3f} (EL above in {(d > 0).sum()} of {d.size})")
 
 
 def fpp_from(paths: list[Path]) -> None:

@@ -285,7 +285,9 @@ def compare(paths: list[Path]) -> None:
             for i, seed in enumerate(seeds):
                 for proto in ("folds_nested", "folds_authors"):
                     runs.setdefault(m, {}).setdefault(seed, []).extend(
-                        {**row, "proto": proto} for row in r[proto][i * k:(i + 1) * k])
+                        # runs from before fpp_rate was a metric lack it (not printed here)
+                        {"fpp_rate": float("nan"), **row, "proto": proto}
+                        for row in r[proto][i * k:(i + 1) * k])
     print("| method | seeds | protocol | Pr | Re | F1 | time (s) |")
     print("|---|---|---|---|---|---|---|")
     for m, by_seed in runs.items():

@@ -82,7 +82,8 @@ def test_a_new_node_does_not_take_the_handle_of_an_exact_spec_of_the_feed(world)
 
 def test_a_document_applied_again_resolves_each_ref_to_its_own_node(world):
     w = world()
-    doc, _ = w.feed([mention(["coffee", "saucer"], "a"), mention(["coffee", "saucer"], "b")])
+    doc, _ = w.feed([{**mention(["coffee", "saucer"], "a"), "props": {"ref": "a"}},
+                     {**mention(["coffee", "saucer"], "b"), "props": {"ref": "b"}}])
     before = graph_signature(w.store)
     assert [n.handle for n in w.b.candidates("cup", "Concept")] == ["cup", "cup.concept"]
     # e.g. replayed after a crash between the graph write and the KB's mark: same nodes,
@@ -199,19 +200,19 @@ def test_a_builder_from_a_snapshot_decides_as_the_live_one(world, position):
 
 
 def test_a_builder_from_a_snapshot_loads_every_undo_before_its_position(world):
-    """91 undo documents (90 of one merge, forced again and again, then one of a split):
+    """101 undo documents (100 of one merge, forced again and again, then one of a split):
     the last one's constraint still holds for a builder that starts after them."""
     from test_inference_checks import attractor_world
 
     w = attractor_world(world, ctx=["gold", "winner"])
     _, ops = w.feed([mention(["coffee", "saucer", "milk"])])
     split, merge = [op for op in ops if op.kind in ("split", "merge")]
-    for i in range(90):
+    for i in range(100):
         w.kb.submit("undo", {"op": merge.id, "user": "u", "nonce": str(i), "force": i > 0},
                     source="admin")
     w.kb.submit("undo", {"op": split.id, "user": "u", "nonce": "s"}, source="admin")
     report = w.b.run()
-    assert (report.applied, report.rejected) == (91, 0), report.rejections
+    assert (report.applied, report.rejected) == (101, 0), report.rejections
     assert w.b.pinned == {"cup"}
     store = MemoryStore()
     store.put_nodes(w.store.iter_nodes())
@@ -220,3 +221,37 @@ def test_a_builder_from_a_snapshot_loads_every_undo_before_its_position(world):
     doc = w.kb.submit("feed", feed_body(["coffee"]), source="t").id
     b2.apply(w.kb.get(doc))
     assert (b2.pinned, b2.cannot_link) == ({"cup"}, {frozenset(("cup.concept", "trophy"))})
+
+
+def test_an_undo_after_a_snapshot_does_not_forbid_a_merge_before_it(world):
+    """Two undone merges, the snapshot between the undos: replaying from it makes the second
+    merge (and undoes it) as the live builder did."""
+    live = world()
+    ids = undo_history(live)
+    kb = live.kb
+    plate = [kb.submit("feed", {"source": "t", "nodes": [{"handle": "fork", "name": "Fork"},
+                                                          mention(["spoon", "knife"], "p", "Plate")],
+                                "edges": []}, source="t").id,
+             kb.submit("feed", {"source": "t", "nodes": [mention(["fork", "bowl"], "p", "Plate")],
+                                "edges": []}, source="t").id,
+             kb.submit("feed", {"source": "t", "nodes": [
+                 mention(["spoon", "knife", "fork", "bowl"], "p", "Plate")], "edges": []},
+                       source="t").id]
+    assert live.b.run().applied == 3
+    merges = [op for _, _, ops in kb.ops(plate[2]) for op in ops if op.kind == "merge"]
+    assert [(m.info["src"], m.info["into"]) for m in merges] == [("plate.concept", "plate")]
+    plate.append(kb.submit("undo", {"op": merges[0].id, "user": "u", "nonce": "2"},
+                           source="admin").id)
+    assert live.b.run().applied == 1
+    snap = world()
+    for doc_id in ids[:4]:  # the snapshot: after the first undo
+        snap.b.apply(kb.get(doc_id))
+    store = MemoryStore()
+    store.put_nodes(snap.store.iter_nodes())
+    store.put_edges(list(snap.store.iter_edges()))
+    b2 = InferenceBuilder(kb, store, wordnet_dir=live.b.wordnet_dir)
+    for doc_id in [*ids[4:], *plate]:
+        b2.apply(kb.get(doc_id))
+    assert graph_signature(store) == graph_signature(live.store)
+    assert b2.cannot_link == live.b.cannot_link == {frozenset(("cup", "cup.concept")),
+                                                     frozenset(("plate", "plate.concept"))}

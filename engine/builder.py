@@ -278,7 +278,11 @@ class GraphBuilder:
                 if not known(type_):
                     raise BuildError(str(UnknownEdgeType(type_, known=self.edge_types.names())))
                 checked.add(type_)
-            src, dst = ref_handle[spec["src"]], ref_handle[spec["dst"]]
+            try:
+                src, dst = ref_handle[spec["src"]], ref_handle[spec["dst"]]
+            except KeyError as exc:  # ingest's validators refuse it first; a bare builder here
+                raise BuildError(f"edge {spec['src']!r} -{type_}-> {spec['dst']!r}: "
+                                 f"{exc.args[0]!r} is no node ref or handle of the feed") from None
             key = (src, type_, dst)
             props = spec.get("props")
             edge = edges.get(key)

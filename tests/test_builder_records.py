@@ -165,9 +165,16 @@ def test_a_builder_without_validators_still_refuses_unknown_types(kb):
     doc = submit(kb, {"source": "s", "nodes": [{"handle": "x"}],
                       "edges": [{"src": "x", "type": "CanUs", "dst": "x"}]})
     camel = submit(kb, {"source": "s", "nodes": [{"handle": "x", "type": "not camel"}]})
-    assert bare.run().rejected == 2
+    dangling = submit(kb, {"source": "s", "nodes": [{"handle": "x"}],
+                           "edges": [{"src": "x", "type": "CanUse", "dst": "nowhere"}]})
+    named = submit(kb, {"source": "s", "nodes": [{"ref": "a", "name": "cup"}],
+                        "edges": [{"src": "a", "type": "CanUse", "dst": "b"}]})
+    assert bare.run().rejected == 4
     assert kb.get(doc).reason.startswith("unknown edge type 'CanUs'; did you mean 'CanUse'?")
     assert kb.get(camel).reason.startswith("node type 'not camel' must be CamelCase")
+    assert kb.get(dangling).reason == ("edge 'x' -CanUse-> 'nowhere': 'nowhere' is no node ref "
+                                       "or handle of the feed")
+    assert "'b' is no node ref" in kb.get(named).reason
     assert bare.store.count_nodes() == 0
 
 

@@ -39,6 +39,7 @@ MODULES: dict[str, tuple[str, ...]] = {
                           "tests/test_beliefs.py", "tests/test_documents.py",
                           "tests/test_feeds.py",
                           "tests/test_golden.py",  # the golden guard's path through run()
+                          "tests/test_builder_fastpath.py",  # the bulk path = the general one
                           "-k", "not bolt"),
     "engine/kb.py": ("tests/test_kb.py", "tests/test_builder.py", "tests/test_documents.py"),
     "engine/feedback.py": ("tests/test_feedback_edits.py", "tests/test_beliefs.py",

@@ -554,3 +554,38 @@ def test_oracle_svm_learns_the_labelled_feature_and_refuses_flat_labels() -> Non
     with pytest.raises(ValueError) as err:
         OracleSVM().fit(contexts, [np.array([2, 2, 2])] * 4)
     assert str(err.value) == "Oracle-SVM needs pairs of trajectories with different labels"
+
+
+def test_the_run_stamp_is_utc_whatever_the_local_zone(monkeypatch: pytest.MonkeyPatch) -> None:
+    import time
+
+    monkeypatch.setenv("TZ", "Asia/Tokyo")
+    time.tzset()
+    try:
+        pub = build_publication(TPPProducer(), _model())
+    finally:
+        monkeypatch.undo()
+        time.tzset()
+    assert pub.feed["created_at"] == "2026-12-15T02:00:00Z"
+
+
+def test_client_sink_on_a_running_server(live_server: str) -> None:
+    from api.client import RoboBrainClient
+    from learners import ClientSink
+
+    pub = build_publication(TPPProducer(), _model())
+    with RoboBrainClient(live_server) as client:
+        sink = ClientSink(client, set_trust=False)
+        assert (sink.wait_s, sink.trust_note) == (60.0, "")
+        blob = b"not an image, typed by the caller"
+        key = hashlib.sha256(blob).hexdigest()
+        sink.put_media(key, blob, "image/png")
+        again = client.upload_media(blob)  # the first type stays
+        assert (again.key, again.mime) == (key, "image/png")
+        with pytest.raises(ProducerError) as err:
+            sink.put_media("0" * 64, blob)
+        assert str(err.value) == f"server stored key {key} for content {'0' * 64}"
+        done = publish(pub, sink)
+        assert sink.trust_note == "trust left alone (set_trust=False)"
+        assert len(done.feed_id) == 32 and done.created and done.status == "applied"
+        assert done.handles == pub.handles

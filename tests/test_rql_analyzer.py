@@ -140,3 +140,42 @@ def test_each_fetch_records_the_names_visible_from_inside_it() -> None:
     assert an.scopes[id(outer)] == {"x", "f"}
     assert an.bound_vars[id(in_map)] == ("z",) and an.fresh_vars[id(in_map)] == ()
     assert an.fresh_vars[id(outer)] == ("w",)
+
+
+def test_a_program_that_ends_defining_a_function_says_what_to_add() -> None:
+    e = error_of("f x y := x")
+    assert (e["line"], e["column"], e["message"]) == (
+        1, 1, "the program ends by defining the function 'f', so it has no answer")
+    assert e["expected"] == ["an expression after the definitions"]
+    assert e["hint"] == "add a last line that uses it, e.g. f ... ..."
+
+
+def test_scope_errors_inside_bodies_and_lambdas() -> None:
+    e = error_of("g x := h x\nh y := y\ng 1")
+    assert (e["line"], e["column"], e["message"]) == (
+        1, 8, "'h' is used before its definition at line 2")
+    e = error_of("(λx x → x) 1 2")
+    assert (e["line"], e["column"], e["message"]) == (
+        1, 5, "parameter 'x' of the lambda is repeated")
+    with pytest.raises(RQLError, match="'-' needs numbers, not a string"):
+        rql.analyze("g := λx → 'a' - 1\n1")  # a lambda's body is checked where it is defined
+
+
+def test_the_analyzer_itself_checks_params_and_refuses_deep_nesting() -> None:
+    import dataclasses
+
+    from rql import ast as A
+    from rql.analyzer import analyze
+
+    with pytest.raises(RQLAnalysisError, match=r"the parameter \$n is not bound"):
+        analyze(rql.parse("fetch (v {name: $n})"), params={})
+    analyze(rql.parse("fetch (v {name: $n})"), params={"n": "cup"})
+    prog = rql.parse("[1]")  # deeper than the parser allows, built as a tree
+    e = prog.statements[0].expr
+    for _ in range(5000):
+        e = A.ListExpr(items=(e,), span=e.span)
+    deep = dataclasses.replace(prog, statements=(dataclasses.replace(prog.statements[0],
+                                                                     expr=e),))
+    with pytest.raises(RQLLimitError) as info:
+        analyze(deep, source="[1]")
+    assert (info.value.message, info.value.source) == ("program is nested too deeply", "[1]")

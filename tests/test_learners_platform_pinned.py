@@ -589,3 +589,45 @@ def test_client_sink_on_a_running_server(live_server: str) -> None:
         assert sink.trust_note == "trust left alone (set_trust=False)"
         assert len(done.feed_id) == 32 and done.created and done.status == "applied"
         assert done.handles == pub.handles
+
+
+def _mmp_reference(examples: list[tuple[np.ndarray, np.ndarray, np.ndarray]], C: float,
+                   epochs: int, w: np.ndarray) -> np.ndarray:
+    """Algorithm 2's subgradient steps written out one example at a time (no padding),
+    warm-started at ``w`` as each update retrains."""
+    w = w.copy()
+    for t in range(1, epochs + 1):
+        grad = w.copy()
+        for expanded, demo_x, loss in examples:
+            aug = expanded @ w + loss
+            j = int(np.argmax(aug))
+            if aug[j] - demo_x @ w > 0:
+                grad += C * (expanded[j] - demo_x)
+        w = w - grad / (t + len(examples))
+    return w
+
+
+def test_mmp_online_with_contexts_of_different_sizes_and_a_corrected_demo() -> None:
+    small = _ctx([[1.0], [0.0, 1.0]])
+    large = _ctx([[1.0], [0.0, 1.0], [0.5, 0.5, 2.0]])
+    fixed = np.zeros(D)
+    fixed[B] = 3.0  # a correction better than every candidate: the hinge goes quiet
+    mmp = MMPOnline(C=0.5, epochs=7)
+    w = np.zeros(7 * D)
+    for i, (ctx, shown, fb) in enumerate([
+            (large, 0, Feedback("click-one-to-replace-top", 2)),
+            (small, 0, Feedback("waypoint-correction", None, fixed)),
+            (small, 1, Feedback("click-one-to-replace-top", 1))]):
+        mmp.update(ctx, shown, fb)
+        w = _mmp_reference(mmp.examples[:i + 1], 0.5, 7, w)
+        assert np.allclose(mmp.W.ravel(), w)
+    assert [len(loss) for _, _, loss in mmp.examples] == [3, 2, 2]
+    assert np.abs(w).sum() > 0
+
+
+def test_oracle_svm_samples_at_most_its_pairs_per_context() -> None:
+    contexts = [_ctx([[float(i)], [float(i + 1)], [float(i + 2)], [float(i + 3)]])
+                for i in range(4)]
+    labels = [np.array([1, 2, 3, 4])] * 4  # 6 pairs per context, 2 kept
+    oracle = OracleSVM(C=1.0, pairs_per_context=2, seed=3).fit(contexts, labels)
+    assert [ranking(oracle, c).tolist() for c in contexts] == [[3, 2, 1, 0]] * 4

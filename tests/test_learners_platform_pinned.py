@@ -363,6 +363,7 @@ def test_kb_sink_gives_a_new_source_its_prior_once(engine: Engine) -> None:
     assert doc.source == "learner:fake"
     assert doc.body == {"source": "learner:fake", "trust": 0.25, "user": "learner:fake",
                         "nonce": "producer-prior"}
+    assert doc.meta == {"via": "learners"}
     sink.ensure_trust("learner:fake", 0.9)  # already set: left alone
     engine.drain()
     assert engine.kb.trust() == {"learner:fake": 0.25}
@@ -375,6 +376,8 @@ def test_publish_sends_media_then_trust_then_the_feed(engine: Engine) -> None:
     [key] = pub.media
     queued = publish(pub, KBSink(engine, media, apply=False))
     assert media.exists(key) and queued.handles == pub.handles
+    [feed_doc] = engine.kb.list_documents(kind="feed")
+    assert queued.feed_id == feed_doc.id
     assert queued.created and queued.status == "queued"
     assert engine.kb.trust() == {}  # the trust document waits in the queue with the feed
     applied = publish(pub, KBSink(engine, media))

@@ -225,3 +225,20 @@ def test_a_builder_without_validators_applies_a_feed_without_nodes_as_empty(kb):
     report = bare.run()
     assert (report.applied, report.rejected, report.ops) == (1, 0, 0)
     assert kb.get(doc).status == "applied" and bare.store.count_nodes() == 0
+
+
+@pytest.mark.parametrize("bulk", [True, False])
+def test_a_new_node_without_a_name_is_named_after_its_handle_on_every_path(kb, bulk):
+    """The bulk shortcut builds plain new nodes; a node with media or of a new type takes the
+    general path (``_new_node``): each gets its display name from the handle."""
+    builder = GraphBuilder(kb, MemoryStore(), validators=document_validators())
+    builder.bulk = bulk
+    submit(kb, {"source": "s", "nodes": [
+        {"handle": "coffee_mug"}, {"handle": "tea_cup", "media": [{"key": "a" * 64}]},
+        {"handle": "sugar_bowl", "type": "Tableware"}]})
+    assert builder.run().applied == 1
+    got = builder.store.get_nodes(["coffee_mug", "tea_cup", "sugar_bowl"])
+    assert {h: (n.name, n.type) for h, n in got.items()} == {
+        "coffee_mug": ("coffee mug", "Concept"), "tea_cup": ("tea cup", "Concept"),
+        "sugar_bowl": ("sugar bowl", "Tableware")}
+    assert got["tea_cup"].media == ["a" * 64]

@@ -559,6 +559,48 @@ def test_oracle_svm_learns_the_labelled_feature_and_refuses_flat_labels() -> Non
     assert str(err.value) == "Oracle-SVM needs pairs of trajectories with different labels"
 
 
+def _oracle_reference(contexts: list[Context], labels: list[np.ndarray], *, C: float,
+                      pairs: int, seed: int, inv: np.ndarray) -> np.ndarray:
+    """SVM-rank as the docstring says, written out: every (better, worse) pair of a context,
+    ``pairs`` of them drawn without replacement when there are more, each difference with a
+    random sign; a linear SVM without intercept on those rows."""
+    from sklearn.svm import LinearSVC
+
+    rng = np.random.default_rng(seed)
+    rows, ys = [], []
+    for ctx, lab in zip(contexts, labels, strict=True):
+        x = (ctx.mask[None, :, None] * (ctx.phi * inv)[:, None, :]).reshape(ctx.n, -1)
+        both = [(i, j) for i in range(ctx.n) for j in range(ctx.n) if lab[i] > lab[j]]
+        if len(both) > pairs:
+            both = [both[k] for k in rng.choice(len(both), pairs, replace=False)]
+        for i, j in both:
+            sign = 1 if rng.uniform() < 0.5 else -1
+            rows.append(sign * (x[i] - x[j]))
+            ys.append(sign)
+    svm = LinearSVC(C=C, fit_intercept=False, dual=len(rows) <= len(rows[0]), max_iter=20000,
+                    tol=1e-6)
+    return svm.fit(np.asarray(rows), np.asarray(ys)).coef_.reshape(7, D)
+
+
+def test_oracle_svm_defaults_and_fit_equal_svm_rank_written_out() -> None:
+    oracle = OracleSVM()
+    assert (oracle.C, oracle.pairs_per_context, oracle.seed) == (0.1, 80, 0)
+    scale = np.full(D, 2.0)
+    assert np.array_equal(OracleSVM(scale=scale).inv, np.full(D, 0.5))  # the scale passed on
+    gen = np.random.default_rng(7)
+    contexts = [_ctx([list(gen.normal(size=4)) for _ in range(6)]) for _ in range(5)]
+    labels = [gen.permutation(6) for _ in range(5)]  # 15 ordered pairs per context
+    for C, pairs, seed in [(0.1, 80, 0), (1.0, 4, 3), (0.5, 9, 11)]:
+        got = OracleSVM(C, pairs_per_context=pairs, seed=seed).fit(contexts, labels).W
+        want = _oracle_reference(contexts, labels, C=C, pairs=pairs, seed=seed,
+                                 inv=np.ones(D))
+        assert got == pytest.approx(want, abs=2e-3), (C, pairs, seed)
+    # the seed decides which pairs and signs: another seed, other weights
+    a = OracleSVM(1.0, pairs_per_context=4, seed=3).fit(contexts, labels).W
+    b = OracleSVM(1.0, pairs_per_context=4, seed=4).fit(contexts, labels).W
+    assert np.abs(a - b).max() > 0.01
+
+
 def test_the_run_stamp_is_utc_whatever_the_local_zone(monkeypatch: pytest.MonkeyPatch) -> None:
     import time
 

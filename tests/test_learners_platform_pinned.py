@@ -378,6 +378,7 @@ def test_publish_sends_media_then_trust_then_the_feed(engine: Engine) -> None:
     assert media.exists(key) and queued.handles == pub.handles
     [feed_doc] = engine.kb.list_documents(kind="feed")
     assert queued.feed_id == feed_doc.id
+    assert feed_doc.meta["format"] == "native"  # a producer's feed is a native feed
     assert queued.created and queued.status == "queued"
     assert engine.kb.trust() == {}  # the trust document waits in the queue with the feed
     applied = publish(pub, KBSink(engine, media))
@@ -386,6 +387,27 @@ def test_publish_sends_media_then_trust_then_the_feed(engine: Engine) -> None:
     assert engine.kb.trust() == {"learner:tpp": 0.7}
     [node] = [n for n in engine.store.iter_nodes() if n.type == "Parameters"]
     assert node.handle == pub.handles[0] and node.belief == pytest.approx(0.7)
+
+
+def test_kb_sink_says_when_the_builder_rejects_a_feed_the_schema_accepted(
+        engine: Engine) -> None:
+    """An edge type this process registered only (an extension, ``register_edge_type``)
+    passes the feed schema; the builder checks the KB's registry and rejects the feed."""
+    from engine.model import EDGE_TYPES, register_edge_type
+
+    register_edge_type("ProbeOnlyHere", "known to this process, not to the KB")
+    try:
+        sink = KBSink(engine, open_media(engine.settings))
+        with pytest.raises(PublishError) as err:
+            sink.submit({"source": "learner:fake", "nodes": [{"handle": "x"}, {"handle": "y"}],
+                         "edges": [{"src": "x", "type": "ProbeOnlyHere", "dst": "y"}]})
+    finally:
+        EDGE_TYPES.pop("ProbeOnlyHere", None)
+    [doc] = engine.kb.list_documents(kind="feed")
+    assert doc.status == "rejected" and doc.reason.startswith(
+        "unknown edge type 'ProbeOnlyHere'")
+    assert str(err.value) == f"the KB rejected feed {doc.id}: {doc.reason}"
+    assert engine.store.count_nodes() == 0
 
 
 def test_publish_gives_each_blob_its_own_type(engine: Engine, tmp_path: Path) -> None:

@@ -231,16 +231,19 @@ def test_client_sink_sets_the_trust_prior_with_an_admin_key_only(tmp_path: Path)
                 strict.ensure_trust("learner:tpp", producer.trust_prior)
             sink = ClientSink(client)  # default: set it if the key may, else say why not
             assert publish(pub, sink).status == "applied"
-            assert "admin role needed" in sink.trust_note
+            assert sink.trust_note == (
+                "the API key may not set the trust of learner:tpp (403: admin role needed); an "
+                "operator can run `robobrain trust learner:tpp 0.7`")
         assert "learner:tpp" not in trust()
         with RoboBrainClient(url, api_key="admin-key") as admin:
             sink = ClientSink(admin)
             publish(pub, sink)
             assert trust()["learner:tpp"] == pytest.approx(0.7)
+            assert sink.trust_note == "learner:tpp trust prior set to 0.7"
             assert admin.set_trust("learner:tpp", 0.4)["trust"]["learner:tpp"] == 0.4
             publish(pub, sink)
             assert trust()["learner:tpp"] == pytest.approx(0.4)  # never overridden
             assert admin.trust() == trust()
-            assert "keeps the trust 0.4" in sink.trust_note
+            assert sink.trust_note == "learner:tpp keeps the trust 0.4 already set on the server"
     finally:
         stop_server(proc)

@@ -24,6 +24,7 @@ from torch import nn
 
 from learners.srnn.model import SRNN, shared
 from learners.srnn.stgraph import activity_graph
+from learners.srnn.train import one_torch_thread
 
 __all__ = ["AFFORDANCES", "PAPER_TABLE_52", "SUB_ACTIVITIES", "Episode", "activity_config",
            "generate", "run_activity"]
@@ -187,9 +188,7 @@ def _f1(base: SRNN, test: list[Episode], task: str, head: int) -> tuple[float, f
 def run_activity(config: dict[str, Any],
                  progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
     """Table 5.2 analogue: macro F1 (%) of detection and anticipation, per variant."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with one_torch_thread():
         seed = int(config["seed"])
         train = generate(int(config["train"]), segments=int(config["segments"]), seed=seed)
         test = generate(int(config["test"]), segments=int(config["segments"]),
@@ -208,5 +207,3 @@ def run_activity(config: dict[str, Any],
                                           "anticipate affordance"],
                 "data": {"train_episodes": len(train), "test_episodes": len(test),
                          "segments": int(config["segments"])}}
-    finally:
-        torch.set_num_threads(threads)

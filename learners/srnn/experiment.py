@@ -23,7 +23,15 @@ from learners.srnn.motion import (
     seed_windows,
 )
 from learners.srnn.stgraph import STGraph, motion_graph
-from learners.srnn.train import MODELS, build, fit, forecast, timed, zero_velocity
+from learners.srnn.train import (
+    MODELS,
+    build,
+    fit,
+    forecast,
+    one_torch_thread,
+    timed,
+    zero_velocity,
+)
 
 __all__ = ["NOISE_GRID", "PAPER_TABLE_51", "TEST_CLIPS", "motion_config", "nested_config",
            "run_motion", "run_motion_nested", "validation_split"]
@@ -58,12 +66,8 @@ def run_motion(config: Mapping[str, Any], *, graph: STGraph | None = None,
     """Train each model on the training clips, forecast the held-out ones; errors, sizes,
     wall times and the trained nets (``nets``, for publishing and the hybrid demo)."""
     graph = graph or motion_graph()
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with one_torch_thread():
         return _run(config, graph, models, progress)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _run(config: Mapping[str, Any], graph: STGraph, models: tuple[str, ...],
@@ -154,12 +158,8 @@ def run_motion_nested(config: Mapping[str, Any], *, graph: STGraph | None = None
     (noise scale, checkpoint) is scored on the validation clips only; the selected net (trained
     on the inner training clips) then forecasts the held-out test clips once."""
     graph = graph or motion_graph()
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with one_torch_thread():
         return _run_nested(config, graph, models, progress)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _run_nested(config: Mapping[str, Any], graph: STGraph, models: tuple[str, ...],

@@ -10,7 +10,8 @@ length. Forecasting feeds the 50 seed frames, then its own outputs for 100 frame
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,18 @@ MODELS = ("srnn", "srnn_no_edges", "lstm3lr", "erd")
 NOISE_AT = (250, 500, 1000, 1300, 2000, 2500, 3300)
 NOISE_STD = (0.01, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7)
 PAPER_ITERATIONS = 3300
+
+
+@contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Run with one torch thread (the nets are small: more threads only contend on a shared
+    machine), then give the caller's setting back."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 def noise_at(iteration: int, iterations: int, scale: float = 1.0) -> float:

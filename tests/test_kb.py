@@ -504,3 +504,16 @@ def test_opening_a_kb_does_not_wait_for_a_writer(tmp_path):
         finally:
             reader.close()
             writer.execute("ROLLBACK")
+
+
+def test_review_books_open_in_the_kb_file_or_a_named_file_beside_it(kb: KB, tmp_path: Path
+                                                                    ) -> None:
+    """The definitions library and the hold book live in the KB's own file; the gap book
+    keeps the ``gaps.sqlite`` it always had, beside it."""
+    own, gaps = kb.open_books(), kb.open_books("gaps.sqlite")
+    try:
+        assert own.path == tmp_path / "kb.sqlite"
+        assert gaps.path == tmp_path / "gaps.sqlite" and gaps.path.exists()
+    finally:
+        own.close()
+        gaps.close()

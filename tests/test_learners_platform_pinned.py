@@ -612,7 +612,7 @@ def test_oracle_svm_defaults_and_fit_equal_svm_rank_written_out() -> None:
     gen = np.random.default_rng(7)
     contexts = [_ctx([list(gen.normal(size=4)) for _ in range(6)]) for _ in range(5)]
     labels = [gen.permutation(6) for _ in range(5)]  # 15 ordered pairs per context
-    for C, pairs, seed in [(0.1, 80, 0), (1.0, 4, 3), (0.5, 9, 11)]:
+    for C, pairs, seed in [(0.1, 80, 0), (1.0, 4, 3), (0.5, 9, 11), (1.0, 15, 2)]:  # 15: all
         got = OracleSVM(C, pairs_per_context=pairs, seed=seed).fit(contexts, labels).W
         want = _oracle_reference(contexts, labels, C=C, pairs=pairs, seed=seed,
                                  inv=np.ones(D))

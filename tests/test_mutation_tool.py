@@ -8,7 +8,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent.parent / "tools"))
 
-from mutation import MODULES, ModuleResult, case_only, report  # noqa: E402
+from mutation import MODULES, ModuleResult, case_only, report, run_error  # noqa: E402
 
 COUNTS = {"killed": 88, "survived": 10, "timeout": 2, "no_tests": 5, "suspicious": 0,
           "skipped": 0, "segfault": 0}
@@ -48,3 +48,14 @@ def test_every_module_names_test_files_that_exist():
         assert (root / module).exists(), module
         files = [a for a in args if a.endswith(".py")]
         assert files and all((root / f).exists() for f in files), (module, files)
+
+
+def test_a_run_without_figures_says_why_instead_of_zero_of_zero():
+    zero = dict.fromkeys(COUNTS, 0)
+    assert run_error(0, dict(COUNTS), "done") is None
+    assert run_error(1, zero, "a\nFAILED tests/test_kb.py::test_x").startswith(
+        "mutmut ran no mutant (exit 1; a failing clean test stops it before mutating): a | "
+        "FAILED tests/test_kb.py::test_x")
+    assert run_error(2, None, "boom") == "mutmut run exited 2: boom"
+    r = ModuleResult("engine/kb.py", [], error=run_error(1, zero, "FAILED x"))
+    assert report([r]).splitlines()[1].split()[:4] == ["engine/kb.py", "not", "run:", "mutmut"]

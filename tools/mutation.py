@@ -190,12 +190,13 @@ def _run_in(result: ModuleResult, work: Path, max_children: int, only: tuple[str
     result.seconds = round(time.perf_counter() - t0, 1)
     subprocess.run([*mutmut, "export-cicd-stats"], cwd=work, env=env, capture_output=True)
     stats = work / "mutants" / "mutmut-cicd-stats.json"
-    if not stats.exists():
-        tail = log.read_text(encoding="utf-8", errors="replace").strip().splitlines()[-15:]
-        result.error = f"mutmut run exited {run.returncode}: " + " | ".join(tail)
+    raw = json.loads(stats.read_text(encoding="utf-8")) if stats.exists() else None
+    counts = {k: int(raw.get(k, 0)) for k in STATUSES} if raw is not None else None
+    result.error = run_error(run.returncode, counts,
+                             log.read_text(encoding="utf-8", errors="replace"))
+    if result.error or counts is None:
         return result
-    raw = json.loads(stats.read_text(encoding="utf-8"))
-    result.counts = {k: int(raw.get(k, 0)) for k in STATUSES}
+    result.counts = counts
     listed = subprocess.run([*mutmut, "results"], cwd=work, env=env, capture_output=True,
                             text=True).stdout
     result.survivors = sorted(line.split(":")[0].strip() for line in listed.splitlines()
@@ -204,6 +205,18 @@ def _run_in(result: ModuleResult, work: Path, max_children: int, only: tuple[str
         subprocess.run([*mutmut, "show", name], cwd=work, env=env, capture_output=True,
                        text=True).stdout))
     return result
+
+
+def run_error(returncode: int, counts: dict[str, int] | None, log: str) -> str | None:
+    """Why a run has no figure, else None: no stats at all, or stats of zero mutants (mutmut
+    stops before mutating when a clean test fails, and would otherwise read as 0 / 0)."""
+    if counts is not None and sum(counts.values()):
+        return None
+    tail = " | ".join(log.strip().splitlines()[-15:])
+    if counts is None:
+        return f"mutmut run exited {returncode}: {tail}"
+    return (f"mutmut ran no mutant (exit {returncode}; a failing clean test stops it before "
+            f"mutating): {tail}")
 
 
 def case_only(diff: str) -> bool:

@@ -53,9 +53,9 @@ def test_every_module_names_test_files_that_exist():
 def test_a_run_without_figures_says_why_instead_of_zero_of_zero():
     zero = dict.fromkeys(COUNTS, 0)
     assert run_error(0, dict(COUNTS), "done") is None
-    assert run_error(1, zero, "a\nFAILED tests/test_kb.py::test_x").startswith(
+    assert run_error(1, zero, "a\nFAILED one clean test").startswith(
         "mutmut ran no mutant (exit 1; a failing clean test stops it before mutating): a | "
-        "FAILED tests/test_kb.py::test_x")
+        "FAILED one clean test")
     assert run_error(2, None, "boom") == "mutmut run exited 2: boom"
     r = ModuleResult("engine/kb.py", [], error=run_error(1, zero, "FAILED x"))
     assert report([r]).splitlines()[1].split()[:4] == ["engine/kb.py", "not", "run:", "mutmut"]

@@ -16,6 +16,11 @@ fourth with both, as the users of section 2.3.2 give them (re-rank, else zero-G)
     .venv/bin/python bench/coactive_table21.py --world synthetic  # 5 seeds x 4 users x 3 tasks
     .venv/bin/python bench/coactive_table21.py --quick
     .venv/bin/python bench/coactive_table21.py --pool 0   # fresh candidates per iteration
+    .venv/bin/python bench/coactive_table21.py --judgment truthful  # users never click worse
+
+``--judgment`` is how the simulated users judge "better than the top" (users.JUDGMENTS):
+``noisy`` (default: by their noisy perception of s*, so feedback is sometimes truly worse,
+section 2.4's slack), ``truthful`` (only truly better ones), ``likert`` (by the expert labels).
 
 As in the paper, whose Table 2.1 comes from expert-labelled datasets (1300 trajectories for
 16 grocery tasks, 2100 for 35 household ones, i.e. 60-80 per task), a task's 20 feedbacks
@@ -37,6 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from learners.coactive import experiments as ex  # noqa: E402
+from learners.coactive.users import JUDGMENTS  # noqa: E402
 from learners.coactive.world import TASK_CLASSES  # noqa: E402
 
 PUBLISHED = {  # Table 2.1: nDCG@1 (nDCG@3); grocery store (Baxter) | household (PR2)
@@ -88,8 +94,11 @@ def main() -> None:
                     help="samples in a task's labelled pool, re-ranked at every iteration "
                     "(default 4 on the pybullet world, 2 on the synthetic; 0: fresh "
                     "candidates at every iteration)")
+    ap.add_argument("--judgment", default="noisy", choices=list(JUDGMENTS),
+                    help="how the simulated users judge 'better than the top' (default noisy:"
+                    " by their perception of s*, so now and then a worse one)")
     ap.add_argument("--json", type=Path, default=None, help="where the numbers go (default: "
-                    "bench/results/coactive_table21[_synthetic].json)")
+                    "bench/results/coactive_table21[_synthetic][_JUDGMENT].json)")
     args = ap.parse_args()
     cfg = ex.Config(world=args.world, cache_dir=str(args.cache))
     if args.world != "synthetic":  # sampling with OMPL costs ~0.4 s a context
@@ -101,7 +110,7 @@ def main() -> None:
         args.pool = 2 if args.world == "synthetic" else 4
     if args.pool < 0:
         ap.error(f"--pool must be 0 (fresh candidates) or a number of samples, got {args.pool}")
-    cfg = replace(cfg, pool=args.pool)
+    cfg = replace(cfg, pool=args.pool, judgment=args.judgment)
     t0 = time.perf_counter()
     total = len(cfg.seeds) * cfg.users * len(TASK_CLASSES)
 
@@ -111,6 +120,7 @@ def main() -> None:
     algs = ("Geometric", "Manual", "MMP-online", "TPP")
     if args.json is None:
         suffix = "_synthetic" if args.world != ex.ManipulationWorld.name else ""
+        suffix += f"_{args.judgment}" if args.judgment != "noisy" else ""
         args.json = ROOT / "bench" / "results" / f"coactive_table21{suffix}.json"
     args.json.parent.mkdir(parents=True, exist_ok=True)
     out: dict = {"config": cfg.__dict__, "published": PUBLISHED}
@@ -139,7 +149,7 @@ def main() -> None:
     wall = time.perf_counter() - t0
     print(f"Table 2.1 analogue on the {cfg.world} world: {len(cfg.seeds)} world seeds x "
           f"{cfg.users} users x {cfg.tasks_per_class} tasks per class, {cfg.iterations} "
-          f"feedbacks, {cfg.candidates} candidates per sample, "
+          f"feedbacks, {cfg.candidates} candidates per sample, {cfg.judgment} users, "
           + (f"a labelled pool of {cfg.pool} samples per task" if cfg.pool else
              "fresh samples at every iteration") + f" ({total} user-worlds)")
     for title, which, table in tables.values():

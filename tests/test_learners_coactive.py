@@ -10,7 +10,7 @@ import pytest
 
 from learners.coactive import experiments as ex
 from learners.coactive.algorithms import TPP, Geometric, Manual, MMPOnline, OracleSVM, ranking
-from learners.coactive.session import evaluate_ranker, ndcg, run_online
+from learners.coactive.session import Session, evaluate_ranker, ndcg, run_online
 from learners.coactive.users import FEEDBACK_KINDS, Feedback, User, likert, population
 from learners.coactive.world import CONCEPTS, N_E, N_O, SyntheticWorld, attribute_mask
 
@@ -208,24 +208,63 @@ def test_users_prefer_in_units_of_feature_spread(world: SyntheticWorld) -> None:
             10 * wide.regret_terms(ctx, 0, Feedback("x", 1))[0])
 
 
-@pytest.mark.parametrize("kind", ["click-one-to-replace-top", "click-one-from-5",
-                                  "waypoint-correction"])
-def test_improvement_feedback_is_never_worse_than_the_top(world: SyntheticWorld,
-                                                          kind: str) -> None:
-    # Step 2 of section 2.4: the user's correction satisfies s*(ybar) > s*(y); perception
-    # noise only picks which better one (approximate-argmax alone may be worse: its slack)
-    [user] = population(1, seed=5, noise=1.0)
+IMPROVING = ["click-one-to-replace-top", "click-one-from-5", "waypoint-correction",
+             "re-rank-or-zero-g"]
+
+
+def _gains(world: SyntheticWorld, user, kind: str, n: int = 80
+           ) -> tuple[np.ndarray, np.ndarray, list[tuple]]:
+    """(rooms, gains) of ``n`` feedbacks on random rankings, and (ctx, top, fb) of each."""
     rng = np.random.default_rng(1)
-    given = 0
-    for i in range(80):
+    rooms, gains, given = [], [], []
+    for i in range(n):
         ctx = world.context("environment", "egg", i % 6, 300 + i)
         order = rng.permutation(ctx.n)
         fb = user.feedback(ctx, order, kind)
-        _, gain, _ = user.regret_terms(ctx, int(order[0]), fb)
-        if fb.index is not None or fb.phi is not None:
-            given += 1
-            assert gain > 0
-    assert given > 40
+        room, gain, _ = user.regret_terms(ctx, int(order[0]), fb)
+        rooms.append(room)
+        gains.append(gain)
+        given.append((ctx, int(order[0]), fb))
+    return np.array(rooms), np.array(gains), given
+
+
+@pytest.mark.parametrize("judgment", ["truthful", "likert"])
+@pytest.mark.parametrize("kind", IMPROVING)
+def test_improvement_feedback_is_never_worse_than_the_top(world: SyntheticWorld,
+                                                          kind: str, judgment: str) -> None:
+    # truthful: perception noise only picks which truly better one; likert: the expert's
+    # grade of the feedback is above the top's (so its s* is too)
+    [user] = population(1, seed=5, noise=1.0, judgment=judgment)
+    _, gains, given = _gains(world, user, kind)
+    clicked = [g for g, (_, _, fb) in zip(gains, given, strict=True)
+               if fb.index is not None or fb.phi is not None]
+    assert len(clicked) > 30 and min(clicked) > 0
+    if judgment == "likert":
+        for ctx, top, fb in given:
+            if fb.index is not None:
+                lab = user.labels(ctx)
+                assert lab[fb.index] > lab[top]
+
+
+@pytest.mark.parametrize("kind", IMPROVING)
+def test_noisy_feedback_is_alpha_informative_with_slack(world: SyntheticWorld,
+                                                        kind: str) -> None:
+    # section 2.4: a user who perceives s* with noise now and then calls a worse trajectory
+    # better (that violation is the slack xi_t), yet improves on the top in expectation
+    [user] = population(1, seed=5, noise=1.0)
+    assert user.judgment == "noisy"  # the default
+    rooms, gains, given = _gains(world, user, kind, n=120)
+    clicked = np.array([fb.index is not None or fb.phi is not None for _, _, fb in given])
+    assert (gains[clicked] < 0).any()  # some feedback is truly worse than the top
+    assert gains.mean() > 0.05 * rooms.mean()  # E[s*(ybar)] - s*(y) >= alpha (room) - xi
+    s = Session(regret=rooms.tolist(), gain=gains.tolist())
+    alpha, xi = s.alpha_slack()
+    assert 0 < alpha <= 1 and sum(xi) > 0
+
+
+def test_an_unknown_judgment_is_refused_with_the_choices() -> None:
+    with pytest.raises(ValueError, match="unknown judgment 'psychic'.*noisy, truthful, likert"):
+        population(1, judgment="psychic")
 
 
 def _rescaled(ctx, factor: np.ndarray):

@@ -52,6 +52,7 @@ class Config:
     world: str = "synthetic"              # or "planners.manipulation" (pybullet, OMPL)
     cache_dir: str | None = None          # where the manipulation world's contexts are kept
     pool: int = 0                         # Table 2.1: samples in a task's labelled pool (0: fresh)
+    judgment: str = "noisy"               # how users judge "better" (users.JUDGMENTS)
 
 
 def make_world(cfg: Config, seed: int) -> SyntheticWorld | ManipulationWorld:
@@ -107,7 +108,8 @@ def _task_stream(world: SyntheticWorld | ManipulationWorld, cls: str, task: int,
 def _runs(cfg: Config, seeds: tuple[int, ...], **users: float):
     for seed in seeds:
         world = make_world(cfg, seed)
-        for user in population(cfg.users, seed=seed, scale=world_scale(world), **users):
+        for user in population(cfg.users, seed=seed, scale=world_scale(world),
+                               judgment=cfg.judgment, **users):
             yield seed, world, user
 
 

@@ -9,7 +9,8 @@ the corrected trajectory's features, nothing else.
 A population shares structure (what most people prefer: keep liquids upright, fragile
 things low, sharp and hot things away from humans, heavy things off fragile ones) and
 each user adds a personal perturbation. Feedback is noisy (a user perceives s* plus noise),
-so it is alpha-informative in expectation with slack, as section 2.4 defines it.
+so it is alpha-informative in expectation with slack, as section 2.4 defines it: how a user
+judges "better than the top" is the user's ``judgment`` (``JUDGMENTS``, docs/learners.md).
 """
 
 from __future__ import annotations
@@ -31,12 +32,21 @@ from learners.coactive.world import (
     Context,
 )
 
-__all__ = ["FEEDBACK_KINDS", "Feedback", "User", "feature_scale", "likert", "population"]
+__all__ = ["FEEDBACK_KINDS", "JUDGMENTS", "Feedback", "User", "feature_scale", "likert",
+           "population"]
 
 FEEDBACK_KINDS: tuple[str, ...] = (
     "click-one-to-replace-top", "click-one-from-5", "approximate-argmax", "waypoint-correction",
     "re-rank-or-zero-g",
 )
+#: How a user judges that a trajectory is better than the top (docs/learners.md, "User
+#: models"). ``noisy`` (the default): by their perception of s* (s* plus Gaussian noise), as a
+#: person who cannot read s* does, so a click or a correction is now and then truly worse
+#: than the top: alpha-informative in expectation with slack xi_t (section 2.4).
+#: ``truthful``: perception picks which one, but only truly better ones are ever given.
+#: ``likert``: by the expert Likert labels 1-5 of the candidates (the paper's labelled
+#: datasets): a higher label than the top's, equal labels are no improvement.
+JUDGMENTS: tuple[str, ...] = ("noisy", "truthful", "likert")
 #: How many of the top trajectories the re-rank screen shows (Fig. 2.1: the top three).
 SHOWN = 3
 D = N_O + N_E
@@ -87,11 +97,14 @@ class Feedback:
 class User:
     """A user whose s* the learner cannot read: only feedback and expert labels come out."""
 
-    __slots__ = ("name", "_score", "_rng", "_norm", "noise")
+    __slots__ = ("name", "_score", "_rng", "_norm", "noise", "judgment")
 
     def __init__(self, name: str, weights: np.ndarray, *, noise: float = 0.3,
                  seed: int = 0, task_specific: float = 0.0,
-                 feature_scale: np.ndarray | None = None) -> None:
+                 feature_scale: np.ndarray | None = None, judgment: str = "noisy") -> None:
+        if judgment not in JUDGMENTS:
+            raise ValueError(f"unknown judgment {judgment!r} for user {name!r}: use one of "
+                             f"{', '.join(JUDGMENTS)}")
         unit = np.ones(weights.shape[1]) if feature_scale is None else np.asarray(
             feature_scale, dtype=float)
         w = np.array(weights, dtype=float, copy=True)
@@ -128,6 +141,7 @@ class User:
         self._score: Callable[..., np.ndarray] = score
         self._rng = np.random.default_rng(seed)
         self.noise = noise
+        self.judgment = judgment
 
     def __repr__(self) -> str:
         return f"User({self.name!r})"
@@ -138,11 +152,17 @@ class User:
         true = self._score(ctx)
         perceived = true + self._rng.normal(0.0, self.noise * self._spread(ctx), ctx.n)
         top = int(ranking[0])
-        # A re-rank click or a correction is an improvement (section 2.4, Step 2: feedback
-        # says s*(ybar) > s*(y)): perception noise decides *which* better trajectory the user
-        # picks, never that a worse one is called better. Only approximate-argmax, whose five
-        # are drawn at random, may return one worse than the top: that is its slack.
-        better = true > true[top]
+        # Step 2 of section 2.4: feedback *indicates* s*(ybar) > s*(y); whether it is true
+        # depends on the judgment. noisy: the user goes by what they perceive, and a
+        # perceived improvement may be truly worse (the slack xi_t of section 2.4); truthful:
+        # noise only picks which truly better one; likert: the expert's grades decide.
+        if self.judgment == "likert":
+            perceived = likert(true).astype(float)
+            better = perceived > perceived[top]
+        elif self.judgment == "truthful":
+            better = true > true[top]
+        else:
+            better = perceived > perceived[top]
         if kind == "click-one-to-replace-top":
             for i in ranking[1:]:
                 if better[i] and perceived[i] > perceived[top]:
@@ -186,8 +206,12 @@ class User:
             return Feedback(kind, None)
         s_opt = self._score(ctx, np.array(options))
         seen = s_opt + self._rng.normal(0.0, self.noise * self._spread(ctx), len(options))
+        if self.judgment == "likert":  # graded on the context's own scale
+            seen = likert(s_opt, reference=true).astype(float)
         best = int(np.argmax(seen))
-        if s_opt[best] <= true[top]:
+        worse = (s_opt[best] <= true[top] if self.judgment == "truthful"
+                 else seen[best] <= perceived[top])
+        if worse:
             return Feedback(kind, None)
         return Feedback(kind, None, np.asarray(options[best], dtype=float))
 
@@ -215,9 +239,12 @@ class User:
         return float(np.std(self._score(ctx))) or 1.0
 
 
-def likert(scores: np.ndarray) -> np.ndarray:
-    """Likert 1-5 from scores within one context (z-score thresholds: few 5s, many 1-2s)."""
-    z = (scores - scores.mean()) / (scores.std() or 1.0)
+def likert(scores: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+    """Likert 1-5 from scores within one context (z-score thresholds: few 5s, many 1-2s);
+    ``reference``: the context's candidates' scores, to grade other trajectories (an edit)
+    on the same scale."""
+    ref = scores if reference is None else np.asarray(reference, dtype=float)
+    z = (scores - ref.mean()) / (ref.std() or 1.0)
     return 1 + np.searchsorted(np.array([-0.3, 0.5, 1.2, 1.8]), z, side="right")
 
 
@@ -230,12 +257,14 @@ def feature_scale(contexts: list[Context]) -> np.ndarray:
 
 
 def population(n_users: int, *, seed: int = 0, personal: float = 0.35, noise: float = 0.3,
-               task_specific: float = 3.0, scale: np.ndarray | None = None) -> list[User]:
+               task_specific: float = 3.0, scale: np.ndarray | None = None,
+               judgment: str = "noisy") -> list[User]:
     """``n_users`` users: the shared structure plus a personal perturbation each, and
     preferences specific to objects and environments (``task_specific``: their scale
     relative to the shared weights; what attributes alone cannot transfer to a new task).
     ``scale`` (``feature_scale`` of the world's contexts) expresses the preferences in units
-    of each feature's spread, so they mean the same on worlds with other feature units."""
+    of each feature's spread, so they mean the same on worlds with other feature units.
+    ``judgment``: how they judge "better than the top" (``JUDGMENTS``)."""
     rng = np.random.default_rng(seed)
     shared = shared_structure()
     top = np.abs(shared).max()
@@ -244,5 +273,6 @@ def population(n_users: int, *, seed: int = 0, personal: float = 0.35, noise: fl
         perturb = rng.normal(0.0, personal * top / 4, shared.shape)
         perturb *= rng.uniform(0, 1, shared.shape) < 0.25  # sparse personal quirks
         users.append(User(f"user{u}", shared + perturb, noise=noise, seed=seed * 1000 + u,
-                          task_specific=task_specific, feature_scale=scale))
+                          task_specific=task_specific, feature_scale=scale,
+                          judgment=judgment))
     return users

@@ -1,17 +1,22 @@
 """Figs. 2.10, 2.11, 2.12 analogues and TPP's regret against the bound of eq. A.2, as PNG.
 
 - Fig. 2.10: nDCG@3 per feedback on new tasks (new object / new environment / both),
-  pre-trained vs untrained TPP and MMP-online, and Manual.
-- Fig. 2.11: nDCG@1 per feedback of untrained TPP for each feedback kind (with the measured
-  alpha: the more informative, the faster).
-- Fig. 2.12: TPP (untrained, pre-trained) vs Oracle-SVM (SVM-rank on expert labels of other
-  tasks, C by cross-validation on them; it does not learn from feedback): the crossover.
+  pre-trained (on other tasks' pools) vs untrained TPP and MMP-online, and Manual.
+- Fig. 2.11: nDCG@1 per feedback of untrained TPP for each feedback kind on Table 2.1's
+  task pools (with the measured alpha: the more informative, the faster).
+- Fig. 2.12: TPP (untrained, pre-trained) vs Oracle-SVM (SVM-rank on the expert labels of
+  the training tasks' pools, C by cross-validation on them; it does not learn from
+  feedback): the crossover.
 - Regret: TPP's average regret REG_T and eq. A.2's bound (tightest alpha, measured slacks).
 
-Means over world seeds x users x task classes, shaded standard errors over seeds.
+Every figure runs on Table 2.1's labelled-pool protocol (``learners/coactive/figures.py``:
+``--pool`` samples of 15 OMPL candidates per task, re-ranked at every feedback); ``--pool 0``
+is the earlier fresh-candidate protocol (files get a ``_fresh`` suffix). Means over world
+seeds x users x tasks, shaded standard errors over seeds.
 
-    .venv/bin/python bench/coactive_figures.py            # writes bench/results/coactive_*.png
+    .venv/bin/python bench/coactive_figures.py --only fig2_11   # writes bench/results/coactive_*.png
     .venv/bin/python bench/coactive_figures.py --quick
+    .venv/bin/python bench/coactive_figures.py --pool 0          # the fresh-candidate protocol
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from learners.coactive import experiments as ex  # noqa: E402
+from learners.coactive import figures as fg  # noqa: E402
 
 OUT = ROOT / "bench" / "results"
 PARTS = ("fig2_10", "fig2_11", "fig2_12", "regret")
@@ -56,38 +62,48 @@ def main() -> None:
     ap.add_argument("--only", nargs="*", default=None, choices=list(PARTS), metavar="PART",
                     help=f"only these parts ({', '.join(PARTS)}); the JSON keeps the others'"
                     " numbers from the last run")
+    ap.add_argument("--pool", type=int, default=None, metavar="SAMPLES",
+                    help="samples in a task's labelled pool (default 4 on the pybullet world, "
+                    "2 on the synthetic, as Table 2.1; 0: fresh candidates per feedback)")
+    ap.add_argument("--seeds", type=int, default=3, help="world seeds (0, 1, ...; default 3)")
     args = ap.parse_args()
+    if args.pool is None:
+        args.pool = 2 if args.world == "synthetic" else 4
+    if args.pool < 0:
+        ap.error(f"--pool must be 0 (fresh candidates) or a number of samples, got {args.pool}")
+    if args.seeds < 1:
+        ap.error(f"--seeds must be at least 1, got {args.seeds}")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    cfg = ex.Config(seeds=(0, 1, 2, 3), users=2, tasks_per_class=2, world=args.world,
-                    cache_dir=str(args.cache))
+    cfg = ex.Config(seeds=tuple(range(args.seeds)), users=2, tasks_per_class=2,
+                    world=args.world, cache_dir=str(args.cache), pool=args.pool,
+                    pretrain=30 if args.pool else 15, train_seeds=(100,))
     if args.world != "synthetic":  # sampling with OMPL costs ~0.4 s a context
-        cfg = replace(cfg, seeds=(0, 1, 2), candidates=15, pretrain=15, train_seeds=(100,))
+        cfg = replace(cfg, candidates=15)
     if args.quick:
         cfg = replace(cfg, seeds=(0, 1), users=1, tasks_per_class=1, pretrain=12)
     args.out.mkdir(parents=True, exist_ok=True)
-    sfx = "_synthetic" if args.world == "synthetic" else ""
+    sfx = ("_synthetic" if args.world == "synthetic" else "") + ("" if args.pool else "_fresh")
     t0 = time.perf_counter()
     times: dict[str, float] = {}
 
     store = args.out / f"coactive_figures{sfx}.json"
     saved = json.loads(store.read_text()) if store.exists() and args.only else {}
-    results: dict = {k: v for k, v in saved.items() if k in (*PARTS, "mmp_c")}
+    results: dict = {k: v for k, v in saved.items() if k in (*PARTS, "mmp_c", "configs")}
+    configs = results.setdefault("configs", {})  # the configuration each part last ran with
 
     def want(part: str) -> bool:
         return args.only is None or part in args.only
 
-    if want("fig2_10"):
-        _fig2_10(cfg, args.out, sfx, plt, times, results)
-    if want("fig2_11"):
-        _fig2_11(cfg, args.out, sfx, plt, times, results)
-    if want("fig2_12"):
-        _fig2_12(cfg, args.out, sfx, plt, times, results)
-    if want("regret"):
-        _regret(cfg, args.out, sfx, plt, times, results)
+    for part, run in (("fig2_10", _fig2_10), ("fig2_11", _fig2_11), ("fig2_12", _fig2_12),
+                      ("regret", _regret)):
+        if want(part):
+            run(cfg, args.out, sfx, plt, times, results)
+            configs[part] = {**cfg.__dict__, "ran": time.strftime("%Y-%m-%d %H:%M UTC",
+                                                                   time.gmtime())}
     wall = time.perf_counter() - t0
     print("wall time " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items())
           + f"; total {wall:.1f} s")
@@ -95,10 +111,14 @@ def main() -> None:
                                  "times_s": times}, default=list))
 
 
+def _pm(ms: tuple[float, float] | list[float]) -> str:
+    return f"{ms[0]:.3f}±{ms[1]:.3f}"
+
+
 def _fig2_10(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     t = time.perf_counter()
     mmp_c = ex.select_mmp_c(cfg)
-    gen = ex.generalization(cfg, mmp_c=mmp_c)
+    gen = fg.generalization(cfg, mmp_c=mmp_c)
     times["fig 2.10"] = time.perf_counter() - t
     fig, axes = plt.subplots(1, 3, figsize=(14, 4), sharey=True)
     styles = {"TPP pre-trained": "b-", "TPP untrained": "b--", "MMP-online pre-trained": "g-",
@@ -108,21 +128,28 @@ def _fig2_10(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
         ax.set_title(setting)
     axes[0].set_ylabel("nDCG@3")
     axes[0].legend(fontsize=8)
-    fig.suptitle("Fig. 2.10 analogue: generalization to new tasks (simulated users)")
+    fig.suptitle("Fig. 2.10 analogue: generalization to new tasks (simulated users"
+                 + (f", labelled pools of {cfg.pool} x {cfg.candidates})" if cfg.pool else
+                    ", fresh candidates)"))
     fig.tight_layout()
     fig.savefig(out / f"coactive_fig2_10{sfx}.png", dpi=110)
     plt.close(fig)
-    print("Fig. 2.10 (nDCG@3 at feedback 1 / mean over 20):")
+    print(f"Fig. 2.10 (nDCG@3 at feedback 1 / mean over {cfg.iterations}, ± s.e. over "
+          f"{len(cfg.seeds)} seeds; MMP-online C = {mmp_c:g} from the training world):")
     for setting in ex.SETTINGS:
-        cells = ", ".join(f"{n} {gen[setting][n]['mean'][0]:.2f}/{np.mean(gen[setting][n]['mean']):.2f}"
-                          for n in styles)
-        print(f"  {setting}: {cells}")
+        print(f"  {setting}:")
+        for n in styles:
+            c = gen[setting][n]
+            first = c.get("first", (c["mean"][0], c["se"][0]))
+            avg = c.get("avg", (float(np.mean(c["mean"])), 0.0))
+            print(f"    {n:<24} {_pm(first)} / {_pm(avg)}   last 5 "
+                  f"{np.mean(c['mean'][-5:]):.3f}")
     results.update(fig2_10=gen, mmp_c=mmp_c)
 
 
 def _fig2_11(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     t = time.perf_counter()
-    fb = ex.feedback_types(cfg)
+    fb = fg.feedback_types(cfg)
     times["fig 2.11"] = time.perf_counter() - t
     fig, ax = plt.subplots(figsize=(6, 4))
     _plot(ax, fb)
@@ -132,16 +159,25 @@ def _fig2_11(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     fig.tight_layout()
     fig.savefig(out / f"coactive_fig2_11{sfx}.png", dpi=110)
     plt.close(fig)
-    print("Fig. 2.11 (untrained TPP, nDCG@1 mean over 20 feedbacks, measured alpha, mean slack):")
+    weakest = "approximate-argmax"
+    print(f"Fig. 2.11 (untrained TPP, nDCG@1 at feedback 1 / mean over {cfg.iterations} ± s.e. "
+          f"over {len(cfg.seeds)} seeds; feedbacks until the 3-feedback moving average stays "
+          f">= {fb[weakest].get('level', 0.85)}; measured alpha, mean slack; paired difference "
+          f"of the mean to {weakest}):")
     for kind, c in fb.items():
-        print(f"  {kind:<26} {np.mean(c['mean']):.3f}  alpha {c['alpha']:.3f}  "
-              f"slack {c['slack']:.3f}")
+        diff = (np.array(c["seed_avg"]) - np.array(fb[weakest]["seed_avg"])
+                if "seed_avg" in c else np.zeros(1))
+        avg = c.get("avg", (float(np.mean(c["mean"])), 0.0))
+        first = c.get("first", (c["mean"][0], c["se"][0]))
+        print(f"  {kind:<26} {_pm(first)} / {_pm(avg)}  reach {c.get('reach')}  "
+              f"alpha {c['alpha']:.3f}  slack {c['slack']:.3f}  vs {weakest} "
+              f"{_pm(ex.mean_se(diff))}")
     results.update(fig2_11=fb)
 
 
 def _fig2_12(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     t = time.perf_counter()
-    oracle = ex.oracle_crossover(cfg)
+    oracle = fg.oracle_crossover(cfg)
     times["fig 2.12"] = time.perf_counter() - t
     fig, ax = plt.subplots(figsize=(6, 4))
     _plot(ax, oracle, ["Oracle-SVM", "TPP untrained", "TPP pre-trained"])
@@ -151,16 +187,24 @@ def _fig2_12(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     fig.tight_layout()
     fig.savefig(out / f"coactive_fig2_12{sfx}.png", dpi=110)
     plt.close(fig)
-    print(f"Fig. 2.12: Oracle-SVM nDCG@1 {np.mean(oracle['Oracle-SVM']['mean']):.3f} (flat); "
-          f"crossover (3-feedback moving average stays above it): TPP untrained at "
-          f"{oracle['TPP untrained']['crossover']}, pre-trained at "
-          f"{oracle['TPP pre-trained']['crossover']} (paper: about 5)")
+    o = oracle["Oracle-SVM"]
+    print(f"Fig. 2.12 (nDCG@1 mean over {cfg.iterations} feedbacks ± s.e. over "
+          f"{len(cfg.seeds)} seeds; Oracle-SVM C per seed {oracle['oracle_c']}):")
+    print(f"  Oracle-SVM {_pm(o.get('avg', (float(np.mean(o['mean'])), 0.0)))} (flat)")
+    for name in ("TPP untrained", "TPP pre-trained"):
+        c = oracle[name]
+        per_task = c.get("task_crossovers")
+        print(f"  {name:<16} feedback 1 {c['mean'][0]:.3f}, mean "
+              f"{_pm(c.get('avg', (float(np.mean(c['mean'])), 0.0)))}, last 10 "
+              f"{np.mean(c['mean'][-10:]):.3f}; crossover (3-feedback moving average stays "
+              f"above the oracle) at {c['crossover']} (paper: about 5)"
+              + (f"; per task {per_task}" if per_task is not None else ""))
     results.update(fig2_12=oracle)
 
 
 def _regret(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     t = time.perf_counter()
-    reg = ex.regret(cfg, T=60)
+    reg = fg.regret(cfg, T=60)
     times["regret"] = time.perf_counter() - t
     fig, ax = plt.subplots(figsize=(6, 4))
     for kind, r in reg.items():
@@ -176,10 +220,12 @@ def _regret(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     fig.tight_layout()
     fig.savefig(out / f"coactive_regret{sfx}.png", dpi=110)
     plt.close(fig)
-    print("Regret (T = 10 / 60) and eq. A.2 bound:")
+    print("Regret (T = 10 / 60, ± s.e. over seeds) and eq. A.2 bound:")
     for kind, r in reg.items():
-        print(f"  {kind:<26} REG {r['regret'][9]:.2f} / {r['regret'][-1]:.2f}   "
-              f"bound {r['bound'][9]:.1f} / {r['bound'][-1]:.1f}")
+        se = r.get("se", [0.0] * len(r["regret"]))
+        print(f"  {kind:<26} REG {r['regret'][9]:.2f}±{se[9]:.2f} / "
+              f"{r['regret'][-1]:.2f}±{se[-1]:.2f}   bound {r['bound'][9]:.1f} / "
+              f"{r['bound'][-1]:.1f}   ratio at 60 {r['bound'][-1] / r['regret'][-1]:.0f}")
     results.update(regret=reg)
 
 

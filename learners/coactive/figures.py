@@ -1,0 +1,239 @@
+"""Figs. 2.10-2.12 and the regret study on Table 2.1's labelled-pool protocol.
+
+Why a protocol of its own: the paper's figures, like its Table 2.1, come from the labelled
+datasets of section 2.6.1 (60-80 expert-labelled trajectories per task), so a task's 20
+feedbacks re-rank that task's pool (``Config.pool`` samples of ``Config.candidates``), not
+fresh samples. With ``Config.pool == 0`` every function here runs the earlier
+fresh-candidate protocol of ``experiments`` unchanged.
+
+*Pre-trained* on pools (section 2.6.1: "pre-trained on other similar tasks, and then adapt
+to a new task"): before a test task, the learner gets the same user's feedback on the pools
+of ``pretrain_tasks`` *other* tasks (all three classes, ``Config.pretrain``
+feedbacks in all, task after task), none of which holds the test tasks' objects ("new
+object": no training task holds any class's test object) or lies in their environments
+("new environment": the last two layouts are never trained on); then it adapts to the test
+task's pool with feedback, as an untrained learner does. Oracle-SVM is fitted once on the
+expert labels of every trajectory of the same training pools and never learns from feedback.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from learners.coactive import experiments as ex
+from learners.coactive.algorithms import TPP, Manual, MMPOnline, OracleSVM
+from learners.coactive.session import Session, regret_bound, run_online
+from learners.coactive.sim import ManipulationWorld
+from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
+
+__all__ = ["PRETRAIN_START", "TEST_START", "feedback_types", "generalization",
+           "oracle_crossover", "pretrain_pools", "regret", "test_task", "training_tasks"]
+
+World = SyntheticWorld | ManipulationWorld
+#: First sample seed of the training tasks' pools and of the test tasks' pools (disjoint
+#: from Table 2.1's 10_000 * (task + 1) and from the C selection's 50_000).
+PRETRAIN_START, TEST_START = 70_000, 80_000
+#: Pairs per pool sample for Oracle-SVM (80 per context of 15, as in the fresh protocol).
+PAIRS_PER_SAMPLE = 80
+
+
+def test_task(world: World, cls: str, setting: str) -> tuple[str, int]:
+    """The (object, environment) of class ``cls``'s new task under ``setting``: the class's
+    last object ("new object") and / or the second-to-last layout ("new environment")."""
+    _, test = ex._split(world, cls, setting)
+    return test["objects"][0], test["envs"][0]
+
+
+def training_tasks(world: World, setting: str, count: int) -> list[tuple[str, str, int]]:
+    """``count`` (class, object, environment) tasks to pre-train on, cycling over the
+    classes: no task holds a test object of any class (object settings) or lies in a test
+    environment (environment settings), so pre-training never sees a test task's pool."""
+    if setting not in ex.SETTINGS:
+        raise ValueError(f"unknown setting {setting!r}: use one of {', '.join(ex.SETTINGS)}")
+    if count < 1:
+        raise ValueError(f"pre-training needs at least one task, got {count}")
+    new_obj = setting != "new environment"
+    new_env = setting != "new object"
+    tests = {cls: test_task(world, cls, setting) for cls in TASK_CLASSES}
+    banned = {o for o, _ in tests.values()} if new_obj else set()
+    envs = list(range(len(world.environments)))
+    if new_env:
+        envs = envs[:-2]  # the test tasks' layouts (``experiments._split``)
+    out: list[tuple[str, str, int]] = []
+    for i in range(count):
+        cls = TASK_CLASSES[i % len(TASK_CLASSES)]
+        objs = [o.name for o in world.objects(cls) if o.name not in banned]
+        k = i // len(TASK_CLASSES)
+        out.append((cls, objs[k % len(objs)], envs[(k // len(objs) + k) % len(envs)]))
+    return out
+
+
+def pretrain_pools(cfg: ex.Config, world: World, setting: str, tasks: int = 6
+                   ) -> list[Context]:
+    """The labelled pools of ``tasks`` training tasks (``cfg.pool`` samples each)."""
+    samples = list(range(PRETRAIN_START, PRETRAIN_START + cfg.pool))
+    return [world.pool(cls, obj, env, samples)
+            for cls, obj, env in training_tasks(world, setting, tasks)]
+
+
+def _pretrain_stream(cfg: ex.Config, pools: list[Context]) -> list[Context]:
+    """``cfg.pretrain`` feedbacks in all, task after task (at least one per task)."""
+    per = max(1, cfg.pretrain // len(pools))
+    return [p for p in pools for _ in range(per)]
+
+
+def _test_pool(cfg: ex.Config, world: World, cls: str, setting: str) -> Context:
+    obj, env = test_task(world, cls, setting)
+    return world.pool(cls, obj, env, list(range(TEST_START, TEST_START + cfg.pool)))
+
+
+# -- Fig. 2.10 ------------------------------------------------------------------------------
+def generalization(cfg: ex.Config, *, mmp_c: float = 1.0, pretrain_tasks: int = 6) -> dict:
+    """nDCG@3 per feedback on each class's new task, pre-trained vs untrained TPP and
+    MMP-online, and Manual: ``{setting: {alg: {'mean', 'se', 'avg', 'first'}}}``."""
+    if not cfg.pool:
+        return ex.generalization(cfg, mmp_c=mmp_c)
+    sc = ex.learner_scale(cfg)
+    algs = ("TPP pre-trained", "TPP untrained", "MMP-online pre-trained",
+            "MMP-online untrained", "Manual")
+    out: dict = {}
+    for setting in ex.SETTINGS:
+        per: dict[str, dict[int, list[list[float]]]] = {a: {} for a in algs}
+        for seed, world, user in ex._runs(cfg, cfg.seeds):
+            pre = _pretrain_stream(cfg, pretrain_pools(cfg, world, setting, pretrain_tasks))
+            tpp, mmp = TPP(scale=sc), MMPOnline(C=mmp_c, scale=sc)
+            run_online(tpp, user, pre, ex.REPLACE_TOP)
+            run_online(mmp, user, pre, ex.REPLACE_TOP)
+            for cls in TASK_CLASSES:
+                stream = [_test_pool(cfg, world, cls, setting)] * cfg.iterations
+                for name, learner in (("TPP pre-trained", copy.deepcopy(tpp)),
+                                      ("TPP untrained", TPP(scale=sc)),
+                                      ("MMP-online pre-trained", copy.deepcopy(mmp)),
+                                      ("MMP-online untrained", MMPOnline(C=mmp_c, scale=sc)),
+                                      ("Manual", Manual())):
+                    per[name].setdefault(seed, []).append(
+                        run_online(learner, user, stream, ex.REPLACE_TOP).ndcg3)
+        out[setting] = curves(per)
+    return out
+
+
+def curves(per: dict[str, dict[int, list[list[float]]]]) -> dict:
+    """Per algorithm: the mean curve over seeds with its standard error per feedback, and
+    (mean, s.e. over seeds) of the average over feedbacks ('avg') and of feedback 1
+    ('first'); 'seed_avg': each seed's average, for paired comparisons."""
+    res = ex._curves(per)
+    for name, by_seed in per.items():
+        seed_curves = np.array([np.mean(v, axis=0) for v in by_seed.values()])
+        res[name]["avg"] = ex.mean_se(seed_curves.mean(axis=1))
+        res[name]["first"] = ex.mean_se(seed_curves[:, 0])
+        res[name]["seed_avg"] = seed_curves.mean(axis=1).tolist()
+    return res
+
+
+# -- Fig. 2.11 ------------------------------------------------------------------------------
+def feedback_types(cfg: ex.Config, kinds: tuple[str, ...] = (
+        ex.REPLACE_TOP, "click-one-from-5", "approximate-argmax", "waypoint-correction"),
+        level: float = 0.85) -> dict:
+    """nDCG@1 per feedback of untrained TPP per feedback kind on Table 2.1's tasks and pools,
+    with the measured alpha and mean slack, and the feedbacks needed for the 3-feedback
+    moving average to stay at or above ``level`` ('reach')."""
+    if not cfg.pool:
+        out = ex.feedback_types(cfg, kinds)
+        for kind in kinds:
+            out[kind]["reach"] = ex.crossover(out[kind]["mean"], level)
+        return out
+    per: dict[str, dict[int, list[list[float]]]] = {k: {} for k in kinds}
+    alphas: dict[str, list[float]] = {k: [] for k in kinds}
+    slacks: dict[str, list[float]] = {k: [] for k in kinds}
+    sc = ex.learner_scale(cfg)
+    for seed, world, user in ex._runs(cfg, cfg.seeds):
+        for cls in TASK_CLASSES:
+            for task in range(cfg.tasks_per_class):
+                stream = ex._task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1),
+                                         pool=cfg.pool)
+                for kind in kinds:
+                    s = run_online(TPP(scale=sc), user, stream, kind)
+                    per[kind].setdefault(seed, []).append(s.ndcg1)
+                    a, xi = s.alpha_slack()
+                    alphas[kind].append(a)
+                    slacks[kind].append(float(np.mean(xi)))
+    out = curves(per)
+    for kind in kinds:
+        out[kind].update(alpha=float(np.mean(alphas[kind])), slack=float(np.mean(slacks[kind])),
+                         reach=ex.crossover(out[kind]["mean"], level), level=level)
+    return out
+
+
+# -- Fig. 2.12 ------------------------------------------------------------------------------
+def oracle_crossover(cfg: ex.Config, *, pretrain_tasks: int = 6) -> dict:
+    """nDCG@1 per feedback on each class's task with a new object and environment:
+    Oracle-SVM (fitted on the expert labels of the training pools, C by cross-validation
+    over them) vs TPP untrained and pre-trained on the same pools' feedback."""
+    if not cfg.pool:
+        return ex.oracle_crossover(cfg)
+    setting = "new object and environment"
+    names = ("Oracle-SVM", "TPP untrained", "TPP pre-trained")
+    per: dict[str, dict[int, list[list[float]]]] = {n: {} for n in names}
+    chosen: list[float] = []
+    crossings: dict[str, list[int | None]] = {n: [] for n in names[1:]}
+    sc = ex.learner_scale(cfg)
+    for seed, world, user in ex._runs(cfg, cfg.seeds):
+        pools = pretrain_pools(cfg, world, setting, pretrain_tasks)
+        labels = [user.labels(p) for p in pools]
+        c = ex.select_oracle_c(pools, labels, scale=sc)
+        chosen.append(c)
+        oracle = OracleSVM(C=c, seed=seed, scale=sc,
+                           pairs_per_context=PAIRS_PER_SAMPLE * cfg.pool).fit(pools, labels)
+        tpp_pre = TPP(scale=sc)
+        run_online(tpp_pre, user, _pretrain_stream(cfg, pools), ex.REPLACE_TOP)
+        for cls in TASK_CLASSES:
+            stream = [_test_pool(cfg, world, cls, setting)] * cfg.iterations
+            level = run_online(oracle, user, stream, ex.REPLACE_TOP, update=False).ndcg1
+            per["Oracle-SVM"].setdefault(seed, []).append(level)
+            for name, learner in (("TPP untrained", TPP(scale=sc)),
+                                  ("TPP pre-trained", copy.deepcopy(tpp_pre))):
+                got = run_online(learner, user, stream, ex.REPLACE_TOP).ndcg1
+                per[name].setdefault(seed, []).append(got)
+                crossings[name].append(ex.crossover(got, float(np.mean(level))))
+    out = curves(per)
+    level = float(np.mean(out["Oracle-SVM"]["mean"]))
+    for name in names[1:]:
+        out[name]["crossover"] = ex.crossover(out[name]["mean"], level)
+        out[name]["task_crossovers"] = crossings[name]
+    out["oracle_c"] = chosen
+    return out
+
+
+# -- regret against eq. A.2 -----------------------------------------------------------------
+def regret(cfg: ex.Config, *, T: int = 60, kinds: tuple[str, ...] = (
+        ex.REPLACE_TOP, "click-one-from-5", "approximate-argmax", "waypoint-correction")
+           ) -> dict:
+    """Average regret REG_T of TPP and eq. A.2's bound (tightest alpha, measured slacks) on
+    a stream that cycles over Table 2.1's task pools (classes interleaved, T rounds); users
+    without task-specific preferences, as the appendix assumes one w* for every round."""
+    if not cfg.pool:
+        return ex.regret(cfg, T=T, kinds=kinds)
+    out: dict = {}
+    sc = ex.learner_scale(cfg)
+    for kind in kinds:
+        regs: dict[int, list[np.ndarray]] = {}
+        bounds = []
+        for seed, world, user in ex._runs(cfg, cfg.seeds, task_specific=0.0):
+            pools = [ex._task_stream(world, cls, task, 1, 10_000 * (task + 1),
+                                     pool=cfg.pool)[0]
+                     for task in range(cfg.tasks_per_class) for cls in TASK_CLASSES]
+            stream = [pools[i % len(pools)] for i in range(T)]
+            s: Session = run_online(TPP(scale=sc), user, stream, kind)
+            slack = {a: s.alpha_slack(a)[1] for a in ex.ALPHAS}
+            norm = user.weight_norm(sc)
+            regs.setdefault(seed, []).append(np.cumsum(s.regret) / np.arange(1, T + 1))
+            bounds.append([min(regret_bound(t, a, s.feature_norm, norm, slack[a])
+                               for a in ex.ALPHAS) for t in range(1, T + 1)])
+        regs_a = np.array([np.mean(v, axis=0) for v in regs.values()])  # per seed
+        out[kind] = {"regret": regs_a.mean(axis=0).tolist(),
+                     "se": (regs_a.std(axis=0, ddof=1) / np.sqrt(len(regs_a))).tolist()
+                     if len(regs_a) > 1 else [0.0] * T,
+                     "bound": np.mean(bounds, axis=0).tolist()}
+    return out

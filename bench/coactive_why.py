@@ -33,6 +33,22 @@ decide the comparison:
     .venv/bin/python bench/coactive_why.py --part protocol
     .venv/bin/python bench/coactive_why.py --part solver
     .venv/bin/python bench/coactive_why.py --quick
+
+Parts 6-8 (``--part users realizability top3``) probe why MMP-online is stronger here than
+in the paper, on the pybullet training worlds 101 and 102 (C chosen on world 100, as the
+table's; the best C on 101-102 "in hindsight", as the chapter chose it, beside it), pool of
+4 x 15, 4 users x 2 tasks per class, click-one-to-replace-top; per class TPP's and
+MMP-online's nDCG@1 (nDCG@3), and how the feedback compares with the top and the optimum:
+
+6. ``users``: the three user models (``users.JUDGMENTS``: noisy, truthful, likert), with the
+   share of feedback truly worse than the top, the share that is the user's best of the pool,
+   and the measured alpha and mean slack xi_t of section 2.4 (in TPP's sessions).
+7. ``realizability``: noisy users whose s* has a per-trajectory taste that no linear model
+   in phi explains (``population(unexplained=)``: 0, 0.5, 1 of the linear score's spread).
+8. ``top3``: the expert labels at ranks 1, 2, 3 of what TPP and MMP-online show, against the
+   ideal: where TPP's nDCG@3 lags.
+
+    .venv/bin/python bench/coactive_why.py --part users realizability top3
 """
 
 from __future__ import annotations
@@ -51,7 +67,7 @@ import numpy as np  # noqa: E402
 from learners.coactive import experiments as ex  # noqa: E402
 from learners.coactive.algorithms import TPP, Geometric, Manual, MMPOnline, ranking  # noqa: E402
 from learners.coactive.session import run_online  # noqa: E402
-from learners.coactive.users import Feedback, User  # noqa: E402
+from learners.coactive.users import JUDGMENTS, Feedback, User  # noqa: E402
 from learners.coactive.world import LIFT, TASK_CLASSES, UPRIGHT, Context  # noqa: E402
 
 KINDS = ("click-one-to-replace-top", "click-one-from-5", "waypoint-correction",
@@ -90,14 +106,19 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="2 users x 1 task per class")
     ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache")
     ap.add_argument("--part", nargs="*", default=["feedback", "units"],
-                    choices=["feedback", "units", "candidates", "protocol", "solver"],
+                    choices=["feedback", "units", "candidates", "protocol", "solver",
+                             "users", "realizability", "top3"],
                     help="which diagnostics (default: feedback and units, on the pybullet "
                     "world)")
     ap.add_argument("--json", type=Path, default=None, help="default: bench/results/"
-                    "coactive_why.json (coactive_why_candidates.json for that part alone)")
+                    "coactive_why.json (coactive_why_candidates.json for that part alone; "
+                    "coactive_why_probes.json for parts 6-8)")
     args = ap.parse_args()
+    only_probes = set(args.part) <= {"users", "realizability", "top3"}
+    args.probe_json = args.json if args.json is not None and only_probes else (
+        ROOT / "bench" / "results" / "coactive_why_probes.json")
     if args.json is None:
-        alone = args.part in (["candidates"], ["protocol"], ["solver"])
+        alone = len(args.part) == 1 and args.part[0] not in ("feedback", "units")
         args.json = ROOT / "bench" / "results" / (
             f"coactive_why_{args.part[0]}.json" if alone else "coactive_why.json")
     if "candidates" in args.part:
@@ -106,6 +127,9 @@ def main() -> None:
         protocol(args)
     if "solver" in args.part:
         solver(args)
+    probes = [p for p in ("users", "realizability", "top3") if p in args.part]
+    if probes:
+        run_probes(args, probes)
     if {"feedback", "units"} & set(args.part):
         pybullet(args)
 
@@ -312,6 +336,134 @@ def pybullet(args: argparse.Namespace) -> None:
     print(f"\nwall time {result['wall_s']:.1f} s")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=1, default=list))
+
+
+# -- parts 6-8: why MMP-online is strong here ------------------------------------------------
+class Recorder:
+    """A learner seen through the expert's labels: the labels at ranks 1-3 of every ranking
+    it shows (part 8); everything else goes to the learner unchanged."""
+
+    def __init__(self, inner, user: User) -> None:
+        self.inner, self.user, self.name = inner, user, inner.name
+        self.top3: list[list[float]] = []
+        self.ideal3: list[list[float]] = []
+
+    def scores(self, ctx: Context) -> np.ndarray:
+        s = self.inner.scores(ctx)
+        lab = self.user.labels(ctx)
+        order = np.lexsort((np.arange(ctx.n), -s))
+        self.top3.append([float(v) for v in lab[order[:3]]])
+        self.ideal3.append([float(v) for v in np.sort(lab)[::-1][:3]])
+        return s
+
+    def update(self, ctx: Context, shown: int, feedback: Feedback) -> None:
+        self.inner.update(ctx, shown, feedback)
+
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)
+
+
+def probe(args: argparse.Namespace, label: str, judgment: str = "noisy",
+          **user_kw: float) -> dict:
+    """TPP and MMP-online (C from world 100; also every C on the probe worlds, for the
+    hindsight choice) with one user model: per class nDCG@1 / @3 and the feedback's quality."""
+    users_n, tasks = (2, 1) if args.quick else (4, 2)
+    seeds = (101,) if args.quick else (101, 102)
+    cfg = ex.Config(world=ex.ManipulationWorld.name, cache_dir=str(args.cache), seeds=seeds,
+                    users=users_n, candidates=15, tasks_per_class=tasks, train_seeds=(100,),
+                    pool=4, judgment=judgment)
+    scale = ex.learner_scale(cfg)
+    kind = ex.REPLACE_TOP
+
+    def sessions(seeds_: tuple[int, ...], task_ids: range, start: int, make) -> dict:
+        per: dict = {cls: [] for cls in TASK_CLASSES}
+        for _, world, user in ex._runs(cfg, seeds_, **user_kw):
+            for cls in TASK_CLASSES:
+                for t in task_ids:
+                    stream = ex._task_stream(world, cls, t, cfg.iterations,
+                                             start * (t + 1), pool=cfg.pool)
+                    learner = Recorder(make(), user)
+                    per[cls].append((run_online(learner, user, stream, kind), learner))
+        return per
+
+    train = {c: sessions(cfg.train_seeds, range(1), 50_000,
+                         lambda c=c: MMPOnline(C=c, scale=scale)) for c in ex.C_GRID}
+    c_train = max(ex.C_GRID, key=lambda c: np.mean([s.mean()["ndcg@3"] for v in
+                                                   train[c].values() for s, _ in v]))
+    runs = {f"MMP C={c:g}": sessions(seeds, range(tasks), 10_000,
+                                     lambda c=c: MMPOnline(C=c, scale=scale))
+            for c in ex.C_GRID}
+    runs["TPP"] = sessions(seeds, range(tasks), 10_000, lambda: TPP(scale=scale))
+    c_hind = max(ex.C_GRID, key=lambda c: np.mean([s.mean()["ndcg@1"] for v in
+                                                  runs[f"MMP C={c:g}"].values() for s, _ in v]))
+    out: dict = {"label": label, "judgment": judgment, **user_kw, "mmp_c": c_train,
+                 "mmp_c_hindsight": c_hind}
+    print(f"\n  {label}: MMP-online C = {c_train:g} from world 100 (in hindsight on 101-102: "
+          f"C = {c_hind:g})")
+    show = {"TPP": "TPP", "MMP-online": f"MMP C={c_train:g}",
+            "MMP-online, C in hindsight": f"MMP C={c_hind:g}"}
+    for name, key in show.items():
+        row: dict = {}
+        for cls in TASK_CLASSES + ("mean",):
+            got = [x for c in TASK_CLASSES for x in runs[key][c]] if cls == "mean" \
+                else runs[key][cls]
+            sess = [s for s, _ in got]
+            gains = np.concatenate([s.gain for s in sess])
+            rooms = np.concatenate([s.regret for s in sess])
+            given = np.abs(gains) > 1e-12
+            alphas, xis = zip(*[(a, float(np.mean(x))) for a, x in
+                                (s.alpha_slack() for s in sess)], strict=True)
+            top3 = np.array([r for _, rec in got for r in rec.top3])
+            ideal = np.array([r for _, rec in got for r in rec.ideal3])
+            row[cls] = {
+                "ndcg@1": float(np.mean([s.mean()["ndcg@1"] for s in sess])),
+                "ndcg@3": float(np.mean([s.mean()["ndcg@3"] for s in sess])),
+                "feedback_share": float(given.mean()),
+                "worse_than_top": float((gains[given] < 0).mean()) if given.any() else 0.0,
+                "best_of_pool": float((np.abs(gains - rooms)[given] < 1e-12).mean())
+                if given.any() else 0.0,
+                "alpha": float(np.mean(alphas)), "mean_slack_over_room": float(
+                    np.mean(xis) / (rooms.mean() or 1.0)),
+                "labels_at_1_2_3": top3.mean(axis=0).tolist(),
+                "ideal_labels_1_2_3": ideal.mean(axis=0).tolist()}
+        out[name] = row
+        cells = " ".join(f"{row[c]['ndcg@1']:.2f} ({row[c]['ndcg@3']:.2f})"
+                         for c in TASK_CLASSES + ("mean",))
+        m = row["mean"]
+        print(f"    {name:<27} {cells}   worse {m['worse_than_top']:.1%} best "
+              f"{m['best_of_pool']:.1%} alpha {m['alpha']:.2f} slack/room "
+              f"{m['mean_slack_over_room']:.3f}", flush=True)
+    return out
+
+
+def run_probes(args: argparse.Namespace, parts: list[str]) -> None:
+    """Parts 6-8 (the module docstring); numbers to coactive_why_probes.json."""
+    t0 = time.perf_counter()
+    out: dict = {}
+    head = ("nDCG@1 (nDCG@3) manipulation / environment / human / mean; feedback truly worse "
+            "than the top, the user's best of the pool; alpha and mean slack / mean room")
+    if "users" in parts:
+        print(f"6. user models (training worlds 101-102, pool 4 x 15, replace-top): {head}")
+        out["users"] = [probe(args, j, judgment=j) for j in JUDGMENTS]
+    if "realizability" in parts:
+        print(f"7. realizability (noisy users, s* + a per-trajectory taste): {head}")
+        out["realizability"] = [probe(args, f"unexplained {u:g}", unexplained=u)
+                                for u in (0.5, 1.0)]
+    if "top3" in parts:
+        print("8. expert labels at ranks 1 / 2 / 3 (ideal) per class, noisy users:")
+        res = out["users"][0] if "users" in out else probe(args, "noisy")
+        for name in ("TPP", "MMP-online"):
+            for cls in TASK_CLASSES:
+                r = res[name][cls]
+                print(f"    {name:<11} {cls:<13} " + " / ".join(
+                    f"{a:.2f} ({b:.2f})" for a, b in zip(r["labels_at_1_2_3"],
+                                                         r["ideal_labels_1_2_3"], strict=True)))
+        out["top3"] = {n: {c: res[n][c] for c in TASK_CLASSES} for n in ("TPP", "MMP-online")}
+    out["wall_s"] = time.perf_counter() - t0
+    print(f"\nwall time {out['wall_s']:.1f} s")
+    path = args.probe_json
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1, default=float))
 
 
 if __name__ == "__main__":

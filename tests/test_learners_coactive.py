@@ -338,3 +338,22 @@ def test_a_context_cached_without_trajectories_is_resampled_for_a_correction(tmp
     assert [o.tolist() for o in again.correct(0, 1, 0.4)] == [
         o.tolist() for o in first.correct(0, 1, 0.4)]
     assert "joints" in load_npz(path.read_bytes())  # kept from now on
+
+
+def test_an_unexplained_taste_is_fixed_per_trajectory(world: SyntheticWorld) -> None:
+    # the realizability probe: s* = w* . phi + a taste for each trajectory itself, the same
+    # at every showing (so it is a preference, not noise), absent by default
+    def s(user, ctx) -> np.ndarray:  # s* up to a constant, through the regret terms only
+        return -np.array([user.regret_terms(ctx, j, Feedback("x", None))[0]
+                          for j in range(ctx.n)])
+
+    ctx = world.context("human", "knife", 0, 7)
+    [linear] = population(1, seed=0, task_specific=0.0)
+    [again] = population(1, seed=0, task_specific=0.0, unexplained=0.0)
+    [taste] = population(1, seed=0, task_specific=0.0, unexplained=1.0)
+    [same] = population(1, seed=0, task_specific=0.0, unexplained=1.0)
+    assert np.array_equal(s(linear, ctx), s(again, ctx))
+    extra = s(taste, ctx) - s(linear, ctx)
+    assert np.array_equal(s(taste, ctx), s(same, ctx))  # deterministic per trajectory
+    assert np.std(extra) > 0.3 * np.std(s(linear, ctx))
+    assert not np.array_equal(taste.labels(ctx), linear.labels(ctx))

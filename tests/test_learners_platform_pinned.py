@@ -698,3 +698,34 @@ def test_oracle_svm_samples_at_most_its_pairs_per_context() -> None:
     labels = [np.array([1, 2, 3, 4])] * 4  # 6 pairs per context, 2 kept
     oracle = OracleSVM(C=1.0, pairs_per_context=2, seed=3).fit(contexts, labels)
     assert [ranking(oracle, c).tolist() for c in contexts] == [[3, 2, 1, 0]] * 4
+
+
+def test_user_judgments_by_hand() -> None:
+    # s* = phi_E[:, A]: candidates 0..3 score 0, 1, 2, 3 (std 1.118); the robot shows
+    # [2, 0, 1, 3] (top = 2). With noise 1.0 and seed 6 the user perceives
+    # default_rng(6).normal(0, 1.118, 4) added: [1.18, 2.99, -0.85, 2.85], so the top looks
+    # worst. noisy: the first shown after the top that looks better is 0 (truly worse: the
+    # slack of section 2.4); truthful: the first truly better one that looks better, 3;
+    # likert: z = (s - 1.5) / 1.118 = -1.34, -0.45, .45, 1.34 -> labels 1, 1, 2, 4: the
+    # first label above 2 is 3. Seed 14 perceives [.78, -.10, .24, -.27]: noisy 0,
+    # truthful nothing (3 does not look better), likert 3 (grades have no noise).
+    from learners.coactive.users import JUDGMENTS, User, population
+
+    W = np.zeros((len(CONCEPTS), D))
+    W[CONCEPTS.index("any_object"), A] = 1.0
+    ctx = _ctx([[0.0], [1.0], [2.0], [3.0]])
+    shown = np.array([2, 0, 1, 3])
+    kind = "click-one-to-replace-top"
+    for seed, want in ((6, {"noisy": 0, "truthful": 3, "likert": 3}),
+                       (14, {"noisy": 0, "truthful": None, "likert": 3})):
+        for judgment in JUDGMENTS:
+            user = User("u", W, noise=1.0, seed=seed, judgment=judgment)
+            assert user.feedback(ctx, shown, kind) == Feedback(kind, want[judgment]), (
+                seed, judgment)
+    assert JUDGMENTS == ("noisy", "truthful", "likert")
+    # the defaults, changed consciously on 2026-12-15 (docs/learners.md, "User models")
+    assert population(1)[0].judgment == "noisy" and User("u", W).judgment == "noisy"
+    with pytest.raises(ValueError) as err:
+        User("u", W, judgment="oracle")
+    assert str(err.value) == ("unknown judgment 'oracle' for user 'u': use one of noisy, "
+                              "truthful, likert")

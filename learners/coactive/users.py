@@ -15,6 +15,7 @@ judges "better than the top" is the user's ``judgment`` (``JUDGMENTS``, docs/lea
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -101,7 +102,8 @@ class User:
 
     def __init__(self, name: str, weights: np.ndarray, *, noise: float = 0.3,
                  seed: int = 0, task_specific: float = 0.0,
-                 feature_scale: np.ndarray | None = None, judgment: str = "noisy") -> None:
+                 feature_scale: np.ndarray | None = None, judgment: str = "noisy",
+                 unexplained: float = 0.0) -> None:
         if judgment not in JUDGMENTS:
             raise ValueError(f"unknown judgment {judgment!r} for user {name!r}: use one of "
                              f"{', '.join(JUDGMENTS)}")
@@ -128,7 +130,11 @@ class User:
             if scale:
                 wx = wx + specific("object:" + ctx.obj.name) + 0.5 * specific(
                     "environment:" + ctx.environment)
-            return feats @ wx
+            s = feats @ wx
+            if unexplained:  # a taste for the trajectory itself, the same at every showing
+                spread = float(np.std(ctx.phi @ wx)) or 1.0
+                s = s + unexplained * spread * np.array([_taste(seed, f) for f in feats])
+            return s
 
         def norm(scale: np.ndarray | None) -> float:
             if scale is None:
@@ -239,6 +245,14 @@ class User:
         return float(np.std(self._score(ctx))) or 1.0
 
 
+def _taste(seed: int, phi: np.ndarray) -> float:
+    """A standard normal drawn from the trajectory's features (the same trajectory, the same
+    draw): what a user likes about it that no linear function of phi explains."""
+    digest = hashlib.blake2b(np.round(np.asarray(phi, float), 9).tobytes(), digest_size=8)
+    return float(np.random.default_rng([seed, int.from_bytes(digest.digest(), "little")])
+                 .standard_normal())
+
+
 def likert(scores: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
     """Likert 1-5 from scores within one context (z-score thresholds: few 5s, many 1-2s);
     ``reference``: the context's candidates' scores, to grade other trajectories (an edit)
@@ -258,13 +272,16 @@ def feature_scale(contexts: list[Context]) -> np.ndarray:
 
 def population(n_users: int, *, seed: int = 0, personal: float = 0.35, noise: float = 0.3,
                task_specific: float = 3.0, scale: np.ndarray | None = None,
-               judgment: str = "noisy") -> list[User]:
+               judgment: str = "noisy", unexplained: float = 0.0) -> list[User]:
     """``n_users`` users: the shared structure plus a personal perturbation each, and
     preferences specific to objects and environments (``task_specific``: their scale
     relative to the shared weights; what attributes alone cannot transfer to a new task).
     ``scale`` (``feature_scale`` of the world's contexts) expresses the preferences in units
     of each feature's spread, so they mean the same on worlds with other feature units.
-    ``judgment``: how they judge "better than the top" (``JUDGMENTS``)."""
+    ``judgment``: how they judge "better than the top" (``JUDGMENTS``). ``unexplained``
+    (0 by default: s* = w* . phi exactly, as the issue asks) adds a taste for each
+    trajectory that no linear model in phi can learn, of that size relative to the linear
+    score's spread in the context: the realizability probe of bench/coactive_why.py."""
     rng = np.random.default_rng(seed)
     shared = shared_structure()
     top = np.abs(shared).max()
@@ -274,5 +291,5 @@ def population(n_users: int, *, seed: int = 0, personal: float = 0.35, noise: fl
         perturb *= rng.uniform(0, 1, shared.shape) < 0.25  # sparse personal quirks
         users.append(User(f"user{u}", shared + perturb, noise=noise, seed=seed * 1000 + u,
                           task_specific=task_specific, feature_scale=scale,
-                          judgment=judgment))
+                          judgment=judgment, unexplained=unexplained))
     return users

@@ -77,6 +77,7 @@ CONTEXT_MAX = 10
 _FILES = {"n": "noun", "v": "verb", "a": "adj", "r": "adv"}
 _SS_NUM = {"n": "1", "v": "2", "a": "3", "r": "4", "s": "5"}
 _RANK = {"v": 0, "n": 1, "a": 2, "s": 3, "r": 4}
+_DATA_POS = {"s": "a"}  # ss_type -> the data file's pos, where they differ
 _LEX_ID = {f"{i:x}": f"{i:02d}" for i in range(16)}  # lex_id hex digit -> sense-key field
 _GOLD_KEY = b"robobrain-wordnet-names-only"
 
@@ -185,10 +186,8 @@ def parse_line(key: str, line: str) -> Synset:
                 words[j], markers[j] = _clean(raw)
         p = int(t[end])
         stop = end + 1 + 4 * p
-        targets = [
-            ("a" if q == "s" else q) + o
-            for o, q in zip(t[end + 2 : stop : 4], t[end + 3 : stop : 4], strict=True)
-        ]
+        qs = t[end + 3 : stop : 4]  # target pos; a satellite's key is in data.adj
+        targets = map(str.__add__, map(_DATA_POS.get, qs, qs), t[end + 2 : stop : 4])
         ptrs = list(zip(t[end + 1 : stop : 4], targets, t[end + 4 : stop : 4], strict=True))
         if len(ptrs) != p:
             raise ValueError(f"{p} pointers announced, {len(ptrs)} found")
@@ -210,6 +209,7 @@ class WordNet:
             raise WordNetError(f"WordNet 3.0 not found in {self.dir} (need data.noun, ...): "
                                "install the Debian package wordnet-base")
         self._data: dict[str, str] = {}
+        self._lines: dict[str, dict[str, str]] = {}  # pos -> key -> data line
         self._index: dict[str, dict[str, str]] = {}
         self._ident: dict[str, tuple[str, str, str]] = {}  # key -> (handle, name, ss_type)
         self._refs: dict[str, str] = {}  # names-only ref -> key
@@ -291,12 +291,18 @@ class WordNet:
         return self._forms
 
     # -- synsets ----------------------------------------------------------------------------
+    def lines(self, p: str) -> dict[str, str]:
+        """key -> data line of every synset of data-file pos ``p``, in file order: one split
+        of the file (milliseconds), then a dict lookup per synset instead of a search."""
+        table = self._lines.get(p)
+        if table is None:
+            table = self._lines[p] = {p + ln[:8]: ln for ln in self.data(p).split("\n")
+                                      if ln and not ln.startswith("  ")}
+        return table
+
     def line(self, key: str) -> str:
-        d = self._data.get(key[0]) or self.data(key[0])
-        off = int(key[1:])
-        end = d.find("\n", off)
-        line = d[off : end if end >= 0 else len(d)]
-        if not line.startswith(key[1:]):
+        line = (self._lines.get(key[0]) or self.lines(key[0])).get(key)
+        if line is None:
             raise WordNetError(f"no synset at offset {key[1:]} of data.{_FILES[key[0]]}")
         return line
 
@@ -306,15 +312,10 @@ class WordNet:
     def keys(self, pos: Iterable[str] = ALL_POS) -> Iterator[tuple[str, str]]:
         """(key, line) of every synset of the given parts of speech, in file order."""
         for p in _normalize_pos(pos):
-            for line in self.data(p).splitlines():
-                if line and not line.startswith("  "):
-                    yield p + line[:8], line
+            yield from self.lines(p).items()
 
     def count(self, pos: Iterable[str] = ALL_POS) -> int:
-        return sum(
-            sum(1 for ln in self.data(p).splitlines() if ln and not ln.startswith("  "))
-            for p in _normalize_pos(pos)
-        )
+        return sum(len(self.lines(p)) for p in _normalize_pos(pos))
 
     def ident(self, key: str, syn: Synset | None = None) -> tuple[str, str, str]:
         """(handle, name, ss_type) of a synset, e.g. ('mug.n.04', 'mug', 'n')."""
@@ -402,19 +403,7 @@ class WordNet:
     def pointer_fields(self, key: str, symbols: tuple[str, ...], target: str) -> list[str]:
         """The source/target fields of the pointers of ``key`` toward ``target`` whose
         symbol is one of ``symbols``: a search of the raw line for the target's offset."""
-        line = self.line(key)
-        bar = line.find(" | ")
-        needle = f" {target[1:]} "
-        out: list[str] = []
-        i = line.find(needle, 0, bar)
-        while i >= 0:
-            j = i + 10  # the pointer's pos, then its source/target field
-            p = line[j]
-            if (p == target[0] or p == "s" and target[0] == "a") and \
-                    line[line.rfind(" ", 0, i) + 1 : i] in symbols:
-                out.append(line[j + 2 : j + 6])
-            i = line.find(needle, j, bar)
-        return out
+        return _fields(self.line(key), symbols, target[0], f" {target[1:]} ")
 
     def sense_key_prefix(self, syn: Synset) -> tuple[str, str]:
         """The parts of a senseidx(5WN) key shared by a synset's words, around the lex id:
@@ -478,41 +467,48 @@ class WordNet:
         One edge per relation instance, owned by exactly one synset: a symmetric pair by the
         canonical end (the other end defers when it is pointed back at), an inverse pointer
         by the forward end. The owner adds the lemma pairs of the other end's pointers, so
-        nothing WordNet says is lost and no two chunks assert the same edge."""
+        nothing WordNet says is lost and no two chunks assert the same edge. One search of
+        the other end's line per pointer (for the offset of this synset)."""
         sk = syn.key
-        srank = (_RANK[syn.pos], sk[1:])
-        idents = self._ident
+        sp, soff = sk[0], sk[1:]
+        needle = f" {soff} "
+        srank = (_RANK[syn.pos], soff)
+        idents, tables = self._ident, self._lines
         out: dict[tuple[str, str, str], dict[str, Any]] = {}
         for sym, tk, st in syn.pointers:
             rule = POINTERS.get(sym)
             if rule is None:
                 continue
-            partner = ""
-            if rule.mode is INVERSE:
-                if self.pointer_fields(tk, _FORWARD[rule.edge_type], sk):
+            etype, kind, mode, inverse = rule
+            back: list[str] | tuple[()] = ()  # the other end's fields toward this synset
+            if mode is INVERSE:
+                line = (tables.get(tk[0]) or self.lines(tk[0])).get(tk) or self.line(tk)
+                if _fields(line, _FORWARD[etype], sp, needle):
                     continue  # the forward end owns it
                 src, dst, st = tk, sk, st[2:] + st[:2]
             else:
                 src, dst = sk, tk
-                if rule.mode is SYMMETRIC and tk != sk:
-                    tpos = (idents.get(tk) or self.ident(tk))[2]
-                    if srank < (_RANK[tpos], tk[1:]) and self.pointer_fields(tk, (sym,), sk):
+                if mode is SYMMETRIC and tk != sk:
+                    line = (tables.get(tk[0]) or self.lines(tk[0])).get(tk) or self.line(tk)
+                    back = _fields(line, (sym,), sp, needle)
+                    if back and srank < (_RANK[(idents.get(tk) or self.ident(tk))[2]], tk[1:]):
                         continue  # the canonical end owns the pair
-                    partner = sym
-                elif rule.inverse and st != "0000":
-                    partner = rule.inverse
-            key = (src, rule.edge_type, dst)
+                elif inverse and st != "0000":
+                    line = (tables.get(tk[0]) or self.lines(tk[0])).get(tk) or self.line(tk)
+                    back = _fields(line, (inverse,), sp, needle)
+            key = (src, etype, dst)
             props = out.get(key)
             if props is None:
-                props = out[key] = {"kind": rule.kind} if rule.kind else {}
-            elif rule.kind and props.get("kind") != rule.kind:
-                kinds = set(props.get("kinds", [props.get("kind")])) | {rule.kind}
+                props = out[key] = {"kind": kind} if kind else {}
+            elif kind and props.get("kind") != kind:
+                kinds = set(props.get("kinds", [props.get("kind")])) | {kind}
                 props["kinds"] = sorted(kinds, key=_KIND_ORDER.index)
                 props["kind"] = props["kinds"][0]
+            if st == "0000" and not back:
+                continue
             fields = [st] if st != "0000" else []
-            if partner:  # the other end's lexical pointers, seen from this end
-                fields += [f[2:] + f[:2] for f in self.pointer_fields(tk, (partner,), sk)
-                           if f != "0000"]
+            # the other end's lexical pointers, seen from this end
+            fields += [f[2:] + f[:2] for f in back if f != "0000"]
             if fields:
                 a = self.words(src) if src != sk else syn.words
                 b = self.words(dst) if dst != sk else syn.words
@@ -522,6 +518,21 @@ class WordNet:
                     if pair not in lemmas:
                         lemmas.append(pair)
         return out
+
+
+def _fields(line: str, symbols: tuple[str, ...], pos: str, needle: str) -> list[str]:
+    """The source/target fields of the pointers in a data ``line`` toward the synset of data
+    pos ``pos`` whose offset ``needle`` is (`` 02084071 ``), with a symbol in ``symbols``."""
+    bar = line.find(" | ")
+    out: list[str] = []
+    i = line.find(needle, 0, bar)
+    while i >= 0:
+        j = i + 10  # the pointer's pos, then its source/target field
+        p = line[j]
+        if (p == pos or p == "s" and pos == "a") and line[line.rfind(" ", 0, i) + 1 : i] in symbols:
+            out.append(line[j + 2 : j + 6])
+        i = line.find(needle, j, bar)
+    return out
 
 
 def _normalize_pos(pos: Iterable[str]) -> list[str]:
@@ -546,65 +557,113 @@ def _feed(nodes: list[dict[str, Any]], edges: list[dict[str, Any]], *, synsets: 
     }
 
 
-def _add_senses(wn: WordNet, syn: Synset, nodes: dict[str, dict[str, Any]],
-                edges: list[dict[str, Any]], counts: dict[str, int],
-                forms: dict[str, list[str]]) -> None:
-    """Word specs and ``word -HasSense-> synset`` edges for the lemmas of ``syn``."""
-    key, off = syn.key, syn.key[1:]
-    handle = wn.ident(key)[0]
-    offsets = wn._index.get(key[0]) or wn.index(key[0])
-    mid, tail = wn.sense_key_prefix(syn)
-    seen: set[str] = set()
-    for word, lex_id, marker in zip(syn.words, syn.lex_ids, syn.markers, strict=True):
-        lemma = word.lower()
-        if lemma in seen:  # two spellings of one word in a synset ('Sun', 'sun')
-            continue
-        seen.add(lemma)
-        wh = "word:" + lemma
-        if wh not in nodes:
-            ws: dict[str, Any] = {"handle": wh, "name": lemma.replace("_", " "), "type": "Word"}
-            if lemma in forms:
-                ws["props"] = {"forms": forms[lemma]}
-            nodes[wh] = ws
-        i = offsets.get(lemma, "").find(off)
-        sense = i // 9 + 1 if i >= 0 else wn.sense_number(key[0], lemma, off)  # raises
-        sense_key = f"{lemma}{mid}{_LEX_ID.get(lex_id) or _lex_id(lex_id)}{tail}"
-        props: dict[str, Any] = {"sense": sense, "count": counts.get(sense_key, 0)}
-        if marker:
-            props["marker"] = marker
-        edges.append({"src": wh, "type": "HasSense", "dst": handle, "props": props})
-
-
 def iter_feeds(wn: WordNet, *, names_only: bool = False, chunk_size: int = 2000,
                pos: Iterable[str] = ALL_POS, limit: int | None = None,
                seeds: Iterable[str] | None = None) -> Iterator[dict[str, Any]]:
     """Feeds of a slice read through ``wn`` (which keeps its caches between calls)."""
     if chunk_size < 1:
         raise ValueError("chunk_size must be at least 1")
-    counts = {} if names_only else wn.tag_counts()
-    forms = {} if names_only else wn.inflections()
-    idents = wn._ident
+    selected = wn.select(pos, limit, seeds)
+    if names_only:
+        yield from _names_only_feeds(wn, selected, chunk_size)
+    else:
+        yield from _exact_feeds(wn, selected, chunk_size)
+
+
+def _exact_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],
+                 chunk_size: int) -> Iterator[dict[str, Any]]:
+    """Exact feeds: each synset's spec (handle, props), its Word specs and HasSense edges, its
+    relation edges and a reference spec for each end defined elsewhere. One loop with the
+    caches bound to locals: this is the inner loop of an ingest of all of WordNet."""
+    counts, forms = wn.tag_counts(), wn.inflections()
+    counted = {k[: k.index("%")] for k in counts if "%" in k}  # lemmas with a tag count
+    idents, index = wn._ident, wn._index
+    wn.lexname(0)
+    lexnames = wn._lexnames or LEXNAMES
+    edges_of, sense_key_prefix, ident = wn.edges_of, wn.sense_key_prefix, wn.ident
     nodes: dict[str, dict[str, Any]] = {}  # synset key or word handle -> spec
+    edges: list[dict[str, Any]] = []
+    n = chunk = 0
+    for key, line in selected:
+        syn = parse_line(key, line)
+        p, off, ss, num = key[0], key[1:], syn.pos, syn.lex_filenum
+        offsets = index.get(p) or wn.index(p)
+        got = idents.get(key)
+        if got is None:  # ident(key, syn), sharing the first lemma's sense lookup below
+            first = syn.words[0]
+            lemma = first.lower()
+            i = offsets.get(lemma, "").find(off)
+            sense = i // 9 + 1 if i >= 0 else wn.sense_number(p, lemma, off)  # raises
+            got = idents[key] = (f"{lemma}.{ss}.{sense:02d}", first.replace("_", " "), ss)
+        handle = got[0]
+        nodes[key] = {"handle": handle, "name": got[1], "type": "Concept", "props": {
+            "pos": ss, "offset": off,
+            "lexname": lexnames[num] if num < len(lexnames) else str(num),
+            "gloss": syn.gloss, "lemmas": syn.words}}
+        # Word specs and ``word -HasSense-> synset`` edges for the lemmas of the synset.
+        mid, tail = sense_key_prefix(syn)
+        seen: set[str] = set()
+        for word, lex_id, marker in zip(syn.words, syn.lex_ids, syn.markers, strict=True):
+            lemma = word.lower()
+            if lemma in seen:  # two spellings of one word in a synset ('Sun', 'sun')
+                continue
+            seen.add(lemma)
+            wh = "word:" + lemma
+            if wh not in nodes:
+                if lemma in forms:
+                    nodes[wh] = {"handle": wh, "name": lemma.replace("_", " "), "type": "Word",
+                                 "props": {"forms": forms[lemma]}}
+                else:
+                    nodes[wh] = {"handle": wh, "name": lemma.replace("_", " "), "type": "Word"}
+            i = offsets.get(lemma, "").find(off)
+            sense = i // 9 + 1 if i >= 0 else wn.sense_number(p, lemma, off)  # raises
+            count = counts.get(lemma + mid + (_LEX_ID.get(lex_id) or _lex_id(lex_id)) + tail,
+                               0) if lemma in counted else 0
+            if marker:
+                edges.append({"src": wh, "type": "HasSense", "dst": handle, "props": {
+                    "sense": sense, "count": count, "marker": marker}})
+            else:
+                edges.append({"src": wh, "type": "HasSense", "dst": handle, "props": {
+                    "sense": sense, "count": count}})
+        for (a, etype, b), props in edges_of(syn).items():
+            sa = nodes.get(a)
+            if sa is None:
+                h, nm, _ = idents.get(a) or ident(a)
+                sa = nodes[a] = {"handle": h, "name": nm, "type": "Concept"}
+            sb = nodes.get(b)
+            if sb is None:
+                h, nm, _ = idents.get(b) or ident(b)
+                sb = nodes[b] = {"handle": h, "name": nm, "type": "Concept"}
+            if props:
+                edges.append({"src": sa["handle"], "type": etype, "dst": sb["handle"],
+                              "props": props})
+            else:
+                edges.append({"src": sa["handle"], "type": etype, "dst": sb["handle"]})
+        n += 1
+        if n == chunk_size:
+            yield _feed(list(nodes.values()), edges, synsets=n, chunk=chunk, names_only=False)
+            nodes, edges, n = {}, [], 0
+            chunk += 1
+    if n:
+        yield _feed(list(nodes.values()), edges, synsets=n, chunk=chunk, names_only=False)
+
+
+def _names_only_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],
+                      chunk_size: int) -> Iterator[dict[str, Any]]:
+    """Names-only feeds: concept specs by name and context under opaque refs, no Words."""
+    idents = wn._ident
+    nodes: dict[str, dict[str, Any]] = {}  # synset key -> spec
     edges: list[dict[str, Any]] = []
     n = chunk = 0
 
     def spec(key: str, syn: Synset | None = None) -> dict[str, Any]:
-        """A synset's spec: a names-only one, or a reference (handle, name, type)."""
-        handle, name, _ = idents.get(key) or wn.ident(key, syn)
-        if names_only:
-            return {"ref": wn.ref(key), "name": name, "type": "Concept",
-                    "context": wn.context(key, syn)}
-        return {"handle": handle, "name": name, "type": "Concept"}
+        name = (idents.get(key) or wn.ident(key, syn))[1]
+        return {"ref": wn.ref(key), "name": name, "type": "Concept",
+                "context": wn.context(key, syn)}
 
-    ref = "ref" if names_only else "handle"
-    for key, line in wn.select(pos, limit, seeds):
+    for key, line in selected:
         syn = parse_line(key, line)
-        nodes[key] = s = spec(key, syn)
-        if not names_only:
-            s["props"] = {"pos": syn.pos, "offset": key[1:],
-                          "lexname": wn.lexname(syn.lex_filenum), "gloss": syn.gloss,
-                          "lemmas": syn.words}
-            _add_senses(wn, syn, nodes, edges, counts, forms)
+        nodes[key] = spec(key, syn)
         for (a, etype, b), props in wn.edges_of(syn).items():
             sa = nodes.get(a)
             if sa is None:
@@ -612,18 +671,17 @@ def iter_feeds(wn: WordNet, *, names_only: bool = False, chunk_size: int = 2000,
             sb = nodes.get(b)
             if sb is None:
                 sb = nodes[b] = spec(b)
-            e: dict[str, Any] = {"src": sa[ref], "type": etype, "dst": sb[ref]}
+            e: dict[str, Any] = {"src": sa["ref"], "type": etype, "dst": sb["ref"]}
             if props:
                 e["props"] = props
             edges.append(e)
         n += 1
         if n == chunk_size:
-            yield _feed(list(nodes.values()), edges, synsets=n, chunk=chunk,
-                        names_only=names_only)
+            yield _feed(list(nodes.values()), edges, synsets=n, chunk=chunk, names_only=True)
             nodes, edges, n = {}, [], 0
             chunk += 1
     if n:
-        yield _feed(list(nodes.values()), edges, synsets=n, chunk=chunk, names_only=names_only)
+        yield _feed(list(nodes.values()), edges, synsets=n, chunk=chunk, names_only=True)
 
 
 def wordnet_feeds(wordnet_dir: Path | str = WORDNET_DIR, *, names_only: bool = False,

@@ -143,7 +143,7 @@ def ingest(
 
 def _with_media(settings: Settings, feeds: list[Any], media_dir: Path | None) -> list[Any]:
     """Upload and key the media the feeds reference (only when some feed has media)."""
-    if not any(ref for p in feeds for node in p.feed.nodes for ref in node.media):
+    if not any(p.has_media() for p in feeds):  # a bulk-checked feed has none
         return feeds
     from engine.media import open_media
     from ingest.media import attach_media

@@ -83,13 +83,44 @@ def canonical_json(body: dict[str, Any]) -> str:
         raise input_policy.InputRejected(issues) from None
 
 
+@dataclass(frozen=True, slots=True)
+class Encoded:
+    """A document body with its canonical JSON (``canonical_json(body)``), written once by
+    whoever checked it (``ingest.bulk``): why: a large feed's serialization is a good part of
+    a submit, and the KB stores, hashes and seals that text, so it need not write it again."""
+
+    body: dict[str, Any]
+    text: str
+
+
+def encode(body: dict[str, Any]) -> Encoded:
+    """``body`` with its canonical JSON, for ``submit_many`` (raises as ``canonical_json``)."""
+    return Encoded(body, canonical_json(body))
+
+
+def body_text(body: dict[str, Any] | Encoded) -> str:
+    """The canonical JSON a document is stored in: an ``Encoded`` body's own text, else
+    ``canonical_json(body)``."""
+    return body.text if type(body) is Encoded else canonical_json(body)
+
+
 def document_id(kind: str, body: dict[str, Any]) -> str:
     """Content address of a document: same kind and content, same id."""
     return _digest(kind, canonical_json(body))
 
 
 def _digest(kind: str, text: str) -> str:
-    return hashlib.sha256(f"{kind}\n{text}".encode()).hexdigest()[:32]
+    h = hashlib.sha256(kind.encode())  # of "kind\ntext", without joining a large text
+    h.update(b"\n")
+    h.update(text.encode())
+    return h.hexdigest()[:32]
+
+
+def seal_of(key: bytes, kind: str, text: str) -> str:
+    """HMAC-SHA256 of "kind\ntext" under ``key`` (the seal of a validated document)."""
+    m = hmac.new(key, kind.encode() + b"\n", hashlib.sha256)
+    m.update(text.encode())
+    return m.hexdigest()
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,12 +271,14 @@ class KB:
 
     def submit_many(
         self,
-        docs: list[tuple[str, dict[str, Any], str, dict[str, Any] | None, str | None]],
+        docs: list[tuple[str, dict[str, Any] | Encoded, str, dict[str, Any] | None,
+                         str | None]],
         *,
         received_at: float | None = None,
         seal: bool = False,
     ) -> list[Submitted]:
-        """Several ``(kind, body, source, meta, original)`` documents in one transaction.
+        """Several ``(kind, body, source, meta, original)`` documents in one transaction; a
+        body may come ``Encoded`` (its canonical JSON already written: stored as it is).
 
         ``seal``: the caller has validated exactly these bodies against their kind's schema
         (``ingest.parser`` does), so the builder need not again: each gets ``meta.seal``, an
@@ -255,7 +288,7 @@ class KB:
         out: list[Submitted] = []
         with self._lock, self._tx() as db:
             for kind, body, source, meta, original in docs:
-                text = canonical_json(body)
+                text = body_text(body)
                 doc_id = _digest(kind, text)
                 if seal:
                     meta = {**(meta or {}), SEAL: self._seal(kind, text)}
@@ -275,7 +308,7 @@ class KB:
         return out
 
     def _seal(self, kind: str, text: str) -> str:
-        return hmac.new(self._seal_key, f"{kind}\n{text}".encode(), hashlib.sha256).hexdigest()
+        return seal_of(self._seal_key, kind, text)
 
     def sealed(self, doc: Document) -> bool:
         """Whether ``doc`` carries this KB's seal of exactly its kind and body (a seal copied

@@ -12,7 +12,6 @@ that records an application, so a builder that lost the lease never records one.
 
 from __future__ import annotations
 
-import hashlib
 import hmac
 import os
 import secrets
@@ -31,7 +30,16 @@ from psycopg.pq import TransactionStatus
 from engine import lease as _lease
 from engine.books import BookDB
 from engine.books_postgres import SCHEMA_LOCK, PostgresBookDB, connect, redact
-from engine.kb import SEAL, Document, Submitted, _digest, canonical_json
+from engine.kb import (
+    SEAL,
+    Document,
+    Encoded,
+    Submitted,
+    _digest,
+    body_text,
+    canonical_json,
+    seal_of,
+)
 from engine.lease import BuilderBusy, Lease, LeaseLost
 from engine.oplog import OpRecord, parse_op
 from engine.oplog import to_json as ops_json
@@ -282,7 +290,8 @@ class PostgresKB:
                                 seal=seal)[0]
 
     def submit_many(
-        self, docs: list[tuple[str, dict[str, Any], str, dict[str, Any] | None, str | None]], *,
+        self, docs: list[tuple[str, dict[str, Any] | Encoded, str, dict[str, Any] | None,
+                               str | None]], *,
         received_at: float | None = None, seal: bool = False,
     ) -> list[Submitted]:
         """Several ``(kind, body, source, meta, original)`` documents in one transaction
@@ -290,7 +299,7 @@ class PostgresKB:
         now = time.time() if received_at is None else received_at
         rows = []
         for kind, body, source, meta, original in docs:  # all checked before any write
-            text = canonical_json(body)
+            text = body_text(body)
             if seal:
                 meta = {**(meta or {}), SEAL: self._seal(kind, text)}
             rows.append((_digest(kind, text), kind, source, canonical_json(meta or {}), text,
@@ -315,7 +324,7 @@ class PostgresKB:
         return out
 
     def _seal(self, kind: str, text: str) -> str:
-        return hmac.new(self._seal_key, f"{kind}\n{text}".encode(), hashlib.sha256).hexdigest()
+        return seal_of(self._seal_key, kind, text)
 
     def sealed(self, doc: Document) -> bool:
         """Whether ``doc`` carries this KB's seal of exactly its kind and body."""

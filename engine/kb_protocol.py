@@ -14,7 +14,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from engine import lease as _lease
 from engine.books import BookDB
-from engine.kb import KB, Document, Submitted
+from engine.kb import KB, Document, Encoded, Submitted
 from engine.lease import Lease
 from engine.oplog import OpRecord
 
@@ -41,8 +41,9 @@ class KBProtocol(Protocol):
     def submit(self, kind: str, body: dict[str, Any], *, source: str,
                meta: dict[str, Any] | None = None, original: str | None = None,
                received_at: float | None = None, seal: bool = False) -> Submitted: ...
-    def submit_many(self, docs: list[tuple[str, dict[str, Any], str, dict[str, Any] | None,
-                                           str | None]], *, received_at: float | None = None,
+    def submit_many(self, docs: list[tuple[str, dict[str, Any] | Encoded, str,
+                                           dict[str, Any] | None, str | None]], *,
+                    received_at: float | None = None,
                     seal: bool = False) -> list[Submitted]: ...
     def sealed(self, doc: Document) -> bool: ...
     def mark_applied(self, doc_id: str, ops: list[OpRecord]) -> None: ...

@@ -24,9 +24,8 @@ from itertools import chain, repeat
 from operator import itemgetter
 from typing import Any
 
-import orjson
-
 from engine import input_policy as policy
+from engine.kb import Encoded, encode
 from engine.normalize import name_key
 from ingest.schema import _registered_edge_type
 
@@ -48,14 +47,31 @@ def fast_body(obj: Any) -> dict[str, Any] | None:
     """The canonical body (``feed_body(validate(obj))``) of a well-formed native feed dict, or
     None where the schema must judge it (a problem, a value it would normalize, or a shape
     this path leaves to it). O(size of the feed), in a few passes over it."""
+    encoded = fast_encoded(obj)
+    return None if encoded is None else encoded.body
+
+
+def fast_encoded(obj: Any) -> Encoded | None:
+    """``fast_body(obj)`` with its canonical JSON, written once (the KB stores, hashes and seals
+    that text), or None where the schema must judge the feed. The serializer is the last
+    check: lone surrogates, integers past 64 bits and non-JSON values (in C, in orjson) send
+    the feed to the schema too. Every value of ``obj`` the body leaves out is an empty
+    container or a default string, so checking the body's text checks all of ``obj``."""
+    body = _body(obj)
+    if body is None:
+        return None
+    try:
+        return encode(body)
+    except policy.InputRejected:
+        return None
+
+
+def _body(obj: Any) -> dict[str, Any] | None:
+    """The canonical body of ``obj`` before its serialization is checked, or None."""
     if type(obj) is not dict or not obj.keys() <= _FEED_KEYS:
         return None
     limit = policy.max_depth()
     if limit <= _STRUCTURE_DEPTH:
-        return None
-    try:
-        orjson.dumps(obj)  # in C: lone surrogates, 64-bit integers, non-JSON types
-    except TypeError:
         return None
     source = obj.get("source")
     if type(source) is not str or not source or source != source.strip() \

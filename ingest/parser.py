@@ -5,16 +5,15 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
 
 from engine import input_policy as policy
-from engine.kb import KB, Submitted, canonical_json
+from engine.kb import KB, Encoded, Submitted, canonical_json
 from engine.perf import gc_paused
-from ingest.bulk import fast_body
+from ingest.bulk import fast_encoded
 from ingest.errors import FeedError, FeedIssue
 from ingest.legacy import is_legacy, legacy_to_native
 from ingest.schema import POLICY_CHECKED, Feed
@@ -25,15 +24,44 @@ M = TypeVar("M", bound=BaseModel)
 VALIDATED = "ingest.parser"
 
 
-@dataclass(frozen=True, slots=True)
 class ParsedFeed:
-    feed: Feed
-    format: str  # "native" | "legacy"
-    original: str | None  # the legacy document as received
+    """A feed that passed validation: the schema's model, or, for a well-formed native feed
+    checked in bulk (``ingest.bulk``), its canonical body and JSON (``encoded``), the model
+    then made from that body only if someone asks for ``feed``. Why: the API and
+    ``robobrain ingest`` store such a feed without a validator call per field."""
+
+    __slots__ = ("_feed", "format", "original", "encoded")
+
+    def __init__(self, feed: Feed | None, format: str, original: str | None,
+                 encoded: Encoded | None = None) -> None:
+        if feed is None and encoded is None:
+            raise ValueError("a ParsedFeed needs the feed's model or its encoded body")
+        self._feed = feed
+        self.format = format  # "native" | "legacy"
+        self.original = original  # the legacy document as received
+        self.encoded = encoded
+
+    @property
+    def feed(self) -> Feed:
+        """The schema's model of the feed (from the checked body, on first use)."""
+        if self._feed is None:
+            assert self.encoded is not None
+            self._feed = validate(self.encoded.body)
+        return self._feed
+
+    def has_media(self) -> bool:
+        """Whether a node references media (a bulk-checked feed never does: the schema
+        checks each reference)."""
+        return self._feed is not None and any(n.media for n in self._feed.nodes)
+
+    def __repr__(self) -> str:
+        return f"ParsedFeed({self.format}, {'bulk' if self._feed is None else 'schema'})"
 
 
-def parse_text(text: str, *, filename: str = "<input>") -> list[ParsedFeed]:
-    """All feeds in ``text``; raises FeedError (with positions) if any is invalid."""
+def parse_text(text: str, *, filename: str = "<input>", bulk: bool = True
+               ) -> list[ParsedFeed]:
+    """All feeds in ``text``; raises FeedError (with positions) if any is invalid. ``bulk``
+    off validates every feed with the schema, field by field (the reference path)."""
     issues: list[FeedIssue] = []
     objects: list[tuple[str, Any, int | None]] = []  # (path prefix, object, line)
     try:
@@ -63,7 +91,7 @@ def parse_text(text: str, *, filename: str = "<input>") -> list[ParsedFeed]:
     feeds: list[ParsedFeed] = []
     for prefix, obj, line in objects:
         try:
-            feeds.append(parse_object(obj))
+            feeds.append(parse_object(obj, bulk=bulk))
         except FeedError as exc:
             for issue in exc.issues:
                 path = ".".join(p for p in (prefix if line is None else "", issue.path) if p)
@@ -82,10 +110,16 @@ def check_policy(obj: Any) -> None:
         raise FeedError([FeedIssue(i.path, i.message) for i in issues])
 
 
-def parse_object(obj: Any) -> ParsedFeed:
-    """One feed object, native or legacy."""
+def parse_object(obj: Any, *, bulk: bool = True) -> ParsedFeed:
+    """One feed object, native or legacy. A well-formed native feed is checked in bulk
+    (``ingest.bulk``: the schema's body, without a validator call per field); any other, and
+    every feed with ``bulk`` off, by the input policy and the schema, which word each error."""
     if not isinstance(obj, dict):
         raise FeedError([FeedIssue("", f"a feed is a JSON object, got {type(obj).__name__}")])
+    if bulk and not is_legacy(obj):
+        encoded = fast_encoded(obj)
+        if encoded is not None:
+            return ParsedFeed(None, "native", None, encoded)
     check_policy(obj)
     if is_legacy(obj):
         native, issues = legacy_to_native(obj)
@@ -124,13 +158,13 @@ def _issue(err: Any) -> FeedIssue:
     return FeedIssue(path, msg)
 
 
-def parse_file(path: Path) -> list[ParsedFeed]:
+def parse_file(path: Path, *, bulk: bool = True) -> list[ParsedFeed]:
     try:
         text = Path(path).read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise FeedError([FeedIssue("", f"not UTF-8 text: {exc.reason} at byte {exc.start}")],
                         source=str(path)) from None
-    return parse_text(text, filename=str(path))
+    return parse_text(text, filename=str(path), bulk=bulk)
 
 
 def feed_body(feed: Feed) -> dict[str, Any]:
@@ -151,15 +185,17 @@ def _document(item: ParsedFeed | Feed | dict[str, Any], *, bulk: bool = True) ->
     bulk first (``ingest.bulk``: the same body, without a validator call per field); what
     that fast path leaves (``bulk`` off: all) is validated by the schema."""
     if isinstance(item, dict):
-        body = fast_body(item) if bulk else None
-        if body is not None:
-            meta = {"format": "native", "source_version": body.get("source_version", ""),
-                    "source_url": body.get("source_url", ""),
-                    "feed_type": body.get("feed_type", "generic"), "validated": VALIDATED}
-            return ("feed", body, body["source"], meta, None)
-        item = ParsedFeed(validate(item), "native", None)
+        encoded = fast_encoded(item) if bulk else None
+        item = (ParsedFeed(None, "native", None, encoded) if encoded is not None
+                else ParsedFeed(validate(item), "native", None))
     elif isinstance(item, Feed):
         item = ParsedFeed(item, "native", None)
+    if item.encoded is not None:  # its canonical JSON written once, stored as it is
+        body = item.encoded.body
+        meta = {"format": item.format, "source_version": body.get("source_version", ""),
+                "source_url": body.get("source_url", ""),
+                "feed_type": body.get("feed_type", "generic"), "validated": VALIDATED}
+        return ("feed", item.encoded, body["source"], meta, item.original)
     feed = item.feed
     meta = {"format": item.format, "source_version": feed.source_version,
             "source_url": feed.source_url, "feed_type": feed.feed_type, "validated": VALIDATED}

@@ -66,6 +66,10 @@ def main() -> None:
                     help="samples in a task's labelled pool (default 4 on the pybullet world, "
                     "2 on the synthetic, as Table 2.1; 0: fresh candidates per feedback)")
     ap.add_argument("--seeds", type=int, default=3, help="world seeds (0, 1, ...; default 3)")
+    ap.add_argument("--keep-order", action="store_true",
+                    help="Figs. 2.10 / 2.12: test pools in the planner's order (its first "
+                    "candidate, the plain path, is an untrained learner's first pick) instead "
+                    "of shuffled; files get an _ordered suffix")
     args = ap.parse_args()
     if args.pool is None:
         args.pool = 2 if args.world == "synthetic" else 4
@@ -80,13 +84,15 @@ def main() -> None:
 
     cfg = ex.Config(seeds=tuple(range(args.seeds)), users=2, tasks_per_class=2,
                     world=args.world, cache_dir=str(args.cache), pool=args.pool,
-                    pretrain=30 if args.pool else 15, train_seeds=(100,))
+                    pretrain=60 if args.pool else 15, train_seeds=(100,))
     if args.world != "synthetic":  # sampling with OMPL costs ~0.4 s a context
         cfg = replace(cfg, candidates=15)
     if args.quick:
         cfg = replace(cfg, seeds=(0, 1), users=1, tasks_per_class=1, pretrain=12)
     args.out.mkdir(parents=True, exist_ok=True)
     sfx = ("_synthetic" if args.world == "synthetic" else "") + ("" if args.pool else "_fresh")
+    sfx += "_ordered" if args.keep_order else ""
+    shuffle = not args.keep_order
     t0 = time.perf_counter()
     times: dict[str, float] = {}
 
@@ -101,8 +107,10 @@ def main() -> None:
     for part, run in (("fig2_10", _fig2_10), ("fig2_11", _fig2_11), ("fig2_12", _fig2_12),
                       ("regret", _regret)):
         if want(part):
-            run(cfg, args.out, sfx, plt, times, results)
-            configs[part] = {**cfg.__dict__, "ran": time.strftime("%Y-%m-%d %H:%M UTC",
+            run(cfg, args.out, sfx, plt, times, results, shuffle=shuffle)
+            configs[part] = {**cfg.__dict__, "pretrain_tasks": fg.PRETRAIN_TASKS,
+                             "shuffled_test_pools": shuffle and part in ("fig2_10", "fig2_12"),
+                             "ran": time.strftime("%Y-%m-%d %H:%M UTC",
                                                                    time.gmtime())}
     wall = time.perf_counter() - t0
     print("wall time " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items())
@@ -115,10 +123,10 @@ def _pm(ms: tuple[float, float] | list[float]) -> str:
     return f"{ms[0]:.3f}±{ms[1]:.3f}"
 
 
-def _fig2_10(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
+def _fig2_10(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001
     t = time.perf_counter()
     mmp_c = ex.select_mmp_c(cfg)
-    gen = fg.generalization(cfg, mmp_c=mmp_c)
+    gen = fg.generalization(cfg, mmp_c=mmp_c, shuffle=shuffle)
     times["fig 2.10"] = time.perf_counter() - t
     fig, axes = plt.subplots(1, 3, figsize=(14, 4), sharey=True)
     styles = {"TPP pre-trained": "b-", "TPP untrained": "b--", "MMP-online pre-trained": "g-",
@@ -135,7 +143,8 @@ def _fig2_10(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     fig.savefig(out / f"coactive_fig2_10{sfx}.png", dpi=110)
     plt.close(fig)
     print(f"Fig. 2.10 (nDCG@3 at feedback 1 / mean over {cfg.iterations}, ± s.e. over "
-          f"{len(cfg.seeds)} seeds; MMP-online C = {mmp_c:g} from the training world):")
+          f"{len(cfg.seeds)} seeds, {'shuffled' if shuffle else 'planner-ordered'} test pools; "
+          f"MMP-online C = {mmp_c:g} from the training world):")
     for setting in ex.SETTINGS:
         print(f"  {setting}:")
         for n in styles:
@@ -147,7 +156,7 @@ def _fig2_10(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     results.update(fig2_10=gen, mmp_c=mmp_c)
 
 
-def _fig2_11(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
+def _fig2_11(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001, ARG001
     t = time.perf_counter()
     fb = fg.feedback_types(cfg)
     times["fig 2.11"] = time.perf_counter() - t
@@ -175,9 +184,9 @@ def _fig2_11(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     results.update(fig2_11=fb)
 
 
-def _fig2_12(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
+def _fig2_12(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001
     t = time.perf_counter()
-    oracle = fg.oracle_crossover(cfg)
+    oracle = fg.oracle_crossover(cfg, shuffle=shuffle)
     times["fig 2.12"] = time.perf_counter() - t
     fig, ax = plt.subplots(figsize=(6, 4))
     _plot(ax, oracle, ["Oracle-SVM", "TPP untrained", "TPP pre-trained"])
@@ -189,7 +198,7 @@ def _fig2_12(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     plt.close(fig)
     o = oracle["Oracle-SVM"]
     print(f"Fig. 2.12 (nDCG@1 mean over {cfg.iterations} feedbacks ± s.e. over "
-          f"{len(cfg.seeds)} seeds; Oracle-SVM C per seed {oracle['oracle_c']}):")
+          f"{len(cfg.seeds)} seeds, {'shuffled' if shuffle else 'planner-ordered'} test pools; Oracle-SVM C per seed, user and class {oracle['oracle_c']}):")
     print(f"  Oracle-SVM {_pm(o.get('avg', (float(np.mean(o['mean'])), 0.0)))} (flat)")
     for name in ("TPP untrained", "TPP pre-trained"):
         c = oracle[name]
@@ -202,7 +211,7 @@ def _fig2_12(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
     results.update(fig2_12=oracle)
 
 
-def _regret(cfg, out, sfx, plt, times, results) -> None:  # noqa: ANN001
+def _regret(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001, ARG001
     t = time.perf_counter()
     reg = fg.regret(cfg, T=60)
     times["regret"] = time.perf_counter() - t

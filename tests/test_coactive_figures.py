@@ -21,36 +21,39 @@ TINY = ex.Config(seeds=(0, 1), users=1, tasks_per_class=1, iterations=4, candida
 @pytest.mark.parametrize("world", [SyntheticWorld(0, n_candidates=6), ManipulationWorld(0)],
                          ids=["synthetic", "pybullet"])
 @pytest.mark.parametrize("setting", ex.SETTINGS)
-def test_pre_training_never_sees_a_test_task(world, setting: str) -> None:
-    tests = {cls: fg.test_task(world, cls, setting) for cls in TASK_CLASSES}
-    test_objects = {o for o, _ in tests.values()}
-    test_envs = {e for _, e in tests.values()}
-    tasks = fg.training_tasks(world, setting, 15)
+@pytest.mark.parametrize("test_class", TASK_CLASSES)
+def test_pre_training_never_sees_the_test_task(world, setting: str, test_class: str) -> None:
+    test_obj, test_env = fg.test_task(world, test_class, setting)
+    test_envs = {fg.test_task(world, c, setting)[1] for c in TASK_CLASSES} | {
+        len(world.environments) - 2, len(world.environments) - 1}
+    tasks = fg.training_tasks(world, setting, 15, test_class)
     assert len(tasks) == 15 and len(set(tasks)) > 6  # several distinct other tasks
     assert {c for c, _, _ in tasks} == set(TASK_CLASSES)
     for cls, obj, env in tasks:
-        assert (obj, env) != tests[cls]
-        if setting != "new environment":  # a new object: no class's test object is held
-            assert obj not in test_objects
+        assert (cls, obj, env) != (test_class, test_obj, test_env)
+        if setting != "new environment":  # a new object: held in no training task
+            assert obj != test_obj
         if setting != "new object":       # a new environment: no test layout is trained on
             assert env not in test_envs
-    if setting == "new environment":      # only the environment is new: the objects are not
-        assert test_objects & {o for _, o, _ in tasks}
+    if setting == "new environment":      # only the environment is new: the object is not
+        assert test_obj in {o for _, o, _ in tasks}
     if setting == "new object":
-        assert test_envs & {e for _, _, e in tasks}
+        assert test_env in {e for _, _, e in tasks}
 
 
 def test_training_pools_are_other_tasks_pools() -> None:
     world = SyntheticWorld(0, n_candidates=6)
     for setting in ex.SETTINGS:
-        pools = fg.pretrain_pools(TINY, world, setting, tasks=6)
-        test_keys = {fg._test_pool(TINY, world, cls, setting).key for cls in TASK_CLASSES}
-        assert len(pools) == 6 and all(p.n == 2 * 6 for p in pools)
-        assert not test_keys & {p.key for p in pools}
+        for cls in TASK_CLASSES:
+            pools = fg.pretrain_pools(TINY, world, setting, cls, tasks=6)
+            assert len(pools) == 6 and all(p.n == 2 * 6 for p in pools)
+            assert fg._test_pool(TINY, world, cls, setting).key not in {p.key for p in pools}
     with pytest.raises(ValueError, match="unknown setting 'new table'.*new object"):
-        fg.training_tasks(world, "new table", 3)
+        fg.training_tasks(world, "new table", 3, "human")
     with pytest.raises(ValueError, match="at least one task, got 0"):
-        fg.training_tasks(world, "new object", 0)
+        fg.training_tasks(world, "new object", 0, "human")
+    with pytest.raises(ValueError, match="unknown task class 'kitchen'.*manipulation"):
+        fg.training_tasks(world, "new object", 3, "kitchen")
 
 
 def test_fig2_11_runs_on_table21s_pools() -> None:
@@ -68,7 +71,7 @@ def test_fig2_11_runs_on_table21s_pools() -> None:
 
 
 def test_pre_trained_learners_start_from_other_tasks_feedback() -> None:
-    gen = fg.generalization(TINY, mmp_c=1.0)
+    gen = fg.generalization(TINY, mmp_c=1.0, pretrain_tasks=3)
     assert set(gen) == set(ex.SETTINGS)
     for setting in ex.SETTINGS:
         g = gen[setting]
@@ -81,8 +84,8 @@ def test_pre_trained_learners_start_from_other_tasks_feedback() -> None:
 
 
 def test_oracle_and_regret_on_pools() -> None:
-    oracle = fg.oracle_crossover(TINY)
-    assert len(oracle["oracle_c"]) == len(TINY.seeds)
+    oracle = fg.oracle_crossover(TINY, pretrain_tasks=3)
+    assert len(oracle["oracle_c"]) == len(TINY.seeds) * TINY.users * 3  # per class
     assert all(c in ex.C_GRID for c in oracle["oracle_c"])
     assert len(oracle["TPP pre-trained"]["task_crossovers"]) == len(TINY.seeds) * 3
     flat = np.array(oracle["Oracle-SVM"]["mean"])
@@ -97,3 +100,15 @@ def test_pool_zero_keeps_the_fresh_protocol() -> None:
     assert fg.generalization(fresh) == ex.generalization(fresh)
     assert fg.oracle_crossover(fresh)["TPP untrained"]["mean"] == \
         ex.oracle_crossover(fresh)["TPP untrained"]["mean"]
+
+
+def test_a_shuffled_pool_is_the_same_set_in_a_fixed_order() -> None:
+    world = SyntheticWorld(0, n_candidates=6)
+    pool = world.pool("human", "knife", 1, [3, 4])
+    a, b = fg.shuffled(pool), fg.shuffled(pool)
+    assert np.array_equal(a.phi, b.phi) and not np.array_equal(a.phi, pool.phi)
+    perm = [int(np.flatnonzero((pool.phi == row).all(axis=1))[0]) for row in a.phi]
+    assert sorted(perm) == list(range(pool.n))
+    assert np.array_equal(a.length, pool.length[perm])
+    assert (a.task_class, a.obj, a.environment) == (pool.task_class, pool.obj, pool.environment)
+    assert a.correct is None

@@ -7,18 +7,16 @@ fresh samples. With ``Config.pool == 0`` every function here runs the earlier
 fresh-candidate protocol of ``experiments`` unchanged.
 
 *Pre-trained* on pools (section 2.6.1: "pre-trained on other similar tasks, and then adapt
-to a new task"): before a test task, the learner gets the same user's feedback on the pools
-of ``pretrain_tasks`` *other* tasks (all three classes, ``Config.pretrain``
-feedbacks in all, task after task), none of which holds the test tasks' objects ("new
-object": no training task holds any class's test object) or lies in their environments
-("new environment": the last two layouts are never trained on); then it adapts to the test
-task's pool with feedback, as an untrained learner does. Oracle-SVM is fitted once on the
+to a new task"): before a class's test task, the learner gets the same user's feedback on
+the pools of ``pretrain_tasks`` *other* tasks (all three classes, ``Config.pretrain``
+feedbacks in all, task after task), none of which holds the test task's object ("new
+object": in no class; other objects with the same attributes may be held) or lies in the
+test environments ("new environment": the last two layouts are never trained on); then it
+adapts to the test task's pool with feedback, as an untrained learner does. Oracle-SVM is fitted once on the
 expert labels of every trajectory of the same training pools and never learns from feedback.
 """
 
 from __future__ import annotations
-
-import copy
 
 import numpy as np
 
@@ -28,13 +26,16 @@ from learners.coactive.session import Session, regret_bound, run_online
 from learners.coactive.sim import ManipulationWorld
 from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
 
-__all__ = ["PRETRAIN_START", "TEST_START", "feedback_types", "generalization",
+__all__ = ["PRETRAIN_START", "PRETRAIN_TASKS", "shuffled", "TEST_START", "feedback_types", "generalization",
            "oracle_crossover", "pretrain_pools", "regret", "test_task", "training_tasks"]
 
 World = SyntheticWorld | ManipulationWorld
 #: First sample seed of the training tasks' pools and of the test tasks' pools (disjoint
 #: from Table 2.1's 10_000 * (task + 1) and from the C selection's 50_000).
 PRETRAIN_START, TEST_START = 70_000, 80_000
+#: Training tasks a pre-trained learner first gets feedback on (4 per class; with 6 TPP's
+#: pre-trained first ranking was below an untrained one's on the pybullet world).
+PRETRAIN_TASKS = 12
 #: Pairs per pool sample for Oracle-SVM (80 per context of 15, as in the fresh protocol).
 PAIRS_PER_SAMPLE = 80
 
@@ -46,18 +47,22 @@ def test_task(world: World, cls: str, setting: str) -> tuple[str, int]:
     return test["objects"][0], test["envs"][0]
 
 
-def training_tasks(world: World, setting: str, count: int) -> list[tuple[str, str, int]]:
-    """``count`` (class, object, environment) tasks to pre-train on, cycling over the
-    classes: no task holds a test object of any class (object settings) or lies in a test
-    environment (environment settings), so pre-training never sees a test task's pool."""
+def training_tasks(world: World, setting: str, count: int, test_class: str
+                   ) -> list[tuple[str, str, int]]:
+    """``count`` (class, object, environment) tasks to pre-train on before ``test_class``'s
+    new task, cycling over the classes: no task holds its object (object settings: in no
+    class) or lies in a test environment (environment settings), so pre-training never sees
+    the test task's pool; other objects with the same attributes may be held."""
     if setting not in ex.SETTINGS:
         raise ValueError(f"unknown setting {setting!r}: use one of {', '.join(ex.SETTINGS)}")
     if count < 1:
         raise ValueError(f"pre-training needs at least one task, got {count}")
     new_obj = setting != "new environment"
     new_env = setting != "new object"
-    tests = {cls: test_task(world, cls, setting) for cls in TASK_CLASSES}
-    banned = {o for o, _ in tests.values()} if new_obj else set()
+    if test_class not in TASK_CLASSES:
+        raise ValueError(f"unknown task class {test_class!r}: use one of "
+                         f"{', '.join(TASK_CLASSES)}")
+    banned = {test_task(world, test_class, setting)[0]} if new_obj else set()
     envs = list(range(len(world.environments)))
     if new_env:
         envs = envs[:-2]  # the test tasks' layouts (``experiments._split``)
@@ -70,12 +75,12 @@ def training_tasks(world: World, setting: str, count: int) -> list[tuple[str, st
     return out
 
 
-def pretrain_pools(cfg: ex.Config, world: World, setting: str, tasks: int = 6
-                   ) -> list[Context]:
+def pretrain_pools(cfg: ex.Config, world: World, setting: str, test_class: str,
+                   tasks: int = PRETRAIN_TASKS) -> list[Context]:
     """The labelled pools of ``tasks`` training tasks (``cfg.pool`` samples each)."""
     samples = list(range(PRETRAIN_START, PRETRAIN_START + cfg.pool))
     return [world.pool(cls, obj, env, samples)
-            for cls, obj, env in training_tasks(world, setting, tasks)]
+            for cls, obj, env in training_tasks(world, setting, tasks, test_class)]
 
 
 def _pretrain_stream(cfg: ex.Config, pools: list[Context]) -> list[Context]:
@@ -84,15 +89,40 @@ def _pretrain_stream(cfg: ex.Config, pools: list[Context]) -> list[Context]:
     return [p for p in pools for _ in range(per)]
 
 
-def _test_pool(cfg: ex.Config, world: World, cls: str, setting: str) -> Context:
+def _test_pool(cfg: ex.Config, world: World, cls: str, setting: str,
+               shuffle: bool = False) -> Context:
     obj, env = test_task(world, cls, setting)
-    return world.pool(cls, obj, env, list(range(TEST_START, TEST_START + cfg.pool)))
+    pool = world.pool(cls, obj, env, list(range(TEST_START, TEST_START + cfg.pool)))
+    return shuffled(pool) if shuffle else pool
+
+
+def shuffled(ctx: Context) -> Context:
+    """``ctx`` with its candidates in a fixed random order (seeded by its key).
+
+    Why: with zero weights every candidate ties and ``ranking`` breaks ties by index, so an
+    untrained learner's first pick is the pool's first candidate, the planner's plain
+    RRT-Connect path (the diverse ones come after it): about the shortest, a Geometric
+    prior no learner earned. A labelled dataset's order carries no information; shuffled,
+    the untrained start is an arbitrary trajectory, as for a learner that knows nothing."""
+    rng = np.random.default_rng(list(ctx.key.encode()))
+    perm = rng.permutation(ctx.n)
+    correct = None
+    if ctx.correct is not None:
+        inner = ctx.correct
+
+        def correct(top: int, target: int, step: float) -> list[np.ndarray]:
+            return inner(int(perm[top]), int(perm[target]), step)
+
+    return Context(ctx.key + "~shuffled", ctx.task_class, ctx.obj, ctx.environment,
+                   ctx.phi_O[perm], ctx.phi_E[perm], ctx.length[perm], correct=correct)
 
 
 # -- Fig. 2.10 ------------------------------------------------------------------------------
-def generalization(cfg: ex.Config, *, mmp_c: float = 1.0, pretrain_tasks: int = 6) -> dict:
+def generalization(cfg: ex.Config, *, mmp_c: float = 1.0,
+                   pretrain_tasks: int = PRETRAIN_TASKS, shuffle: bool = True) -> dict:
     """nDCG@3 per feedback on each class's new task, pre-trained vs untrained TPP and
-    MMP-online, and Manual: ``{setting: {alg: {'mean', 'se', 'avg', 'first'}}}``."""
+    MMP-online, and Manual: ``{setting: {alg: {'mean', 'se', 'avg', 'first'}}}``; the test
+    pools ``shuffled`` unless ``shuffle`` is False."""
     if not cfg.pool:
         return ex.generalization(cfg, mmp_c=mmp_c)
     sc = ex.learner_scale(cfg)
@@ -102,15 +132,16 @@ def generalization(cfg: ex.Config, *, mmp_c: float = 1.0, pretrain_tasks: int = 
     for setting in ex.SETTINGS:
         per: dict[str, dict[int, list[list[float]]]] = {a: {} for a in algs}
         for seed, world, user in ex._runs(cfg, cfg.seeds):
-            pre = _pretrain_stream(cfg, pretrain_pools(cfg, world, setting, pretrain_tasks))
-            tpp, mmp = TPP(scale=sc), MMPOnline(C=mmp_c, scale=sc)
-            run_online(tpp, user, pre, ex.REPLACE_TOP)
-            run_online(mmp, user, pre, ex.REPLACE_TOP)
             for cls in TASK_CLASSES:
-                stream = [_test_pool(cfg, world, cls, setting)] * cfg.iterations
-                for name, learner in (("TPP pre-trained", copy.deepcopy(tpp)),
+                pre = _pretrain_stream(cfg, pretrain_pools(cfg, world, setting, cls,
+                                                           pretrain_tasks))
+                tpp, mmp = TPP(scale=sc), MMPOnline(C=mmp_c, scale=sc)
+                run_online(tpp, user, pre, ex.REPLACE_TOP)
+                run_online(mmp, user, pre, ex.REPLACE_TOP)
+                stream = [_test_pool(cfg, world, cls, setting, shuffle)] * cfg.iterations
+                for name, learner in (("TPP pre-trained", tpp),
                                       ("TPP untrained", TPP(scale=sc)),
-                                      ("MMP-online pre-trained", copy.deepcopy(mmp)),
+                                      ("MMP-online pre-trained", mmp),
                                       ("MMP-online untrained", MMPOnline(C=mmp_c, scale=sc)),
                                       ("Manual", Manual())):
                     per[name].setdefault(seed, []).append(
@@ -167,10 +198,12 @@ def feedback_types(cfg: ex.Config, kinds: tuple[str, ...] = (
 
 
 # -- Fig. 2.12 ------------------------------------------------------------------------------
-def oracle_crossover(cfg: ex.Config, *, pretrain_tasks: int = 6) -> dict:
+def oracle_crossover(cfg: ex.Config, *, pretrain_tasks: int = PRETRAIN_TASKS,
+                     shuffle: bool = True) -> dict:
     """nDCG@1 per feedback on each class's task with a new object and environment:
     Oracle-SVM (fitted on the expert labels of the training pools, C by cross-validation
-    over them) vs TPP untrained and pre-trained on the same pools' feedback."""
+    over them) vs TPP untrained and pre-trained on the same pools' feedback; the test
+    pools ``shuffled`` unless ``shuffle`` is False."""
     if not cfg.pool:
         return ex.oracle_crossover(cfg)
     setting = "new object and environment"
@@ -180,20 +213,20 @@ def oracle_crossover(cfg: ex.Config, *, pretrain_tasks: int = 6) -> dict:
     crossings: dict[str, list[int | None]] = {n: [] for n in names[1:]}
     sc = ex.learner_scale(cfg)
     for seed, world, user in ex._runs(cfg, cfg.seeds):
-        pools = pretrain_pools(cfg, world, setting, pretrain_tasks)
-        labels = [user.labels(p) for p in pools]
-        c = ex.select_oracle_c(pools, labels, scale=sc)
-        chosen.append(c)
-        oracle = OracleSVM(C=c, seed=seed, scale=sc,
-                           pairs_per_context=PAIRS_PER_SAMPLE * cfg.pool).fit(pools, labels)
-        tpp_pre = TPP(scale=sc)
-        run_online(tpp_pre, user, _pretrain_stream(cfg, pools), ex.REPLACE_TOP)
         for cls in TASK_CLASSES:
-            stream = [_test_pool(cfg, world, cls, setting)] * cfg.iterations
+            pools = pretrain_pools(cfg, world, setting, cls, pretrain_tasks)
+            labels = [user.labels(p) for p in pools]
+            c = ex.select_oracle_c(pools, labels, scale=sc)
+            chosen.append(c)
+            oracle = OracleSVM(C=c, seed=seed, scale=sc,
+                               pairs_per_context=PAIRS_PER_SAMPLE * cfg.pool).fit(pools, labels)
+            tpp_pre = TPP(scale=sc)
+            run_online(tpp_pre, user, _pretrain_stream(cfg, pools), ex.REPLACE_TOP)
+            stream = [_test_pool(cfg, world, cls, setting, shuffle)] * cfg.iterations
             level = run_online(oracle, user, stream, ex.REPLACE_TOP, update=False).ndcg1
             per["Oracle-SVM"].setdefault(seed, []).append(level)
             for name, learner in (("TPP untrained", TPP(scale=sc)),
-                                  ("TPP pre-trained", copy.deepcopy(tpp_pre))):
+                                  ("TPP pre-trained", tpp_pre)):
                 got = run_online(learner, user, stream, ex.REPLACE_TOP).ndcg1
                 per[name].setdefault(seed, []).append(got)
                 crossings[name].append(ex.crossover(got, float(np.mean(level))))

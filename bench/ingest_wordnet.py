@@ -35,6 +35,11 @@ from engine.settings import Settings  # noqa: E402
 from ingest import wordnet  # noqa: E402
 from ingest.parser import submit_feeds  # noqa: E402
 
+# Issue 15's goal for the embedded write path, in CPU seconds (the figure that compares on a
+# shared machine): end to end within 3x the floor and at least 50,000 edges per second.
+GOAL_RATIO = 3.0
+GOAL_EDGES = 50_000
+
 
 def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -55,12 +60,14 @@ def _worker(data_dir: Path, done: Any, result: Any, bulk: bool) -> None:
     engine.close()
 
 
-def pipelined(data_dir: Path, limit: int | None, bulk: bool) -> tuple[float, int]:
+def pipelined(data_dir: Path, limit: int | None, bulk: bool) -> tuple[float, float, int]:
     """Producer (read, validate, KB) here and the builder in a worker process, at once, as
-    the queue lets them run in a deployment; returns (seconds, edges)."""
+    the queue lets them run in a deployment; returns (seconds, CPU seconds of both
+    processes, edges)."""
     ctx = mp.get_context("fork")
     done, result = ctx.Event(), ctx.Queue()
     kb = KB(data_dir / KB_FILE)
+    c0, children0 = time.process_time(), _children_cpu()
     t0 = time.perf_counter()
     worker = ctx.Process(target=_worker, args=(data_dir, done, result, bulk))
     worker.start()
@@ -70,8 +77,15 @@ def pipelined(data_dir: Path, limit: int | None, bulk: bool) -> tuple[float, int
     _, edges = result.get()
     seconds = time.perf_counter() - t0
     worker.join()
+    cpu = time.process_time() - c0 + _children_cpu() - children0
     kb.close()
-    return seconds, edges
+    return seconds, cpu, edges
+
+
+def _children_cpu() -> float:
+    """CPU seconds of the child processes waited for so far (the builder worker)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def main() -> None:
@@ -131,6 +145,11 @@ def main() -> None:
     r["ratio_total_with_snapshot_to_floor"] = r["total_with_snapshot_s"] / r["floor_s"]
     r["ratio_build_to_floor"] = r["build_s"] / r["floor_s"]
     r["cpu_ratio_total_to_floor"] = r["total_cpu_s"] / r["floor_cpu_s"]
+    r["cpu_ratio_total_with_snapshot_to_floor"] = (
+        (r["total_cpu_s"] + r["snapshot_cpu_s"]) / r["floor_cpu_s"])
+    r["cpu_ratio_build_to_floor"] = r["build_cpu_s"] / r["floor_cpu_s"]
+    r["cpu_ratio_snapshot_to_floor"] = r["snapshot_cpu_s"] / r["floor_cpu_s"]
+    r["edges_per_cpu_s"] = edges / r["total_cpu_s"]
     del g, edge_list
 
     t4 = time.perf_counter()
@@ -156,10 +175,11 @@ def main() -> None:
 
     pipe_dir = data_dir / "pipelined"
     pipe_dir.mkdir()
-    r["pipelined_s"], pipe_edges = pipelined(pipe_dir, args.limit, bulk)
+    r["pipelined_s"], r["pipelined_cpu_s"], pipe_edges = pipelined(pipe_dir, args.limit, bulk)
     assert pipe_edges == edges, (pipe_edges, edges)
     r["pipelined_edges_per_s"] = edges / r["pipelined_s"]
     r["ratio_pipelined_to_floor"] = r["pipelined_s"] / r["floor_s"]
+    r["cpu_ratio_pipelined_to_floor"] = r["pipelined_cpu_s"] / r["floor_cpu_s"]
     if args.data_dir is None:
         shutil.rmtree(data_dir)
 
@@ -184,6 +204,16 @@ def main() -> None:
           f"{r['ratio_build_to_floor']:.1f}x floor")
     print(f"  pipelined (producer + builder worker process at once): {r['pipelined_s']:.2f}s -> "
           f"{r['pipelined_edges_per_s']:,.0f} edges/s, {r['ratio_pipelined_to_floor']:.1f}x floor")
+    print(f"  CPU ratios to the floor: builder {r['cpu_ratio_build_to_floor']:.2f}x | snapshot "
+          f"{r['cpu_ratio_snapshot_to_floor']:.2f}x | end to end "
+          f"{r['cpu_ratio_total_to_floor']:.2f}x ({r['cpu_ratio_total_with_snapshot_to_floor']:.2f}x "
+          f"with the snapshot) | pipelined, both processes {r['pipelined_cpu_s']:.2f}s = "
+          f"{r['cpu_ratio_pipelined_to_floor']:.2f}x")
+    goal = r["cpu_ratio_total_to_floor"] <= GOAL_RATIO and r["edges_per_cpu_s"] >= GOAL_EDGES
+    print(f"  goal (end to end <= {GOAL_RATIO:.0f}x the floor and >= {GOAL_EDGES:,} edges per CPU "
+          f"second): {'met' if goal else 'missed'} ({r['cpu_ratio_total_to_floor']:.2f}x, "
+          f"{r['edges_per_cpu_s']:,.0f}; at 3x the floor end to end may take "
+          f"{GOAL_RATIO * r['floor_cpu_s']:.2f}s CPU, it took {r['total_cpu_s']:.2f}s)")
     print(f"  rebuild {r['rebuild_s']:.2f}s | cold start from snapshot "
           f"{r['start_from_snapshot_s']:.2f}s | from replay {r['start_from_replay_s']:.2f}s")
     print(f"  peak RSS {r['peak_rss_mib']:.0f} MiB | KB {r['kb_mib']:.0f} MiB")

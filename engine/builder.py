@@ -9,8 +9,10 @@ document twice changes nothing. Each change is a typed record in the KB's operat
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections import Counter
+from collections.abc import Callable, Container, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Any
 
 from engine import edge_types, feedback, labels, trust
@@ -28,7 +30,7 @@ from engine.model import (
     register_node_type,
 )
 from engine.normalize import display_name
-from engine.oplog import EdgeOp, NodeOp
+from engine.oplog import EdgeOp, NodeOp, added_edges, added_nodes
 from engine.resolve import DEFAULT_NODE_TYPE, Resolver, resolve_by_name
 from engine.store import GraphStore
 
@@ -119,8 +121,9 @@ class GraphBuilder:
                 self.kb.mark_applied(doc.id, ops)
                 report.applied += 1
                 report.ops += len(ops)
-                report.nodes += sum(1 for op in ops if op.kind == "+n")
-                report.edges += sum(1 for op in ops if op.kind == "+e")
+                kinds = Counter(map(_kind, ops))  # one C loop over a large feed's records
+                report.nodes += kinds["+n"]
+                report.edges += kinds["+e"]
                 if on_applied is not None:
                     on_applied(doc, len(ops))
         return report
@@ -193,10 +196,11 @@ class GraphBuilder:
         ops: list[Op] = []
         # What a record asserted only by this document is believed (the common case).
         fresh = posterior(self.source_prior((doc.id,)))
-        existing, pending, ref_handle = self._resolve_nodes(doc, body.get("nodes", []), ops)
+        existing, pending, ref_handle, created = self._resolve_nodes(
+            doc, body.get("nodes", []), ops, fresh)
         changed_nodes = self._settle_nodes(doc, existing, pending, fresh, ops)
         edges = self._feed_edges(doc, body.get("edges", []), ref_handle, fresh)
-        changed_edges = self._settle_edges(doc, edges, ops)
+        changed_edges = self._settle_edges(doc, edges, created, ops)
         if changed_nodes:
             self.store.put_nodes(changed_nodes)
         if changed_edges:
@@ -204,20 +208,24 @@ class GraphBuilder:
         return ops
 
     def _resolve_nodes(
-        self, doc: Document, specs: list[dict[str, Any]], ops: list[Op]
-    ) -> tuple[dict[str, Node | None], dict[str, Node], dict[str, str]]:
+        self, doc: Document, specs: list[dict[str, Any]], ops: list[Op], fresh: float
+    ) -> tuple[dict[str, Node | None], dict[str, Node], dict[str, str], Container[str]]:
         """Each spec's node, merged with what the spec asserts: (the stored records read,
-        the merged records by handle, ref -> handle). Appends ``+n`` ops."""
+        the merged records by handle, ref -> handle, the handles not in the store before
+        this feed). Appends ``+n`` ops."""
         store, resolver, doc_id, at = self.store, self.resolver, doc.id, doc.received_at
         bulk = self.bulk
         # Exact handles first, in one batched read; then names (which may refer to them).
         exact = [s for s in specs if s.get("handle")]
         named = [s for s in specs if not s.get("handle")]
+        if bulk and not named:
+            return self._resolve_exact(doc, exact, ops, fresh)
         handles = [s["handle"] for s in exact]
         existing: dict[str, Node | None] = dict.fromkeys(handles)
         existing.update(store.get_nodes(handles))
         pending: dict[str, Node] = {}
         ref_handle: dict[str, str] = {}
+        created: set[str] = set()
         for spec in exact + named:
             handle = resolver(store, spec, pending)
             ref_handle[spec.get("ref") or handle] = handle
@@ -228,11 +236,12 @@ class GraphBuilder:
                 else:
                     old = existing[handle] = store.get_nodes([handle]).get(handle)
                 if old is None:
+                    created.add(handle)
                     type_ = spec.get("type") or DEFAULT_NODE_TYPE
                     if bulk and type_ in NODE_TYPES and "media" not in spec:  # a new node,
                         props = spec.get("props")  # built with what the spec asserts at once
                         pending[handle] = Node(
-                            handle, spec.get("name") or display_name(handle), type_, 0.5,
+                            handle, spec.get("name") or display_name(handle), type_, fresh,
                             dict(props) if props else {}, [], [doc_id], at, at)
                         ops.append(NodeOp("+n", handle))
                         continue
@@ -242,7 +251,42 @@ class GraphBuilder:
                     node = old.copy()
                 pending[handle] = node
             _merge_node(node, spec, doc_id)
-        return existing, pending, ref_handle
+        return existing, pending, ref_handle, created
+
+    def _resolve_exact(
+        self, doc: Document, specs: list[dict[str, Any]], ops: list[Op], fresh: float
+    ) -> tuple[dict[str, Node | None], dict[str, Node], dict[str, str], Container[str]]:
+        """``_resolve_nodes`` of a feed whose every spec has a handle (WordNet's): a spec
+        with a handle denotes that handle (every resolver's rule, so none is asked), and a
+        new node is built with what its spec asserts at once. Same records, same ops."""
+        store, doc_id, at = self.store, doc.id, doc.received_at
+        stored: dict[str, Node | None] = dict(store.get_nodes([s["handle"] for s in specs]))
+        pending: dict[str, Node] = {}
+        ref_handle: dict[str, str] = {}
+        created: dict[str, None] = {}  # in the order first seen: the order of the +n ops
+        types = NODE_TYPES
+        for spec in specs:
+            handle = spec["handle"]
+            ref_handle[spec.get("ref") or handle] = handle
+            node = pending.get(handle)
+            if node is None:
+                old = stored.get(handle)
+                if old is None:
+                    created[handle] = None
+                    type_ = spec.get("type") or DEFAULT_NODE_TYPE
+                    if type_ in types and "media" not in spec:
+                        props = spec.get("props")
+                        pending[handle] = Node(
+                            handle, spec.get("name") or display_name(handle), type_, fresh,
+                            dict(props) if props else {}, [], [doc_id], at, at)
+                        continue
+                    node = self._new_node(handle, spec, at)
+                else:
+                    node = old.copy()
+                pending[handle] = node
+            _merge_node(node, spec, doc_id)
+        ops.extend(added_nodes(created))
+        return stored, pending, ref_handle, created
 
     def _settle_nodes(
         self, doc: Document, existing: dict[str, Node | None], pending: dict[str, Node],
@@ -293,13 +337,18 @@ class GraphBuilder:
                 edge.props.update(props)
         return edges
 
-    def _settle_edges(self, doc: Document, edges: dict[EdgeKey, Edge], ops: list[Op]) -> list[Edge]:
+    def _settle_edges(self, doc: Document, edges: dict[EdgeKey, Edge], created: Container[str],
+                      ops: list[Op]) -> list[Edge]:
         """The feed's edges merged into the stored ones; the new and changed ones (appends
-        ``+e`` and ``~e`` ops)."""
+        ``+e`` and ``~e`` ops). ``created``: nodes new in this feed, whose edges are new too."""
         doc_id = doc.id
-        old_edges = self.store.get_edges(edges)
+        if self.bulk:  # only an edge between two stored nodes can be stored already
+            old_edges = self.store.get_edges(
+                [k for k in edges if k[0] not in created and k[2] not in created])
+        else:
+            old_edges = self.store.get_edges(edges)
         if not old_edges and self.bulk:  # all new (a source's first feed): nothing to merge
-            ops.extend([EdgeOp("+e", *key) for key in edges])
+            ops.extend(added_edges(edges))
             return list(edges.values())
         changed: list[Edge] = []
         for key, new in edges.items():
@@ -329,6 +378,9 @@ class GraphBuilder:
                 raise BuildError(str(exc)) from None
         name = spec.get("name") or display_name(handle)
         return Node(handle=handle, name=name, type=type_, created_at=at, updated_at=at)
+
+
+_kind = attrgetter("kind")
 
 
 def _merge_node(node: Node, spec: dict[str, Any], doc_id: str) -> None:

@@ -6,16 +6,29 @@ from __future__ import annotations
 
 import pickletools
 
+import orjson
 import pytest
 from fixtures_core import chain_feed
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine import input_policy as policy
+from engine.builder import GraphBuilder
 from engine.kb import KB, canonical_json
 from engine.memory import MemoryStore
 from engine.model import Edge, Node
 from engine.normalize import name_key
+from engine.oplog import (
+    EdgeOp,
+    FeedbackOp,
+    NodeOp,
+    TypeOp,
+    added_edges,
+    added_nodes,
+    parse_op,
+    to_json,
+)
+from engine.resolve import resolve_by_name
 from engine.runtime import Engine
 from engine.settings import Settings
 from engine.store import graph_signature
@@ -280,3 +293,76 @@ def test_wordnet_slice_gives_the_same_graph_through_the_fast_and_the_per_record_
     assert any(len(n["sources"]) > 1 for n in nodes)  # the second source merged into nodes
     kinds = {op["op"] for _, ops in fast[1] for op in ops}
     assert {"~n", "~e", "=n", "merge", "split"} <= kinds  # evidence merged, names resolved
+
+
+def test_the_fast_paths_log_reads_back_the_same_through_rebuild_and_restart(tmp_path):
+    """The ops log's node and edge rows are stored as field tuples: what its readers get
+    (``KB.ops``: explain, undo, search, replicas) is the per-record path's; a rebuild from
+    the KB writes the same log and graph again, and a restart from the snapshot or from a
+    replay of the KB gives the same graph."""
+    feeds = list(wordnet_feeds(chunk_size=120, limit=240))
+    feeds += [{**f, "source": "wordnet-mirror"} for f in wordnet_feeds(chunk_size=90, limit=90)]
+    slow = _ingest(tmp_path, "slow", feeds, fast=False)
+    settings = Settings(data_dir=tmp_path / "fast", starter_knowledge="none")
+    engine = Engine(settings)
+    try:
+        engine.kb.submit_many([_document(f, bulk=True) for f in feeds], seal=True,
+                              received_at=1.7e9)
+        engine.drain()
+        log = [(d, [op.to_json() for op in ops]) for _, d, ops in engine.kb.ops()]
+        assert (graph_signature(engine.store), log) == slow
+        engine.rebuild()
+        assert [(d, [op.to_json() for op in ops]) for _, d, ops in engine.kb.ops()] == log
+        assert graph_signature(engine.store) == slow[0]
+    finally:
+        engine.close()
+    warm = Engine(settings)
+    try:
+        assert warm.loaded["from"] == "snapshot" and graph_signature(warm.store) == slow[0]
+    finally:
+        warm.close()
+    warm.snapshot_path.unlink()
+    cold = Engine(settings)
+    try:
+        assert cold.loaded["from"] == "replay" and graph_signature(cold.store) == slow[0]
+    finally:
+        cold.close()
+
+
+def test_node_and_edge_records_are_stored_as_field_tuples_and_read_back_as_records():
+    records = [NodeOp("+n", "cup"), EdgeOp("+e", "cup", "HasPart", "handle"),
+               FeedbackOp("approve", handle="cup"), NodeOp("~n", "cup"),
+               EdgeOp("~e", "cup", "HasPart", "handle"), TypeOp("HasWeights")]
+    stored = orjson.loads(orjson.dumps(to_json(records)))
+    assert stored[0] == ["+n", "cup"] and stored[1] == ["+e", "cup", "HasPart", "handle"]
+    assert stored[2] == records[2].to_json()  # other kinds: their objects
+    assert [parse_op(row) for row in stored] == records
+    assert added_nodes(["a", "b"]) == [NodeOp("+n", "a"), NodeOp("+n", "b")]
+    assert added_edges([("a", "HasPart", "b")]) == [EdgeOp("+e", "a", "HasPart", "b")]
+    assert added_edges([("a", "HasPart", "b")])[0].key == ("a", "HasPart", "b")
+
+
+def test_an_exact_feed_asks_the_resolver_nothing_on_the_bulk_path(tmp_path):
+    """A spec with a handle denotes that handle (every resolver's rule): the bulk path asks
+    no resolver for an exact feed and builds the graph the per-record path builds."""
+    feeds = [chain_feed("alpha", 0, width=6), chain_feed("beta", 3, width=6)]
+    asked: list[str] = []
+
+    def counting(store, spec, pending):
+        asked.append(spec.get("handle") or spec["name"])
+        return resolve_by_name(store, spec, pending)
+
+    signatures = []
+    for bulk in (True, False):
+        kb = KB(tmp_path / f"kb{bulk}.sqlite")
+        try:
+            kb.submit_many([_document(f, bulk=True) for f in feeds], received_at=1.7e9)
+            builder = GraphBuilder(kb, MemoryStore(), resolver=counting)
+            builder.bulk = bulk
+            assert builder.run().applied == 2
+            signatures.append(graph_signature(builder.store))
+            if bulk:
+                assert asked == []
+        finally:
+            kb.close()
+    assert len(asked) == 12 and signatures[0] == signatures[1]

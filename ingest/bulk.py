@@ -127,20 +127,25 @@ def _nodes(specs: Any, limit: int) -> tuple[list, list, list, set, list] | None:
     refs, are then checked as well. Column by column, in C-level passes where it can."""
     if type(specs) is not list or not specs or set(map(type, specs)) != {dict}:
         return None
-    if not set().union(*map(dict.keys, specs)) <= _NODE_KEYS:
+    keys = set(chain.from_iterable(specs))  # iterating a dict gives its keys
+    if not keys <= _NODE_KEYS:
         return None
     n = len(specs)
     columns = []
     for key in ("handle", "name", "ref", "type"):
+        if key not in keys:
+            columns.append([None] * n)
+            continue
         values = list(map(dict.get, specs, repeat(key)))
         if not set(map(type, values)) <= _STRINGS:
             return None
-        if sum(map(dict.__contains__, specs, repeat(key))) != n - values.count(None):
+        if None in values and \
+                sum(map(dict.__contains__, specs, repeat(key))) != n - values.count(None):
             return None  # a field given as null: the schema judges it
         columns.append(values)
     hs, ns, rs, ts = columns
-    handles = [h for h in hs if h is not None]
-    names = [x for x in ns if x is not None]
+    handles = [h for h in hs if h is not None] if None in hs else hs
+    names = [x for x in ns if x is not None] if None in ns else ns
     if len(handles) == n and rs.count(None) == n:
         refs = hs  # every spec exact: each ref is its handle (the schema's default)
     else:
@@ -148,14 +153,14 @@ def _nodes(specs: Any, limit: int) -> tuple[list, list, list, set, list] | None:
             return None  # neither handle nor name
         refs = [r if r is not None else h if h is not None else name_key(x)
                 for r, h, x in zip(rs, hs, ns, strict=True)]
-        handles += [r for r, h in zip(refs, hs, strict=True) if r is not h]
-    contexts = [s["context"] for s in specs if "context" in s]
-    props = [s["props"] for s in specs if "props" in s]
+        handles = handles + [r for r, h in zip(refs, hs, strict=True) if r is not h]
+    contexts = [s["context"] for s in specs if "context" in s] if "context" in keys else []
+    props = [s["props"] for s in specs if "props" in s] if "props" in keys else []
     if not (set(map(type, contexts)) <= {list}
             and set(map(type, chain.from_iterable(contexts))) <= {str}
             and set(map(type, props)) <= {dict} and _plain(props, 3, limit)):
         return None
-    media = [s["media"] for s in specs if "media" in s]
+    media = [s["media"] for s in specs if "media" in s] if "media" in keys else []
     if any(type(m) is not list or m for m in media):
         return None  # media references: the schema checks each
     if all(contexts) and all(props) and not media:
@@ -173,7 +178,10 @@ def _edges(specs: list, limit: int) -> tuple[list, set[str], set[str]] | None:
     """(edge bodies, their ends, edge types) or None."""
     if not specs:
         return [], set(), set()
-    if set(map(type, specs)) != {dict} or not set().union(*map(dict.keys, specs)) <= _EDGE_KEYS:
+    if set(map(type, specs)) != {dict}:
+        return None
+    keys = set(chain.from_iterable(specs))  # iterating a dict gives its keys
+    if not keys <= _EDGE_KEYS:
         return None
     try:
         srcs = list(map(itemgetter("src"), specs))
@@ -183,7 +191,7 @@ def _edges(specs: list, limit: int) -> tuple[list, set[str], set[str]] | None:
         return None
     if not set(map(type, chain(srcs, dsts, types))) <= {str}:
         return None
-    props = [e["props"] for e in specs if "props" in e]
+    props = [e["props"] for e in specs if "props" in e] if "props" in keys else []
     if not set(map(type, props)) <= {dict} or not _plain(props, 3, limit):
         return None
     if not all(props):  # leave out empty props, as the schema's body does
@@ -192,22 +200,23 @@ def _edges(specs: list, limit: int) -> tuple[list, set[str], set[str]] | None:
     return specs, {*srcs, *dsts}, set(types)
 
 
-def _plain(containers: list, level: int, limit: int) -> bool:
-    """Whether every value under ``containers`` (dicts and lists at nesting ``level``) is an
-    exact JSON type, finite, and nested within ``limit``: the input policy's rules that orjson
-    lets by. One level at a time, each in C-level passes."""
-    while containers:
+def _plain(dicts: list[dict], level: int, limit: int) -> bool:
+    """Whether every value under ``dicts`` (at nesting ``level``) is an exact JSON type,
+    finite, and nested within ``limit``: the input policy's rules that orjson lets by. One
+    level at a time, its dicts and its lists apart, each in C-level passes."""
+    lists: list[list] = []
+    while dicts or lists:
         if level >= limit:
             return False
-        values = list(chain.from_iterable(
-            c.values() if type(c) is dict else c for c in containers))
+        values = list(chain(chain.from_iterable(map(dict.values, dicts)),
+                            chain.from_iterable(lists)))
         kinds = set(map(type, values))
         if not kinds <= _JSON_KINDS:
             return False  # tuples, subclasses, dates, ...: the policy's full walk judges them
         if float in kinds and not all(map(math.isfinite, [v for v in values if type(v) is float])):
             return False
-        containers = ([v for v in values if type(v) is dict or type(v) is list]
-                      if dict in kinds or list in kinds else [])
+        dicts = [v for v in values if type(v) is dict] if dict in kinds else []
+        lists = [v for v in values if type(v) is list] if list in kinds else []
         level += 1
     return True
 

@@ -210,6 +210,7 @@ class WordNet:
                                "install the Debian package wordnet-base")
         self._data: dict[str, str] = {}
         self._lines: dict[str, dict[str, str]] = {}  # pos -> key -> data line
+        self._line_of: dict[str, str] = {}  # key -> data line, of every pos read so far
         self._index: dict[str, dict[str, str]] = {}
         self._ident: dict[str, tuple[str, str, str]] = {}  # key -> (handle, name, ss_type)
         self._refs: dict[str, str] = {}  # names-only ref -> key
@@ -298,10 +299,11 @@ class WordNet:
         if table is None:
             table = self._lines[p] = {p + ln[:8]: ln for ln in self.data(p).split("\n")
                                       if ln and not ln.startswith("  ")}
+            self._line_of.update(table)
         return table
 
     def line(self, key: str) -> str:
-        line = (self._lines.get(key[0]) or self.lines(key[0])).get(key)
+        line = self._line_of.get(key) or (self._lines.get(key[0]) or self.lines(key[0])).get(key)
         if line is None:
             raise WordNetError(f"no synset at offset {key[1:]} of data.{_FILES[key[0]]}")
         return line
@@ -473,7 +475,7 @@ class WordNet:
         sp, soff = sk[0], sk[1:]
         needle = f" {soff} "
         srank = (_RANK[syn.pos], soff)
-        idents, tables = self._ident, self._lines
+        idents, line_of = self._ident, self._line_of
         out: dict[tuple[str, str, str], dict[str, Any]] = {}
         for sym, tk, st in syn.pointers:
             rule = POINTERS.get(sym)
@@ -482,19 +484,19 @@ class WordNet:
             etype, kind, mode, inverse = rule
             back: list[str] | tuple[()] = ()  # the other end's fields toward this synset
             if mode is INVERSE:
-                line = (tables.get(tk[0]) or self.lines(tk[0])).get(tk) or self.line(tk)
+                line = line_of.get(tk) or self.line(tk)
                 if _fields(line, _FORWARD[etype], sp, needle):
                     continue  # the forward end owns it
                 src, dst, st = tk, sk, st[2:] + st[:2]
             else:
                 src, dst = sk, tk
                 if mode is SYMMETRIC and tk != sk:
-                    line = (tables.get(tk[0]) or self.lines(tk[0])).get(tk) or self.line(tk)
+                    line = line_of.get(tk) or self.line(tk)
                     back = _fields(line, (sym,), sp, needle)
                     if back and srank < (_RANK[(idents.get(tk) or self.ident(tk))[2]], tk[1:]):
                         continue  # the canonical end owns the pair
                 elif inverse and st != "0000":
-                    line = (tables.get(tk[0]) or self.lines(tk[0])).get(tk) or self.line(tk)
+                    line = line_of.get(tk) or self.line(tk)
                     back = _fields(line, (inverse,), sp, needle)
             key = (src, etype, dst)
             props = out.get(key)
@@ -601,7 +603,7 @@ def _exact_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],
             "lexname": lexnames[num] if num < len(lexnames) else str(num),
             "gloss": syn.gloss, "lemmas": syn.words}}
         # Word specs and ``word -HasSense-> synset`` edges for the lemmas of the synset.
-        mid, tail = sense_key_prefix(syn)
+        prefix: tuple[str, str] | None = None  # the sense keys' parts: only for tag counts
         seen: set[str] = set()
         for word, lex_id, marker in zip(syn.words, syn.lex_ids, syn.markers, strict=True):
             lemma = word.lower()
@@ -617,8 +619,11 @@ def _exact_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],
                     nodes[wh] = {"handle": wh, "name": lemma.replace("_", " "), "type": "Word"}
             i = offsets.get(lemma, "").find(off)
             sense = i // 9 + 1 if i >= 0 else wn.sense_number(p, lemma, off)  # raises
-            count = counts.get(lemma + mid + (_LEX_ID.get(lex_id) or _lex_id(lex_id)) + tail,
-                               0) if lemma in counted else 0
+            count = 0
+            if lemma in counted:
+                mid, tail = prefix = prefix or sense_key_prefix(syn)
+                count = counts.get(lemma + mid + (_LEX_ID.get(lex_id) or _lex_id(lex_id)) + tail,
+                                   0)
             if marker:
                 edges.append({"src": wh, "type": "HasSense", "dst": handle, "props": {
                     "sense": sense, "count": count, "marker": marker}})

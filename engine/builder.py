@@ -20,6 +20,7 @@ from engine.belief import noisy_or, posterior
 from engine.documents import BuildError, Handler, Op
 from engine.golden_guard import Guard, Held
 from engine.kb import KB, Document
+from engine.memory import MemoryStore
 from engine.model import (
     NODE_TYPES,
     Edge,
@@ -209,17 +210,17 @@ class GraphBuilder:
 
     def _resolve_nodes(
         self, doc: Document, specs: list[dict[str, Any]], ops: list[Op], fresh: float
-    ) -> tuple[dict[str, Node | None], dict[str, Node], dict[str, str], Container[str]]:
+    ) -> tuple[Mapping[str, Node | None], dict[str, Node], dict[str, str], Container[str]]:
         """Each spec's node, merged with what the spec asserts: (the stored records read,
         the merged records by handle, ref -> handle, the handles not in the store before
         this feed). Appends ``+n`` ops."""
         store, resolver, doc_id, at = self.store, self.resolver, doc.id, doc.received_at
         bulk = self.bulk
         # Exact handles first, in one batched read; then names (which may refer to them).
-        exact = [s for s in specs if s.get("handle")]
         named = [s for s in specs if not s.get("handle")]
         if bulk and not named:
-            return self._resolve_exact(doc, exact, ops, fresh)
+            return self._resolve_exact(doc, specs, ops, fresh)
+        exact = [s for s in specs if s.get("handle")] if named else specs
         handles = [s["handle"] for s in exact]
         existing: dict[str, Node | None] = dict.fromkeys(handles)
         existing.update(store.get_nodes(handles))
@@ -255,12 +256,16 @@ class GraphBuilder:
 
     def _resolve_exact(
         self, doc: Document, specs: list[dict[str, Any]], ops: list[Op], fresh: float
-    ) -> tuple[dict[str, Node | None], dict[str, Node], dict[str, str], Container[str]]:
+    ) -> tuple[Mapping[str, Node | None], dict[str, Node], dict[str, str], Container[str]]:
         """``_resolve_nodes`` of a feed whose every spec has a handle (WordNet's): a spec
         with a handle denotes that handle (every resolver's rule, so none is asked), and a
         new node is built with what its spec asserts at once. Same records, same ops."""
         store, doc_id, at = self.store, doc.id, doc.received_at
-        stored: dict[str, Node | None] = dict(store.get_nodes([s["handle"] for s in specs]))
+        # The records stored before this feed: the memory store's own mapping (nothing is
+        # written until the feed is settled), another store's in one batched read.
+        stored: Mapping[str, Node | None] = (
+            store.nodes_by_handle if isinstance(store, MemoryStore)
+            else store.get_nodes([s["handle"] for s in specs]))
         pending: dict[str, Node] = {}
         ref_handle: dict[str, str] = {}
         created: dict[str, None] = {}  # in the order first seen: the order of the +n ops
@@ -289,7 +294,7 @@ class GraphBuilder:
         return stored, pending, ref_handle, created
 
     def _settle_nodes(
-        self, doc: Document, existing: dict[str, Node | None], pending: dict[str, Node],
+        self, doc: Document, existing: Mapping[str, Node | None], pending: dict[str, Node],
         fresh: float, ops: list[Op],
     ) -> list[Node]:
         """Beliefs of the merged nodes; the new and changed ones (appends ``~n`` ops)."""
@@ -301,7 +306,8 @@ class GraphBuilder:
                 changed.append(node)
                 continue
             node.belief = self.belief(node)
-            if node != old:
+            # a new source (the common change) is seen without comparing every field
+            if len(node.sources) != len(old.sources) or node != old:
                 node.updated_at = doc.received_at
                 changed.append(node)
                 ops.append(NodeOp("~n", handle))

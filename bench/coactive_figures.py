@@ -8,6 +8,8 @@
   the training tasks' pools, C by cross-validation on them; it does not learn from
   feedback): the crossover.
 - Regret: TPP's average regret REG_T and eq. A.2's bound (tightest alpha, measured slacks).
+- Transfer (a diagnostic, no figure): what other tasks' labels or feedback are worth on
+  Fig. 2.12's new tasks before any feedback (Oracle-SVM's C and pairs, references).
 
 Every figure runs on Table 2.1's labelled-pool protocol (``learners/coactive/figures.py``:
 ``--pool`` samples of 15 OMPL candidates per task, re-ranked at every feedback); ``--pool 0``
@@ -37,7 +39,7 @@ from learners.coactive import experiments as ex  # noqa: E402
 from learners.coactive import figures as fg  # noqa: E402
 
 OUT = ROOT / "bench" / "results"
-PARTS = ("fig2_10", "fig2_11", "fig2_12", "regret")
+PARTS = ("fig2_10", "fig2_11", "fig2_12", "regret", "transfer")
 
 
 def _plot(ax, curves: dict, names: list[str] | None = None, styles: dict | None = None) -> None:
@@ -105,7 +107,7 @@ def main() -> None:
         return args.only is None or part in args.only
 
     for part, run in (("fig2_10", _fig2_10), ("fig2_11", _fig2_11), ("fig2_12", _fig2_12),
-                      ("regret", _regret)):
+                      ("regret", _regret), ("transfer", _transfer)):
         if want(part):
             run(cfg, args.out, sfx, plt, times, results, shuffle=shuffle)
             configs[part] = {**cfg.__dict__, "pretrain_tasks": fg.PRETRAIN_TASKS,
@@ -236,6 +238,20 @@ def _regret(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa:
               f"{r['regret'][-1]:.2f}±{se[-1]:.2f}   bound {r['bound'][9]:.1f} / "
               f"{r['bound'][-1]:.1f}   ratio at 60 {r['bound'][-1] / r['regret'][-1]:.0f}")
     results.update(regret=reg)
+
+
+def _transfer(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001, ARG001
+    if not cfg.pool:
+        print("transfer: a diagnostic of the pool protocol only (--pool > 0)")
+        return
+    t = time.perf_counter()
+    rows = fg.transfer(cfg)
+    times["transfer"] = time.perf_counter() - t
+    print(f"Transfer to Fig. 2.12's new tasks (nDCG@1 of the first ranking, ± s.e. over "
+          f"{len(cfg.seeds)} seeds; pre-training / labels: {fg.PRETRAIN_TASKS} other tasks):")
+    for name, ms in rows.items():
+        print(f"  {name:<58} {_pm(ms)}")
+    results.update(transfer=rows)
 
 
 if __name__ == "__main__":

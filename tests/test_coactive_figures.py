@@ -112,3 +112,12 @@ def test_a_shuffled_pool_is_the_same_set_in_a_fixed_order() -> None:
     assert np.array_equal(a.length, pool.length[perm])
     assert (a.task_class, a.obj, a.environment) == (pool.task_class, pool.obj, pool.environment)
     assert a.correct is None
+
+
+def test_the_transfer_diagnostic_has_its_references() -> None:
+    rows = fg.transfer(replace(TINY, seeds=(0,)), pretrain_tasks=3)
+    assert len([r for r in rows if r.startswith("Oracle-SVM")]) == 2 * len(ex.C_GRID)
+    for name, (mean, se) in rows.items():
+        assert 0 < mean <= 1 and se == 0.0, name
+    assert {"Geometric", "TPP after pre-training", "first candidate of the planner's order",
+            "reference: the user's s* without its task-specific part"} <= set(rows)

@@ -26,7 +26,7 @@ from learners.coactive.session import Session, regret_bound, run_online
 from learners.coactive.sim import ManipulationWorld
 from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
 
-__all__ = ["PRETRAIN_START", "PRETRAIN_TASKS", "shuffled", "TEST_START", "feedback_types", "generalization",
+__all__ = ["PRETRAIN_START", "PRETRAIN_TASKS", "shuffled", "transfer", "TEST_START", "feedback_types", "generalization",
            "oracle_crossover", "pretrain_pools", "regret", "test_task", "training_tasks"]
 
 World = SyntheticWorld | ManipulationWorld
@@ -270,3 +270,53 @@ def regret(cfg: ex.Config, *, T: int = 60, kinds: tuple[str, ...] = (
                      if len(regs_a) > 1 else [0.0] * T,
                      "bound": np.mean(bounds, axis=0).tolist()}
     return out
+
+
+# -- why the oracle transfers as it does (a diagnostic for docs/learners.md) ----------------
+def transfer(cfg: ex.Config, *, pretrain_tasks: int = PRETRAIN_TASKS) -> dict:
+    """nDCG@1 of first rankings on Fig. 2.12's new tasks (shuffled pools, the planner's
+    order for the first candidate): what knowledge of other tasks is worth there. Rows:
+    Oracle-SVM over the C grid with 80 pairs per sample or every pair, TPP after the
+    pre-training feedback, Geometric, and two references no learner can reach: Oracle-SVM
+    fitted on the test pool's own labels, and the ranking by the user's own s* without
+    its object / environment-specific part (the most a model of the shared, attribute-level
+    preferences could transfer). ``{row: (mean, s.e. over seeds)}``."""
+    from learners.coactive.algorithms import Geometric, ranking
+    from learners.coactive.session import ndcg
+    from learners.coactive.users import population
+
+    setting = "new object and environment"
+    sc = ex.learner_scale(cfg)
+    per: dict[str, dict[int, list[float]]] = {}
+    for seed, world, user in ex._runs(cfg, cfg.seeds):
+        # the same user without task-specific preferences (same personal weights and seed)
+        [shared] = [u for u in population(cfg.users, seed=seed, scale=ex.world_scale(world),
+                                          task_specific=0.0) if u.name == user.name]
+        for cls in TASK_CLASSES:
+            pools = pretrain_pools(cfg, world, setting, cls, pretrain_tasks)
+            labels = [user.labels(p) for p in pools]
+            test = _test_pool(cfg, world, cls, setting, shuffle=True)
+            ordered = _test_pool(cfg, world, cls, setting)
+            lab, lab_o = user.labels(test), user.labels(ordered)
+            rows: dict[str, float] = {
+                "first candidate of the planner's order": ndcg(lab_o, lab_o, 1),
+                "Geometric": ndcg(lab[ranking(Geometric(), test)], lab, 1)}
+            for c in ex.C_GRID:
+                for pairs, tag in ((PAIRS_PER_SAMPLE * cfg.pool, "80 pairs / sample"),
+                                   (10**9, "every pair")):
+                    o = OracleSVM(C=c, seed=seed, scale=sc, pairs_per_context=pairs)
+                    o.fit(pools, labels)
+                    rows[f"Oracle-SVM C={c:g}, {tag}"] = ndcg(lab[ranking(o, test)], lab, 1)
+            tpp = TPP(scale=sc)
+            run_online(tpp, user, _pretrain_stream(cfg, pools), ex.REPLACE_TOP)
+            rows["TPP after pre-training"] = ndcg(lab[ranking(tpp, test)], lab, 1)
+            own = OracleSVM(C=1.0, seed=seed, scale=sc,
+                            pairs_per_context=PAIRS_PER_SAMPLE * cfg.pool).fit([test], [lab])
+            rows["reference: Oracle-SVM on the test pool's own labels"] = ndcg(
+                lab[ranking(own, test)], lab, 1)
+            best = np.argsort(-shared._score(test))  # diagnostic only: never given to a learner
+            rows["reference: the user's s* without its task-specific part"] = ndcg(
+                lab[best], lab, 1)
+            for k, v in rows.items():
+                per.setdefault(k, {}).setdefault(seed, []).append(v)
+    return {k: ex.mean_se([np.mean(v) for v in by_seed.values()]) for k, by_seed in per.items()}

@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 from collections import deque
 from collections.abc import Iterable, Iterator
+from functools import partial
 from itertools import chain
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -104,6 +105,10 @@ class Synset(NamedTuple):
     gloss: str
 
 
+# Synset((fields...)) without the generated ``__new__``'s Python frame: one per data line.
+_new_synset = partial(tuple.__new__, Synset)
+
+
 def lex_id_field(hex_id: str) -> str:
     """A lemma's lex id (one hex digit in the data file) as a sense key writes it: ``00``."""
     return _LEX_ID.get(hex_id) or f"{int(hex_id, 16):02d}"
@@ -138,7 +143,8 @@ def parse_line(key: str, line: str) -> Synset:
         ptrs = list(zip(t[end + 1 : stop : 4], targets, t[end + 4 : stop : 4], strict=True))
         if len(ptrs) != p:
             raise ValueError(f"{p} pointers announced, {len(ptrs)} found")
-        return Synset(key, t[2], int(t[1]), words, t[5:end:2], markers, ptrs, gloss.strip())
+        return _new_synset((key, t[2], int(t[1]), words, t[5:end:2], markers, ptrs,
+                            gloss.strip()))
     except (IndexError, ValueError) as exc:
         raise WordNetError(f"malformed data line for {key}: {line[:80]!r} ({exc})") from None
 
@@ -438,7 +444,7 @@ class WordNet:
             back: list[str] | tuple[()] = ()  # the other end's fields toward this synset
             if mode is INVERSE:
                 line = line_of.get(tk) or self.line(tk)
-                if _fields(line, _FORWARD[etype], sp, needle):
+                if _points(line, _FORWARD[etype], sp, needle):
                     continue  # the forward end owns it
                 src, dst, st = tk, sk, st[2:] + st[:2]
             else:
@@ -473,6 +479,19 @@ class WordNet:
                     if pair not in lemmas:
                         lemmas.append(pair)
         return out
+
+
+def _points(line: str, symbols: tuple[str, ...], pos: str, needle: str) -> bool:
+    """Whether a data ``line`` has a pointer toward the synset of data pos ``pos`` and offset
+    ``needle`` with a symbol in ``symbols`` (``_fields``, stopping at the first)."""
+    bar = line.find(" | ")
+    i = line.find(needle, 0, bar)
+    while i >= 0:
+        p = line[i + 10]  # the pointer's pos
+        if (p == pos or p == "s" and pos == "a") and line[line.rfind(" ", 0, i) + 1 : i] in symbols:
+            return True
+        i = line.find(needle, i + 10, bar)
+    return False
 
 
 def _fields(line: str, symbols: tuple[str, ...], pos: str, needle: str) -> list[str]:

@@ -357,3 +357,15 @@ def test_an_unexplained_taste_is_fixed_per_trajectory(world: SyntheticWorld) -> 
     assert np.array_equal(s(taste, ctx), s(same, ctx))  # deterministic per trajectory
     assert np.std(extra) > 0.3 * np.std(s(linear, ctx))
     assert not np.array_equal(taste.labels(ctx), linear.labels(ctx))
+
+
+def test_experiments_give_their_users_the_configured_judgment() -> None:
+    from dataclasses import replace
+
+    cfg = ex.Config(seeds=(0,), users=2, candidates=6)
+    assert cfg.judgment == "noisy"
+    for judgment in ("truthful", "likert"):
+        got = [u.judgment for _, _, u in ex._runs(replace(cfg, judgment=judgment), (0,))]
+        assert got == [judgment, judgment]
+    with pytest.raises(ValueError, match="unknown judgment 'sloppy'"):
+        list(ex._runs(replace(cfg, judgment="sloppy"), (0,)))

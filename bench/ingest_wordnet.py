@@ -7,7 +7,8 @@ shown without and with it). Also rebuild and cold-start times (from snapshot, fr
 field, every record through the builder's general merge path (what the fast paths replaced;
 the snapshot is the same), for a before / after on one machine.
 
-    .venv/bin/python bench/ingest_wordnet.py [--limit N] [--per-record] [--data-dir DIR] [--json]
+    .venv/bin/python bench/ingest_wordnet.py [--limit N] [--per-record] [--split] [--data-dir DIR]
+        [--json]
 """
 
 from __future__ import annotations
@@ -82,6 +83,28 @@ def pipelined(data_dir: Path, limit: int | None, bulk: bool) -> tuple[float, flo
     return seconds, cpu, edges
 
 
+def _time_builder_parts(engine: Engine) -> dict[str, float]:
+    """Time (CPU) the parts of the drain that are not the builder's own per-record work,
+    by wrapping this engine's KB and store methods (59 calls each: no measurable cost)."""
+    parts = {"bodies read back (KB.queued)": ("kb", "queued"),
+             "ops log + dequeue (KB.mark_applied)": ("kb", "mark_applied"),
+             "store put_nodes": ("store", "put_nodes"), "store put_edges": ("store", "put_edges")}
+    spent = dict.fromkeys(parts, 0.0)
+    for name, (owner, method) in parts.items():
+        target = getattr(engine, owner)
+        inner = getattr(target, method)
+
+        def timed(*args: Any, _inner: Any = inner, _name: str = name, **kw: Any) -> Any:
+            c = time.process_time()
+            try:
+                return _inner(*args, **kw)
+            finally:
+                spent[_name] += time.process_time() - c
+
+        setattr(target, method, timed)
+    return spent
+
+
 def _children_cpu() -> float:
     """CPU seconds of the child processes waited for so far (the builder worker)."""
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -95,6 +118,8 @@ def main() -> None:
     ap.add_argument("--per-record", action="store_true",
                     help="the reference path: schema validation and builder record by record")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--split", action="store_true",
+                    help="also split the builder's CPU: bodies read back, store writes, ops log")
     args = ap.parse_args()
     data_dir = args.data_dir or Path(tempfile.mkdtemp(prefix="robobrain-bench-"))
     if data_dir.exists() and any(data_dir.iterdir()):
@@ -119,7 +144,9 @@ def main() -> None:
         submit_feeds(engine.kb, feeds[i : i + 8], bulk=bulk)
     r["parse_kb_s"], r["parse_kb_cpu_s"] = time.perf_counter() - t1, cpu() - c1
     t2, c2 = time.perf_counter(), cpu()
+    split = _time_builder_parts(engine) if args.split else None
     report = engine.drain(snapshot_when_idle=False)  # applied and recorded: queryable now
+    split = dict(split) if split is not None else None  # the drain's (the timers stay on)
     r["build_s"], r["build_cpu_s"] = time.perf_counter() - t2, cpu() - c2
     r["total_s"], r["total_cpu_s"] = time.perf_counter() - t0, cpu() - c0
     t_snap, c_snap = time.perf_counter(), cpu()
@@ -217,6 +244,11 @@ def main() -> None:
     print(f"  rebuild {r['rebuild_s']:.2f}s | cold start from snapshot "
           f"{r['start_from_snapshot_s']:.2f}s | from replay {r['start_from_replay_s']:.2f}s")
     print(f"  peak RSS {r['peak_rss_mib']:.0f} MiB | KB {r['kb_mib']:.0f} MiB")
+    if split is not None:
+        rest = r["build_cpu_s"] - sum(split.values())
+        parts = " | ".join(f"{name} {cpu:.2f}s" for name, cpu in split.items())
+        print(f"  builder CPU split: {parts} | the rest (the feeds' records: nodes, edges, "
+              f"merges, beliefs, ops) {rest:.2f}s")
 
 
 if __name__ == "__main__":

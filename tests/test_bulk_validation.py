@@ -5,7 +5,10 @@ same error words either way and changes nothing."""
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +19,8 @@ from typer.testing import CliRunner
 
 from api.cli import EXIT_INVALID, app
 from api.routers.feeds import parse_body
-from engine.kb import KB, SEAL
+from engine.kb import KB, SEAL, Submitted, canonical_json, document_id, encode, seal_of
+from engine.kb_protocol import KBProtocol, open_kb
 from ingest.errors import FeedError
 from ingest.parser import feed_body, parse_text, submit_feeds, validate
 
@@ -126,3 +130,34 @@ def test_robobrain_ingest_file_stores_what_the_schema_path_stores(tmp_path):
     result = runner.invoke(app, ["--data-dir", str(data), "ingest", str(bad)],
                            catch_exceptions=False)
     assert result.exit_code == EXIT_INVALID and "did you mean 'CanUse'" in result.stderr
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def any_kb(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[KBProtocol]:
+    url = "sqlite" if request.param == "sqlite" else request.getfixturevalue("postgres_url")
+    kb = open_kb(url, tmp_path / "data")
+    yield kb
+    kb.close()
+
+
+def test_an_encoded_body_is_the_same_document_as_its_dict(any_kb: KBProtocol):
+    body = {"source": "t", "props": {"b": 1, "a": "\u00e9"}, "nodes": [{"handle": "n1",
+                                                                       "ref": "n1"}]}
+    encoded = encode(body)
+    assert encoded.text == canonical_json(body)
+    [first] = any_kb.submit_many([("feed", encoded, "t", None, None)], seal=True)
+    # the content address and the seal are those of "kind\ntext", as before the text was
+    # hashed without joining it
+    text = canonical_json(body)
+    assert first.created and first.id == document_id("feed", body) == hashlib.sha256(
+        f"feed\n{text}".encode()).hexdigest()[:32]
+    [again] = any_kb.submit_many([("feed", body, "t", None, None)], seal=True)
+    assert again == Submitted(first.id, False)  # one document, whichever form it came in
+    doc = any_kb.get(first.id)
+    assert doc is not None and doc.body == body and any_kb.sealed(doc)
+
+
+def test_the_seal_is_the_hmac_of_kind_and_text():
+    key, text = b"k" * 32, canonical_json({"source": "t", "x": "\u00e9" * 3})
+    assert seal_of(key, "feed", text) == hmac.new(key, f"feed\n{text}".encode(),
+                                                  hashlib.sha256).hexdigest()

@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine import input_policy as policy
+from engine.asof import PastGraphs
 from engine.builder import GraphBuilder
 from engine.kb import KB, canonical_json
 from engine.memory import MemoryStore
@@ -298,8 +299,8 @@ def test_wordnet_slice_gives_the_same_graph_through_the_fast_and_the_per_record_
 def test_the_fast_paths_log_reads_back_the_same_through_rebuild_and_restart(tmp_path):
     """The ops log's node and edge rows are stored as field tuples: what its readers get
     (``KB.ops``: explain, undo, search, replicas) is the per-record path's; a rebuild from
-    the KB writes the same log and graph again, and a restart from the snapshot or from a
-    replay of the KB gives the same graph."""
+    the KB writes the same log and graph again; the graph as of a past position, and a
+    restart from the snapshot or from a replay of the KB, give the per-record graph."""
     feeds = list(wordnet_feeds(chunk_size=120, limit=240))
     feeds += [{**f, "source": "wordnet-mirror"} for f in wordnet_feeds(chunk_size=90, limit=90)]
     slow = _ingest(tmp_path, "slow", feeds, fast=False)
@@ -314,6 +315,12 @@ def test_the_fast_paths_log_reads_back_the_same_through_rebuild_and_restart(tmp_
         engine.rebuild()
         assert [(d, [op.to_json() for op in ops]) for _, d, ops in engine.kb.ops()] == log
         assert graph_signature(engine.store) == slow[0]
+        # as of a past position (a replay through the fast paths): the per-record graph of
+        # the documents applied by then
+        past = PastGraphs(engine.kb, tmp_path / "asof", every=2, cache_size=0)
+        middle = len(feeds) // 2
+        assert graph_signature(past.graph(middle)) == _ingest(
+            tmp_path, "slow-middle", feeds[:middle], fast=False)[0]
     finally:
         engine.close()
     warm = Engine(settings)

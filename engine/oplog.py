@@ -34,7 +34,7 @@ class OpFormatError(ValueError):
 
 class NodeOp(NamedTuple):
     """A node added, changed or deleted. A named tuple, not a dataclass: the builder makes one
-    per record of a feed (WordNet: 357,000), and a tuple is built in C (3x cheaper)."""
+    per record of a feed (WordNet: 357,000), and a tuple is built in C."""
 
     kind: str  # +n | ~n | -n
     handle: str
@@ -235,7 +235,8 @@ def added_edges(keys: Iterable[tuple[str, str, str]]) -> list[EdgeOp]:
 def to_json(ops: Iterable[OpRecord]) -> list[Any]:
     """The stored form of a document's records. Node and edge records, nearly all of a large
     feed's, are stored as their field tuples (``["+e", src, type, dst]``, the positional rows
-    ``parse_op`` reads): 2x cheaper to write and 35% smaller than objects (all of WordNet:
-    26 MB instead of 41); every other kind as its object. Readers get the same records."""
+    ``parse_op`` reads): no dict per record, and smaller (bench/ingest_wordnet.py: the KB
+    of all of WordNet 115 MiB instead of 128); every other kind as its object. Readers get
+    the same records."""
     plain = (NodeOp, EdgeOp)
     return [op[:] if type(op) in plain else op.to_json() for op in ops]  # type: ignore[index]

@@ -25,8 +25,9 @@ decide the comparison:
    written from task knowledge.
 5. MMP-online's solver (``--part solver``): Algorithm 2 retrains an SSVM on all feedback
    after each one; ours warm-starts and stops after ``epochs`` = 60 subgradient steps. On
-   the pool, 60 vs 600 steps from scratch at each C: the SSVM objective reached at the end
-   of the session and nDCG@1, i.e. whether early stopping helps or hurts MMP-online.
+   the pool, 60 vs 600 steps from scratch vs Train-SSVM solved to a duality gap
+   (``ConvergedMMP``, block-coordinate Frank-Wolfe) at each C: the SSVM objective reached at
+   the end of the session and nDCG@1, i.e. whether early stopping helps or hurts MMP-online.
 
     .venv/bin/python bench/coactive_why.py            # 4 users x 3 classes x 2 tasks
     .venv/bin/python bench/coactive_why.py --part candidates
@@ -257,8 +258,63 @@ def ssvm_objective(mmp: MMPOnline) -> float:
                                            for e, d, lo in mmp.examples))
 
 
+class ConvergedMMP(MMPOnline):
+    """Algorithm 2 with Train-SSVM solved to a duality gap: block-coordinate Frank-Wolfe on
+    the SSVM dual (Lacoste-Julien et al. 2013), warm-started from the previous feedback's
+    dual, until the gap is below ``tol`` of the objective or after ``max_passes`` passes
+    (``gap`` says how far it got; the demonstration itself is in every block's set: loss 0,
+    so the hinge is max(0, ...) as ``ssvm_objective`` has it)."""
+
+    name = "MMP-online (converged)"
+
+    def __init__(self, C: float = 1.0, *, scale: np.ndarray | None = None, tol: float = 1e-3,
+                 max_passes: int = 300) -> None:
+        super().__init__(C, scale=scale)
+        self.tol, self.max_passes = tol, max_passes
+        self.blocks: list[tuple[np.ndarray, np.ndarray]] = []  # (psi rows, losses) per example
+        self.w_i: list[np.ndarray] = []  # C x a convex combination of the block's psi
+        self.a_i: list[float] = []       # the same combination of its losses
+        self.gap = 0.0
+
+    def _train(self) -> None:
+        while len(self.blocks) < len(self.examples):
+            expanded, demo, loss = self.examples[len(self.blocks)]
+            psi = np.vstack([demo[None, :] - expanded, np.zeros((1, demo.size))])
+            self.blocks.append((psi, np.append(loss, 0.0)))
+            self.w_i.append(np.zeros(demo.size))
+            self.a_i.append(0.0)
+        w = np.sum(self.w_i, axis=0)
+        C = self.C
+        for _ in range(self.max_passes):
+            for i, (psi, loss) in enumerate(self.blocks):
+                j = int(np.argmax(loss - psi @ w))
+                d = self.w_i[i] - C * psi[j]
+                g = float(d @ w - C * (self.a_i[i] - loss[j]))
+                dd = float(d @ d)
+                if g <= 0 or dd <= 0:
+                    continue
+                gamma = min(1.0, g / dd)
+                w = w - gamma * d
+                self.w_i[i] = self.w_i[i] - gamma * d
+                self.a_i[i] += gamma * (loss[j] - self.a_i[i])
+            self.W = w.reshape(self.W.shape)
+            self.gap = self.duality_gap()
+            if self.gap <= self.tol * max(ssvm_objective(self), 1e-9):
+                break
+
+    def duality_gap(self) -> float:
+        """Primal minus dual objective at the current weights (>= 0; 0 at the optimum)."""
+        w = self.W.ravel()
+        gap = 0.0
+        for (psi, loss), w_i, a_i in zip(self.blocks, self.w_i, self.a_i, strict=True):
+            j = int(np.argmax(loss - psi @ w))
+            gap += float((w_i - self.C * psi[j]) @ w - self.C * (a_i - loss[j]))
+        return gap
+
+
 def solver(args: argparse.Namespace) -> None:
-    """Part 5: MMP-online with 60 warm-started steps vs 600 from scratch, on the pool."""
+    """Part 5: MMP-online with 60 warm-started steps vs 600 from scratch vs solved to a
+    duality gap of 0.1% (``ConvergedMMP``), on the pool."""
     users_n = 2 if args.quick else 4
     cfg = ex.Config(world=ex.ManipulationWorld.name, cache_dir=str(args.cache), seeds=(100,),
                     users=users_n, candidates=15, tasks_per_class=1, train_seeds=(100,),
@@ -279,17 +335,23 @@ def solver(args: argparse.Namespace) -> None:
     for c in ex.C_GRID:
         for name, make in (("60 steps, warm start", lambda c=c: MMPOnline(C=c, scale=scale)),
                            ("600 steps, from scratch",
-                            lambda c=c: Converged(C=c, epochs=600, scale=scale))):
-            nd, obj = [], []
+                            lambda c=c: Converged(C=c, epochs=600, scale=scale)),
+                           ("to a duality gap (BCFW)",
+                            lambda c=c: ConvergedMMP(C=c, scale=scale))):
+            nd, obj, gaps = [], [], []
             for _, _, user in runs:
                 for stream in streams:
                     m = make()
                     nd.append(run_online(m, user, stream, ex.REPLACE_TOP).mean()["ndcg@1"])
                     obj.append(ssvm_objective(m))
+                    gaps.append(m.duality_gap() / obj[-1] if isinstance(m, ConvergedMMP)
+                                else float("nan"))
             out[f"C={c:g} {name}"] = {"ndcg@1": float(np.mean(nd)),
-                                      "objective": float(np.mean(obj))}
+                                      "objective": float(np.mean(obj)),
+                                      "gap_over_objective": float(np.mean(gaps))}
             print(f"  C={c:<5g} {name:<24} nDCG@1 {np.mean(nd):.3f}  objective "
-                  f"{np.mean(obj):.2f}", flush=True)
+                  f"{np.mean(obj):.2f}" + (f"  gap {np.mean(gaps):.2%}" if np.isfinite(
+                      np.mean(gaps)) else ""), flush=True)
     args.json.parent.mkdir(parents=True, exist_ok=True)
     path = args.json if args.part == ["solver"] else args.json.with_name(
         args.json.stem + "_solver.json")

@@ -133,3 +133,29 @@ def test_re_rank_or_zero_g_clicks_among_the_top_three_else_corrects(
     assert user.regret_terms(ctx, int(by[5]), fb)[1] > 0  # an improvement on the top
     # the best at the top: nothing to improve
     assert user.feedback(ctx, by, kind) == Feedback(kind, None)
+
+
+def test_the_converged_ssvm_probe_reaches_a_lower_objective_with_a_certificate(
+        world: SyntheticWorld) -> None:
+    # bench/coactive_why.py --part solver: Train-SSVM solved to a duality gap, beside the
+    # 60 warm-started subgradient steps MMP-online takes, on the very same examples
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
+    from coactive_why import ConvergedMMP, ssvm_objective
+
+    [user] = population(1, seed=2)
+    quick, exact = MMPOnline(C=1.0), ConvergedMMP(C=1.0, tol=1e-3)
+    for s in range(8):
+        ctx = world.context("human", "knife", 0, s)
+        fb = user.feedback(ctx, ranking(quick, ctx), "click-one-to-replace-top")
+        quick.update(ctx, int(ranking(quick, ctx)[0]), fb)
+        exact.examples = list(quick.examples)
+        exact._train()
+    assert len(exact.blocks) == 8
+    # weak duality: primal - gap is a lower bound of the optimum, which the 60 steps cannot beat
+    gap = exact.duality_gap()
+    assert gap == pytest.approx(exact.gap) and gap >= -1e-9
+    assert ssvm_objective(exact) - gap <= ssvm_objective(quick) + 1e-9
+    assert ssvm_objective(exact) <= ssvm_objective(quick) + 1e-9

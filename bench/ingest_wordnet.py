@@ -136,6 +136,7 @@ def main() -> None:
         feeds = list(wordnet.wordnet_feeds(settings.wordnet_dir, limit=args.limit))
     r["read_s"], r["read_cpu_s"] = time.perf_counter() - t0, cpu() - c0
     n_edges_spec = sum(len(f["edges"]) for f in feeds)
+    n_node_specs = sum(len(f["nodes"]) for f in feeds)
 
     engine = Engine(settings)
     engine.builder.bulk = bulk
@@ -155,7 +156,8 @@ def main() -> None:
     r["total_with_snapshot_s"] = r["total_s"] + r["snapshot_s"]
     edges = engine.store.count_edges()
     r.update(feeds=len(feeds), nodes=engine.store.count_nodes(), edges=edges,
-             edge_specs=n_edges_spec, rejected=report.rejected)
+             edge_specs=n_edges_spec, node_specs=n_node_specs, ops=report.ops,
+             rejected=report.rejected)
     r["edges_per_s"] = edges / r["total_s"]
     r["build_edges_per_s"] = edges / r["build_s"]
     r["peak_rss_mib"] = peak_rss_mib()
@@ -249,6 +251,9 @@ def main() -> None:
         parts = " | ".join(f"{name} {cpu:.2f}s" for name, cpu in split.items())
         print(f"  builder CPU split: {parts} | the rest (the feeds' records: nodes, edges, "
               f"merges, beliefs, ops) {rest:.2f}s")
+        print(f"  builder records: {r['node_specs']:,} node specs, {r['edge_specs']:,} edge "
+              f"specs -> {r['ops']:,} ops ({r['nodes']:,} new nodes, {r['edges']:,} new edges, "
+              f"{r['ops'] - r['nodes'] - r['edges']:,} other: stored records changed)")
 
 
 if __name__ == "__main__":

@@ -47,6 +47,8 @@ BAD: list[dict[str, Any]] = [
     {**GOOD, "edges": [{"src": "spoon", "type": "IsTypeOf", "dst": "nowhere"}]},
     {**GOOD, "props": {"x": float("inf")}},
     {"source": "partner", "nodes": [{"handle": "a", "colour": "red"}]},
+    {**GOOD, "props": {"x": 2**64}},  # past 64 bits: the serializer's check
+    {**GOOD, "nodes": [*GOOD["nodes"], {"handle": "b\ud800"}]},  # a lone surrogate
 ]
 
 
@@ -91,7 +93,8 @@ def test_post_feeds_stores_what_the_schema_path_stores(client: TestClient, tmp_p
 
 
 @pytest.mark.parametrize("feed", BAD, ids=["edge-type", "empty-name", "dangling", "inf",
-                                           "unknown-field"])
+                                           "unknown-field", "int-past-64-bits",
+                                           "lone-surrogate"])
 def test_a_bad_feed_gets_the_schema_error_words_and_changes_nothing(client: TestClient, feed):
     text = json.dumps(feed)
     with pytest.raises(FeedError) as reference:

@@ -48,8 +48,8 @@ def _plot(ax, curves: dict, names: list[str] | None = None, styles: dict | None 
         m, s = np.array(c["mean"]), np.array(c["se"])
         x = np.arange(1, len(m) + 1)
         label = name + (f" (alpha {c['alpha']:.2f})" if "alpha" in c else "")
-        ax.plot(x, m, (styles or {}).get(name, "-"), label=label)
-        ax.fill_between(x, m - s, m + s, alpha=0.15)
+        line, = ax.plot(x, m, (styles or {}).get(name, "-"), label=label)
+        ax.fill_between(x, m - s, m + s, alpha=0.15, color=line.get_color())
     ax.set_xlabel("# feedbacks")
     ax.grid(alpha=0.3)
 
@@ -236,7 +236,9 @@ def _regret(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa:
         se = r.get("se", [0.0] * len(r["regret"]))
         print(f"  {kind:<26} REG {r['regret'][9]:.2f}±{se[9]:.2f} / "
               f"{r['regret'][-1]:.2f}±{se[-1]:.2f}   bound {r['bound'][9]:.1f} / "
-              f"{r['bound'][-1]:.1f}   ratio at 60 {r['bound'][-1] / r['regret'][-1]:.0f}")
+              f"{r['bound'][-1]:.1f}   ratio at 60 {r['bound'][-1] / r['regret'][-1]:.0f}; "
+              f"REG_T <= bound at every T: "
+              f"{all(g <= b for g, b in zip(r['regret'], r['bound'], strict=True))}")
     results.update(regret=reg)
 
 

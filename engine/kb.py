@@ -285,18 +285,23 @@ class KB:
         HMAC of its kind and canonical body under this KB's secret (``sealed``). A mark in
         ``meta`` is only data anyone can copy; the seal cannot be made without the secret."""
         now = time.time() if received_at is None else received_at
+        rows = []
+        for kind, body, source, meta, original in docs:  # all written before the write lock
+            text = body_text(body)
+            if seal:
+                meta = {**(meta or {}), SEAL: self._seal(kind, text)}
+            rows.append((_digest(kind, text), kind, source, now, canonical_json(meta or {}), text,
+                         original))
+        # Only the statements hold SQLite's write lock (BEGIN IMMEDIATE), not the JSON, the
+        # hashes and the seals of a large batch: other writers (API processes, the builder
+        # marking its work) wait for the rows alone.
         out: list[Submitted] = []
         with self._lock, self._tx() as db:
-            for kind, body, source, meta, original in docs:
-                text = body_text(body)
-                doc_id = _digest(kind, text)
-                if seal:
-                    meta = {**(meta or {}), SEAL: self._seal(kind, text)}
+            for row in rows:
                 cur = db.execute(
                     "INSERT OR IGNORE INTO documents (id, kind, source, received_at, meta, body, "
-                    "original) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                    (doc_id, kind, source, now, canonical_json(meta or {}), text, original),
-                )
+                    "original) VALUES (?, ?, ?, ?, ?, ?, ?)", row)
+                doc_id = row[0]
                 created = cur.rowcount == 1
                 if created:
                     db.execute(

@@ -517,3 +517,24 @@ def test_review_books_open_in_the_kb_file_or_a_named_file_beside_it(kb: KB, tmp_
     finally:
         own.close()
         gaps.close()
+
+
+def test_a_batch_is_written_to_json_before_the_write_lock(tmp_path: Path) -> None:
+    """The JSON, hashes and seals of a batch are made before SQLite's write lock is taken:
+    a body that cannot be written is refused at once, while another writer holds the lock,
+    not after the 30 s busy timeout; and nothing is stored."""
+    kb = KB(tmp_path / "kb.sqlite")
+    other = sqlite3.connect(tmp_path / "kb.sqlite", isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")  # another process's write transaction
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(InputRejected):
+            kb.submit_many([("feed", {"source": "s", "nodes": [{"handle": "a"}]}, "s", None,
+                             None), ("feed", {"source": "s", "x": 2**64}, "s", None, None)],
+                           seal=True)
+        assert time.monotonic() - t0 < 5
+    finally:
+        other.execute("ROLLBACK")
+        other.close()
+    assert kb.counts() == {} and kb.queue_length() == 0
+    kb.close()

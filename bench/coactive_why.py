@@ -48,6 +48,9 @@ MMP-online's nDCG@1 (nDCG@3), and how the feedback compares with the top and the
    in phi explains (``population(unexplained=)``: 0, 0.5, 1 of the linear score's spread).
 8. ``top3``: the expert labels at ranks 1, 2, 3 of what TPP and MMP-online show, against the
    ideal: where TPP's nDCG@3 lags.
+9. ``noise``: noisy users perceiving s* with 0.1 or 0.6 (default 0.3) of the context's score
+   spread as noise: does more slack hurt MMP-online more than TPP? (to its own JSON,
+   ``--json bench/results/coactive_why_noise.json``, to keep parts 6-8's)
 
     .venv/bin/python bench/coactive_why.py --part users realizability top3
 """
@@ -108,14 +111,14 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache")
     ap.add_argument("--part", nargs="*", default=["feedback", "units"],
                     choices=["feedback", "units", "candidates", "protocol", "solver",
-                             "users", "realizability", "top3"],
+                             "users", "realizability", "top3", "noise"],
                     help="which diagnostics (default: feedback and units, on the pybullet "
                     "world)")
     ap.add_argument("--json", type=Path, default=None, help="default: bench/results/"
                     "coactive_why.json (coactive_why_candidates.json for that part alone; "
                     "coactive_why_probes.json for parts 6-8)")
     args = ap.parse_args()
-    only_probes = set(args.part) <= {"users", "realizability", "top3"}
+    only_probes = set(args.part) <= {"users", "realizability", "top3", "noise"}
     args.probe_json = args.json if args.json is not None and only_probes else (
         ROOT / "bench" / "results" / "coactive_why_probes.json")
     if args.json is None:
@@ -128,7 +131,7 @@ def main() -> None:
         protocol(args)
     if "solver" in args.part:
         solver(args)
-    probes = [p for p in ("users", "realizability", "top3") if p in args.part]
+    probes = [p for p in ("users", "realizability", "top3", "noise") if p in args.part]
     if probes:
         run_probes(args, probes)
     if {"feedback", "units"} & set(args.part):
@@ -521,6 +524,9 @@ def run_probes(args: argparse.Namespace, parts: list[str]) -> None:
                     f"{a:.2f} ({b:.2f})" for a, b in zip(r["labels_at_1_2_3"],
                                                          r["ideal_labels_1_2_3"], strict=True)))
         out["top3"] = {n: {c: res[n][c] for c in TASK_CLASSES} for n in ("TPP", "MMP-online")}
+    if "noise" in parts:
+        print(f"9. more or less perception noise (noisy users; 0.3 is the default): {head}")
+        out["noise"] = [probe(args, f"noise {n:g}", noise=n) for n in (0.1, 0.6)]
     out["wall_s"] = time.perf_counter() - t0
     print(f"\nwall time {out['wall_s']:.1f} s")
     path = args.probe_json

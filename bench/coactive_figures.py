@@ -10,6 +10,8 @@
 - Regret: TPP's average regret REG_T and eq. A.2's bound (tightest alpha, measured slacks).
 - Transfer (a diagnostic, no figure): what other tasks' labels or feedback are worth on
   Fig. 2.12's new tasks before any feedback (Oracle-SVM's C and pairs, references).
+- Adaptation (a diagnostic, no figure): pre-trained TPP's weights rescaled (the same first
+  ranking, another step size), to see why it adapts slower than an untrained one.
 
 Every figure runs on Table 2.1's labelled-pool protocol (``learners/coactive/figures.py``:
 ``--pool`` samples of 15 OMPL candidates per task, re-ranked at every feedback); ``--pool 0``
@@ -39,7 +41,7 @@ from learners.coactive import experiments as ex  # noqa: E402
 from learners.coactive import figures as fg  # noqa: E402
 
 OUT = ROOT / "bench" / "results"
-PARTS = ("fig2_10", "fig2_11", "fig2_12", "regret", "transfer")
+PARTS = ("fig2_10", "fig2_11", "fig2_12", "regret", "transfer", "adaptation")
 
 
 def _plot(ax, curves: dict, names: list[str] | None = None, styles: dict | None = None) -> None:
@@ -107,7 +109,8 @@ def main() -> None:
         return args.only is None or part in args.only
 
     for part, run in (("fig2_10", _fig2_10), ("fig2_11", _fig2_11), ("fig2_12", _fig2_12),
-                      ("regret", _regret), ("transfer", _transfer)):
+                      ("regret", _regret), ("transfer", _transfer),
+                      ("adaptation", _adaptation)):
         if want(part):
             run(cfg, args.out, sfx, plt, times, results, shuffle=shuffle)
             configs[part] = {**cfg.__dict__, "pretrain_tasks": fg.PRETRAIN_TASKS,
@@ -254,6 +257,20 @@ def _transfer(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noq
     for name, ms in rows.items():
         print(f"  {name:<58} {_pm(ms)}")
     results.update(transfer=rows)
+
+
+def _adaptation(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001, ARG001
+    if not cfg.pool:
+        print("adaptation: a diagnostic of the pool protocol only (--pool > 0)")
+        return
+    t = time.perf_counter()
+    rows = fg.adaptation(cfg)
+    times["adaptation"] = time.perf_counter() - t
+    print(f"Adaptation on Fig. 2.12's new tasks (TPP, nDCG@1, ± s.e. over {len(cfg.seeds)} "
+          "seeds; pre-trained weights rescaled: the same first ranking, another step size):")
+    for name, ms in rows.items():
+        print(f"  {name:<52} {_pm(ms)}")
+    results.update(adaptation=rows)
 
 
 if __name__ == "__main__":

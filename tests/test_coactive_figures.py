@@ -121,3 +121,11 @@ def test_the_transfer_diagnostic_has_its_references() -> None:
         assert 0 < mean <= 1 and se == 0.0, name
     assert {"Geometric", "TPP after pre-training", "first candidate of the planner's order",
             "reference: the user's s* without its task-specific part"} <= set(rows)
+
+
+def test_rescaled_pre_trained_weights_rank_alike_at_first() -> None:
+    rows = fg.adaptation(replace(TINY, seeds=(0,)), scales=(1.0, 0.1), pretrain_tasks=3)
+    assert rows["pre-trained, weights x 1: feedback 1"] == rows[
+        "pre-trained, weights x 0.1: feedback 1"]  # scaling w keeps its ranking
+    assert rows["||W|| after pre-training"][0] > 0
+    assert {f"untrained: feedbacks {r}" for r in ("1-10", "16-20")} <= set(rows)

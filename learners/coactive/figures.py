@@ -26,7 +26,7 @@ from learners.coactive.session import Session, regret_bound, run_online
 from learners.coactive.sim import ManipulationWorld
 from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
 
-__all__ = ["PRETRAIN_START", "PRETRAIN_TASKS", "shuffled", "transfer", "TEST_START", "feedback_types", "generalization",
+__all__ = ["PRETRAIN_START", "PRETRAIN_TASKS", "adaptation", "shuffled", "transfer", "TEST_START", "feedback_types", "generalization",
            "oracle_crossover", "pretrain_pools", "regret", "test_task", "training_tasks"]
 
 World = SyntheticWorld | ManipulationWorld
@@ -319,4 +319,41 @@ def transfer(cfg: ex.Config, *, pretrain_tasks: int = PRETRAIN_TASKS) -> dict:
                 lab[best], lab, 1)
             for k, v in rows.items():
                 per.setdefault(k, {}).setdefault(seed, []).append(v)
+    return {k: ex.mean_se([np.mean(v) for v in by_seed.values()]) for k, by_seed in per.items()}
+
+
+def adaptation(cfg: ex.Config, *, scales: tuple[float, ...] = (1.0, 0.3, 0.1),
+               pretrain_tasks: int = PRETRAIN_TASKS) -> dict:
+    """Why pre-trained TPP adapts slower on Fig. 2.12's new tasks (a diagnostic): the same
+    pre-trained weights multiplied by each of ``scales`` (a perceptron's weights times c is
+    its step size divided by c: the ranking at the start is unchanged), with the weight norm
+    after pre-training and the size of one update on the new task. ``{row: (mean, s.e.)}``
+    for nDCG@1 at feedback 1, over feedbacks 1-10 and 16-20."""
+    setting = "new object and environment"
+    sc = ex.learner_scale(cfg)
+    per: dict[str, dict[int, list[float]]] = {}
+
+    def add(name: str, seed: int, value: float) -> None:
+        per.setdefault(name, {}).setdefault(seed, []).append(value)
+
+    for seed, world, user in ex._runs(cfg, cfg.seeds):
+        for cls in TASK_CLASSES:
+            pools = pretrain_pools(cfg, world, setting, cls, pretrain_tasks)
+            pre = TPP(scale=sc)
+            run_online(pre, user, _pretrain_stream(cfg, pools), ex.REPLACE_TOP)
+            stream = [_test_pool(cfg, world, cls, setting, True)] * cfg.iterations
+            add("||W|| after pre-training", seed, float(np.linalg.norm(pre.W)))
+            z = pre.expanded(stream[0])
+            add("||one update|| on the new task (median pair)", seed, float(np.median(
+                np.linalg.norm(z[:, None, :] - z[None, :8, :], axis=2))))
+            runs = [("untrained", TPP(scale=sc))]
+            for c in scales:
+                tpp = TPP(scale=sc)
+                tpp.W = pre.W * c
+                runs.append((f"pre-trained, weights x {c:g}", tpp))
+            for name, learner in runs:
+                got = run_online(learner, user, stream, ex.REPLACE_TOP).ndcg1
+                add(f"{name}: feedback 1", seed, got[0])
+                add(f"{name}: feedbacks 1-10", seed, float(np.mean(got[:10])))
+                add(f"{name}: feedbacks 16-20", seed, float(np.mean(got[15:20])))
     return {k: ex.mean_se([np.mean(v) for v in by_seed.values()]) for k, by_seed in per.items()}

@@ -206,7 +206,8 @@ class User:
             phi = ctx.phi[top] + step * (ctx.phi[target] - ctx.phi[top])
             return Feedback(kind, None, phi)
         # a real joint-space edit: of the waypoints tried, the one the user perceives
-        # best, if it truly improves on the top (else the user gives up: no feedback)
+        # best, if it improves on the top as the user judges (noisy: perceived better;
+        # truthful: truly better; likert: a higher grade), else no feedback
         options = ctx.correct(top, target, step)
         if not options:
             return Feedback(kind, None)

@@ -313,14 +313,14 @@ def test_waypoint_correction_on_the_pybullet_world_edits_real_trajectories(tmp_p
     # the features are the planner's of an edited trajectory, not an interpolation of phi
     blend = ctx.phi[0] + 0.5 * (ctx.phi[1] - ctx.phi[0])
     assert not any(np.allclose(o, blend) for o in options)
-    [user] = population(1, seed=0, task_specific=0.0)
+    [user] = population(1, seed=0, task_specific=0.0, judgment="truthful")  # truly better
     gains = []
     for s in range(4):
         c = world.context("environment", "mug", 0, s)
         fb = user.feedback(c, np.arange(c.n), "waypoint-correction")
         if fb.phi is not None:
             gains.append(user.regret_terms(c, 0, fb)[1])
-    assert all(g > 0 for g in gains)
+    assert gains and all(g > 0 for g in gains)
 
 
 def test_a_context_cached_without_trajectories_is_resampled_for_a_correction(tmp_path) -> None:

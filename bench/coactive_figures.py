@@ -114,7 +114,8 @@ def main() -> None:
         if want(part):
             run(cfg, args.out, sfx, plt, times, results, shuffle=shuffle)
             configs[part] = {**cfg.__dict__, "pretrain_tasks": fg.PRETRAIN_TASKS,
-                             "shuffled_test_pools": shuffle and part in ("fig2_10", "fig2_12"),
+                             "shuffled_test_pools": bool(shuffle and cfg.pool
+                                                         and part in ("fig2_10", "fig2_12")),
                              "ran": time.strftime("%Y-%m-%d %H:%M UTC",
                                                                    time.gmtime())}
     wall = time.perf_counter() - t0
@@ -124,8 +125,14 @@ def main() -> None:
                                  "times_s": times}, default=list))
 
 
+def _order(cfg: ex.Config, shuffle: bool) -> str:
+    if not cfg.pool:
+        return "fresh candidates"
+    return ("shuffled" if shuffle else "planner-ordered") + " test pools"
+
+
 def _pm(ms: tuple[float, float] | list[float]) -> str:
-    return f"{ms[0]:.3f}±{ms[1]:.3f}"
+    return f"{ms[0]:.3f}±{ms[1]:.3f}" if np.isfinite(ms[1]) else f"{ms[0]:.3f} (s.e. n/a)"
 
 
 def _fig2_10(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001
@@ -148,14 +155,14 @@ def _fig2_10(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa
     fig.savefig(out / f"coactive_fig2_10{sfx}.png", dpi=110)
     plt.close(fig)
     print(f"Fig. 2.10 (nDCG@3 at feedback 1 / mean over {cfg.iterations}, ± s.e. over "
-          f"{len(cfg.seeds)} seeds, {'shuffled' if shuffle else 'planner-ordered'} test pools; "
+          f"{len(cfg.seeds)} seeds, {_order(cfg, shuffle)}; "
           f"MMP-online C = {mmp_c:g} from the training world):")
     for setting in ex.SETTINGS:
         print(f"  {setting}:")
         for n in styles:
             c = gen[setting][n]
             first = c.get("first", (c["mean"][0], c["se"][0]))
-            avg = c.get("avg", (float(np.mean(c["mean"])), 0.0))
+            avg = c.get("avg", (float(np.mean(c["mean"])), float("nan")))
             print(f"    {n:<24} {_pm(first)} / {_pm(avg)}   last 5 "
                   f"{np.mean(c['mean'][-5:]):.3f}")
     results.update(fig2_10=gen, mmp_c=mmp_c)
@@ -181,7 +188,7 @@ def _fig2_11(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa
     for kind, c in fb.items():
         diff = (np.array(c["seed_avg"]) - np.array(fb[weakest]["seed_avg"])
                 if "seed_avg" in c else np.zeros(1))
-        avg = c.get("avg", (float(np.mean(c["mean"])), 0.0))
+        avg = c.get("avg", (float(np.mean(c["mean"])), float("nan")))
         first = c.get("first", (c["mean"][0], c["se"][0]))
         print(f"  {kind:<26} {_pm(first)} / {_pm(avg)}  reach {c.get('reach')}  "
               f"alpha {c['alpha']:.3f}  slack {c['slack']:.3f}  vs {weakest} "
@@ -203,13 +210,13 @@ def _fig2_12(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa
     plt.close(fig)
     o = oracle["Oracle-SVM"]
     print(f"Fig. 2.12 (nDCG@1 mean over {cfg.iterations} feedbacks ± s.e. over "
-          f"{len(cfg.seeds)} seeds, {'shuffled' if shuffle else 'planner-ordered'} test pools; Oracle-SVM C per seed, user and class {oracle['oracle_c']}):")
-    print(f"  Oracle-SVM {_pm(o.get('avg', (float(np.mean(o['mean'])), 0.0)))} (flat)")
+          f"{len(cfg.seeds)} seeds, {_order(cfg, shuffle)}; Oracle-SVM C per seed, user and class {oracle['oracle_c']}):")
+    print(f"  Oracle-SVM {_pm(o.get('avg', (float(np.mean(o['mean'])), float('nan'))))} (flat)")
     for name in ("TPP untrained", "TPP pre-trained"):
         c = oracle[name]
         per_task = c.get("task_crossovers")
         print(f"  {name:<16} feedback 1 {c['mean'][0]:.3f}, mean "
-              f"{_pm(c.get('avg', (float(np.mean(c['mean'])), 0.0)))}, last 10 "
+              f"{_pm(c.get('avg', (float(np.mean(c['mean'])), float('nan'))))}, last 10 "
               f"{np.mean(c['mean'][-10:]):.3f}; crossover (3-feedback moving average stays "
               f"above the oracle) at {c['crossover']} (paper: about 5)"
               + (f"; per task {per_task}" if per_task is not None else ""))

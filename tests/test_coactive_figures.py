@@ -129,3 +129,13 @@ def test_rescaled_pre_trained_weights_rank_alike_at_first() -> None:
         "pre-trained, weights x 0.1: feedback 1"]  # scaling w keeps its ranking
     assert rows["||W|| after pre-training"][0] > 0
     assert {f"untrained: feedbacks {r}" for r in ("1-10", "16-20")} <= set(rows)
+
+
+def test_fig2_11_on_fresh_candidates_is_the_earlier_function_with_errors() -> None:
+    fresh = replace(TINY, pool=0)
+    kinds = (ex.REPLACE_TOP, "approximate-argmax")
+    ours, theirs = fg.feedback_types(fresh, kinds), ex.feedback_types(fresh, kinds)
+    for kind in kinds:
+        assert ours[kind]["mean"] == theirs[kind]["mean"]
+        assert ours[kind]["alpha"] == theirs[kind]["alpha"]
+        assert len(ours[kind]["seed_avg"]) == len(TINY.seeds)

@@ -167,14 +167,10 @@ def curves(per: dict[str, dict[int, list[list[float]]]]) -> dict:
 def feedback_types(cfg: ex.Config, kinds: tuple[str, ...] = (
         ex.REPLACE_TOP, "click-one-from-5", "approximate-argmax", "waypoint-correction"),
         level: float = 0.85) -> dict:
-    """nDCG@1 per feedback of untrained TPP per feedback kind on Table 2.1's tasks and pools,
-    with the measured alpha and mean slack, and the feedbacks needed for the 3-feedback
-    moving average to stay at or above ``level`` ('reach')."""
-    if not cfg.pool:
-        out = ex.feedback_types(cfg, kinds)
-        for kind in kinds:
-            out[kind]["reach"] = ex.crossover(out[kind]["mean"], level)
-        return out
+    """nDCG@1 per feedback of untrained TPP per feedback kind on Table 2.1's tasks and pools
+    (``pool`` 0: the same tasks' fresh samples, as ``experiments.feedback_types``), with the
+    measured alpha and mean slack, and the feedbacks needed for the 3-feedback moving
+    average to stay at or above ``level`` ('reach')."""
     per: dict[str, dict[int, list[list[float]]]] = {k: {} for k in kinds}
     alphas: dict[str, list[float]] = {k: [] for k in kinds}
     slacks: dict[str, list[float]] = {k: [] for k in kinds}

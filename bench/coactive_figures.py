@@ -243,7 +243,7 @@ def _regret(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa:
     plt.close(fig)
     print("Regret (T = 10 / 60, ± s.e. over seeds) and eq. A.2 bound:")
     for kind, r in reg.items():
-        se = r.get("se", [0.0] * len(r["regret"]))
+        se = r.get("se", [float("nan")] * len(r["regret"]))  # the fresh protocol gives none
         print(f"  {kind:<26} REG {r['regret'][9]:.2f}±{se[9]:.2f} / "
               f"{r['regret'][-1]:.2f}±{se[-1]:.2f}   bound {r['bound'][9]:.1f} / "
               f"{r['bound'][-1]:.1f}   ratio at 60 {r['bound'][-1] / r['regret'][-1]:.0f}; "

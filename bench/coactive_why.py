@@ -51,6 +51,9 @@ MMP-online's nDCG@1 (nDCG@3), and how the feedback compares with the top and the
 9. ``noise``: noisy users perceiving s* with 0.1 or 0.6 (default 0.3) of the context's score
    spread as noise: does more slack hurt MMP-online more than TPP? (to its own JSON,
    ``--json bench/results/coactive_why_noise.json``, to keep parts 6-8's)
+10. ``margin``: MMP-online with a 0/1 loss instead of the L2 feature distance (truthful
+   users), ranks 1-3: is the loss what puts good trajectories at ranks 2-3? (``--json
+   bench/results/coactive_why_margin.json``)
 
     .venv/bin/python bench/coactive_why.py --part users realizability top3
 """
@@ -111,14 +114,14 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=ROOT / "bench" / "out" / "coactive_cache")
     ap.add_argument("--part", nargs="*", default=["feedback", "units"],
                     choices=["feedback", "units", "candidates", "protocol", "solver",
-                             "users", "realizability", "top3", "noise"],
+                             "users", "realizability", "top3", "noise", "margin"],
                     help="which diagnostics (default: feedback and units, on the pybullet "
                     "world)")
     ap.add_argument("--json", type=Path, default=None, help="default: bench/results/"
                     "coactive_why.json (coactive_why_candidates.json for that part alone; "
                     "coactive_why_probes.json for parts 6-8)")
     args = ap.parse_args()
-    only_probes = set(args.part) <= {"users", "realizability", "top3", "noise"}
+    only_probes = set(args.part) <= {"users", "realizability", "top3", "noise", "margin"}
     args.probe_json = args.json if args.json is not None and only_probes else (
         ROOT / "bench" / "results" / "coactive_why_probes.json")
     if args.json is None:
@@ -131,7 +134,8 @@ def main() -> None:
         protocol(args)
     if "solver" in args.part:
         solver(args)
-    probes = [p for p in ("users", "realizability", "top3", "noise") if p in args.part]
+    probes = [p for p in ("users", "realizability", "top3", "noise", "margin")
+              if p in args.part]
     if probes:
         run_probes(args, probes)
     if {"feedback", "units"} & set(args.part):
@@ -428,10 +432,23 @@ class Recorder:
         return getattr(self.inner, name)
 
 
+class MMPZeroOneLoss(MMPOnline):
+    """MMP-online with a 0/1 loss: the demonstration must beat every other candidate by the
+    same margin 1, not by the L2 feature distance of each candidate to it (part 10, an
+    ablation, not Algorithm 2; a zero margin would never move w from 0)."""
+
+    name = "MMP-online with a 0/1 loss"
+
+    def _train(self) -> None:
+        self.examples = [(e, d, (lo > 1e-12).astype(float)) for e, d, lo in self.examples]
+        super()._train()
+
+
 def probe(args: argparse.Namespace, label: str, judgment: str = "noisy",
-          **user_kw: float) -> dict:
+          mmp: type[MMPOnline] = MMPOnline, **user_kw: float) -> dict:
     """TPP and MMP-online (C from world 100; also every C on the probe worlds, for the
-    hindsight choice) with one user model: per class nDCG@1 / @3 and the feedback's quality."""
+    hindsight choice) with one user model: per class nDCG@1 / @3 and the feedback's quality.
+    ``mmp``: the MMP-online class (part 10's ablation)."""
     users_n, tasks = (2, 1) if args.quick else (4, 2)
     seeds = (101,) if args.quick else (101, 102)
     cfg = ex.Config(world=ex.ManipulationWorld.name, cache_dir=str(args.cache), seeds=seeds,
@@ -452,11 +469,11 @@ def probe(args: argparse.Namespace, label: str, judgment: str = "noisy",
         return per
 
     train = {c: sessions(cfg.train_seeds, range(1), 50_000,
-                         lambda c=c: MMPOnline(C=c, scale=scale)) for c in ex.C_GRID}
+                         lambda c=c: mmp(C=c, scale=scale)) for c in ex.C_GRID}
     c_train = max(ex.C_GRID, key=lambda c: np.mean([s.mean()["ndcg@3"] for v in
                                                    train[c].values() for s, _ in v]))
     runs = {f"MMP C={c:g}": sessions(seeds, range(tasks), 10_000,
-                                     lambda c=c: MMPOnline(C=c, scale=scale))
+                                     lambda c=c: mmp(C=c, scale=scale))
             for c in ex.C_GRID}
     runs["TPP"] = sessions(seeds, range(tasks), 10_000, lambda: TPP(scale=scale))
     c_hind = max(ex.C_GRID, key=lambda c: np.mean([s.mean()["ndcg@1"] for v in
@@ -527,6 +544,16 @@ def run_probes(args: argparse.Namespace, parts: list[str]) -> None:
     if "noise" in parts:
         print(f"9. more or less perception noise (noisy users; 0.3 is the default): {head}")
         out["noise"] = [probe(args, f"noise {n:g}", noise=n) for n in (0.1, 0.6)]
+    if "margin" in parts:
+        print("10. MMP-online with a 0/1 loss (truthful users): labels at ranks 1 / 2 / 3 "
+              "(ideal), and " + head)
+        res = probe(args, "truthful, 0/1 loss", judgment="truthful", mmp=MMPZeroOneLoss)
+        for cls in TASK_CLASSES:
+            r = res["MMP-online"][cls]
+            print(f"    MMP-online, 0/1 loss {cls:<13} " + " / ".join(
+                f"{a:.2f} ({b:.2f})" for a, b in zip(r["labels_at_1_2_3"],
+                                                     r["ideal_labels_1_2_3"], strict=True)))
+        out["margin"] = res
     out["wall_s"] = time.perf_counter() - t0
     print(f"\nwall time {out['wall_s']:.1f} s")
     path = args.probe_json

@@ -114,15 +114,20 @@ def main() -> None:
         if want(part):
             run(cfg, args.out, sfx, plt, times, results, shuffle=shuffle)
             configs[part] = {**cfg.__dict__, "pretrain_tasks": fg.PRETRAIN_TASKS,
-                             "shuffled_test_pools": bool(shuffle and cfg.pool
-                                                         and part in ("fig2_10", "fig2_12")),
-                             "ran": time.strftime("%Y-%m-%d %H:%M UTC",
-                                                                   time.gmtime())}
+                             "shuffled_test_pools": _shuffled_part(part, cfg, shuffle),
+                             "ran": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     wall = time.perf_counter() - t0
     print("wall time " + ", ".join(f"{k} {v:.1f} s" for k, v in times.items())
           + f"; total {wall:.1f} s")
     store.write_text(json.dumps({"config": cfg.__dict__, **results, "wall_s": wall,
                                  "times_s": times}, default=list))
+
+
+def _shuffled_part(part: str, cfg: ex.Config, shuffle: bool) -> bool:
+    """Whether ``part`` ranked shuffled test pools (the two diagnostics always do)."""
+    if not cfg.pool:
+        return False
+    return part in ("transfer", "adaptation") or (shuffle and part in ("fig2_10", "fig2_12"))
 
 
 def _order(cfg: ex.Config, shuffle: bool) -> str:

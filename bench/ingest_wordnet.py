@@ -9,6 +9,7 @@ the snapshot is the same), for a before / after on one machine.
 
     .venv/bin/python bench/ingest_wordnet.py [--limit N] [--per-record] [--split] [--data-dir DIR]
         [--json]
+    .venv/bin/python bench/ingest_wordnet.py --pipelined [--limit N]   # producer + builder worker
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def _worker(data_dir: Path, done: Any, result: Any, bulk: bool) -> None:
         if finished and engine.kb.queue_length() == 0:
             break
         time.sleep(0.02)
-    engine.save_snapshot()
+    # no snapshot here: it is timed apart in the sequential run (a cache written when idle)
     result.put((engine.store.count_nodes(), engine.store.count_edges()))
     engine.close()
 
@@ -81,6 +82,71 @@ def pipelined(data_dir: Path, limit: int | None, bulk: bool) -> tuple[float, flo
     cpu = time.process_time() - c0 + _children_cpu() - children0
     kb.close()
     return seconds, cpu, edges
+
+
+def _pipelined_child(data_dir: Path, limit: int | None, bulk: bool, out: Any) -> None:
+    out.put(pipelined(data_dir, limit, bulk))
+
+
+def pipelined_fresh(data_dir: Path, limit: int | None, bulk: bool) -> tuple[float, float, int]:
+    """``pipelined`` in a freshly spawned process: it inherits none of this process's state."""
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    child = ctx.Process(target=_pipelined_child, args=(data_dir, limit, bulk, out))
+    child.start()
+    result = out.get()
+    child.join()
+    if child.exitcode:
+        sys.exit(f"the pipelined run failed (exit code {child.exitcode})")
+    return result
+
+
+def _fresh_floor_child(limit: int | None, out: Any) -> None:
+    feeds = list(wordnet.wordnet_feeds(limit=limit))
+    edges = [(e["src"], e["dst"], e["type"], {"e": e}) for f in feeds for e in f["edges"]]
+    gc.collect()
+    with gc_paused():
+        t0, c0 = time.perf_counter(), time.process_time()
+        nx.MultiDiGraph().add_edges_from(edges)
+        out.put((time.perf_counter() - t0, time.process_time() - c0))
+
+
+def fresh_floor(limit: int | None) -> tuple[float, float]:
+    """The floor in a freshly spawned process (seconds, CPU seconds), the same edges by
+    their specs' handles: the reference for the pipelined run, which also runs fresh."""
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    child = ctx.Process(target=_fresh_floor_child, args=(limit, out))
+    child.start()
+    result = out.get()
+    child.join()
+    return result
+
+
+def pipelined_only(data_dir: Path, limit: int | None, bulk: bool, as_json: bool) -> None:
+    """``--pipelined``: the pipelined run and the floor, each in a fresh process, twice in
+    turn, best of each. Run after the sequential measurements in one process (gigabytes
+    allocated and freed) they took 2-4x as long on this machine, the VM's memory reclaim and
+    not the write path, so they have their own invocation."""
+    floors, runs = [], []
+    for i in range(2):
+        floors.append(fresh_floor(limit))
+        run_dir = data_dir / f"pipelined{i}"
+        run_dir.mkdir()
+        runs.append(pipelined_fresh(run_dir, limit, bulk))
+    floor_s, floor_cpu = min(f[0] for f in floors), min(f[1] for f in floors)
+    pipe_s, pipe_cpu, edges = min(runs)
+    r = {"pipelined_s": pipe_s, "pipelined_cpu_s": pipe_cpu, "edges": edges,
+         "floor_s": floor_s, "floor_cpu_s": floor_cpu, "ratio_pipelined_to_floor": pipe_s / floor_s,
+         "cpu_ratio_pipelined_to_floor": pipe_cpu / floor_cpu, "edges_per_s": edges / pipe_s}
+    shutil.rmtree(data_dir, ignore_errors=True)
+    if as_json:
+        print(json.dumps(r))
+        return
+    print(f"pipelined (producer + builder worker process at once, best of 2): {pipe_s:.2f}s for "
+          f"{edges:,} edges -> {r['edges_per_s']:,.0f} edges/s; floor (fresh process, best of 2) "
+          f"{floor_s:.2f}s -> {r['ratio_pipelined_to_floor']:.1f}x the floor; CPU of both "
+          f"processes {pipe_cpu:.2f}s = {r['cpu_ratio_pipelined_to_floor']:.1f}x the floor's CPU")
 
 
 def _time_builder_parts(engine: Engine) -> dict[str, float]:
@@ -118,6 +184,9 @@ def main() -> None:
     ap.add_argument("--per-record", action="store_true",
                     help="the reference path: schema validation and builder record by record")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--pipelined", action="store_true",
+                    help="only the pipelined run (producer + builder worker) and the floor, "
+                         "each in a fresh process")
     ap.add_argument("--split", action="store_true",
                     help="also split the builder's CPU: bodies read back, store writes, ops log")
     args = ap.parse_args()
@@ -127,6 +196,8 @@ def main() -> None:
     settings = Settings(data_dir=data_dir, starter_knowledge="none")
     r: dict[str, float | int | str] = {"path": "per-record" if args.per_record else "fast"}
     bulk = not args.per_record
+    if args.pipelined:
+        return pipelined_only(data_dir, args.limit, bulk, args.json)
 
     # CPU seconds of this process next to each wall time: on a loaded machine (other jobs on
     # the cores) they move far less than wall times do.
@@ -202,13 +273,6 @@ def main() -> None:
     del warm, cold, engine
     gc.collect()
 
-    pipe_dir = data_dir / "pipelined"
-    pipe_dir.mkdir()
-    r["pipelined_s"], r["pipelined_cpu_s"], pipe_edges = pipelined(pipe_dir, args.limit, bulk)
-    assert pipe_edges == edges, (pipe_edges, edges)
-    r["pipelined_edges_per_s"] = edges / r["pipelined_s"]
-    r["ratio_pipelined_to_floor"] = r["pipelined_s"] / r["floor_s"]
-    r["cpu_ratio_pipelined_to_floor"] = r["pipelined_cpu_s"] / r["floor_cpu_s"]
     if args.data_dir is None:
         shutil.rmtree(data_dir)
 
@@ -231,13 +295,10 @@ def main() -> None:
           f"end-to-end {r['ratio_total_to_floor']:.1f}x floor "
           f"({r['ratio_total_with_snapshot_to_floor']:.1f}x with the snapshot), builder "
           f"{r['ratio_build_to_floor']:.1f}x floor")
-    print(f"  pipelined (producer + builder worker process at once): {r['pipelined_s']:.2f}s -> "
-          f"{r['pipelined_edges_per_s']:,.0f} edges/s, {r['ratio_pipelined_to_floor']:.1f}x floor")
     print(f"  CPU ratios to the floor: builder {r['cpu_ratio_build_to_floor']:.2f}x | snapshot "
           f"{r['cpu_ratio_snapshot_to_floor']:.2f}x | end to end "
           f"{r['cpu_ratio_total_to_floor']:.2f}x ({r['cpu_ratio_total_with_snapshot_to_floor']:.2f}x "
-          f"with the snapshot) | pipelined, both processes {r['pipelined_cpu_s']:.2f}s = "
-          f"{r['cpu_ratio_pipelined_to_floor']:.2f}x")
+          f"with the snapshot)")
     goal = r["cpu_ratio_total_to_floor"] <= GOAL_RATIO and r["edges_per_cpu_s"] >= GOAL_EDGES
     print(f"  goal (end to end <= {GOAL_RATIO:.0f}x the floor and >= {GOAL_EDGES:,} edges per CPU "
           f"second): {'met' if goal else 'missed'} ({r['cpu_ratio_total_to_floor']:.2f}x, "

@@ -128,7 +128,9 @@ def test_rescaled_pre_trained_weights_rank_alike_at_first() -> None:
     assert rows["pre-trained, weights x 1: feedback 1"] == rows[
         "pre-trained, weights x 0.1: feedback 1"]  # scaling w keeps its ranking
     assert rows["||W|| after pre-training"][0] > 0
-    assert {f"untrained: feedbacks {r}" for r in ("1-10", "16-20")} <= set(rows)
+    # TINY has 4 feedbacks: the first half and the last quarter, never an empty window
+    assert {f"untrained: feedbacks {r}" for r in ("1-2", "4-4")} <= set(rows)
+    assert all(np.isfinite(v[0]) for v in rows.values())
 
 
 def test_fig2_11_on_fresh_candidates_is_the_earlier_function_with_errors() -> None:

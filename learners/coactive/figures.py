@@ -324,10 +324,14 @@ def adaptation(cfg: ex.Config, *, scales: tuple[float, ...] = (1.0, 0.3, 0.1),
     pre-trained weights multiplied by each of ``scales`` (a perceptron's weights times c is
     its step size divided by c: the ranking at the start is unchanged), with the weight norm
     after pre-training and the size of one update on the new task. ``{row: (mean, s.e.)}``
-    for nDCG@1 at feedback 1, over feedbacks 1-10 and 16-20."""
+    for nDCG@1 at feedback 1, over the first half of the feedbacks and the last quarter
+    (1-10 and 16-20 of 20)."""
     setting = "new object and environment"
     sc = ex.learner_scale(cfg)
     per: dict[str, dict[int, list[float]]] = {}
+    n = cfg.iterations
+    early, late = max(1, n // 2), max(1, n // 4)
+    early_name, late_name = f"feedbacks 1-{early}", f"feedbacks {n - late + 1}-{n}"
 
     def add(name: str, seed: int, value: float) -> None:
         per.setdefault(name, {}).setdefault(seed, []).append(value)
@@ -350,6 +354,6 @@ def adaptation(cfg: ex.Config, *, scales: tuple[float, ...] = (1.0, 0.3, 0.1),
             for name, learner in runs:
                 got = run_online(learner, user, stream, ex.REPLACE_TOP).ndcg1
                 add(f"{name}: feedback 1", seed, got[0])
-                add(f"{name}: feedbacks 1-10", seed, float(np.mean(got[:10])))
-                add(f"{name}: feedbacks 16-20", seed, float(np.mean(got[15:20])))
+                add(f"{name}: {early_name}", seed, float(np.mean(got[:early])))
+                add(f"{name}: {late_name}", seed, float(np.mean(got[n - late:])))
     return {k: ex.mean_se([np.mean(v) for v in by_seed.values()]) for k, by_seed in per.items()}

@@ -270,9 +270,12 @@ def _curves(per: dict[str, dict[int, list[list[float]]]]) -> dict:
 
 # -- Fig. 2.11: feedback types --------------------------------------------------------------
 def feedback_types(cfg: Config, kinds: tuple[str, ...] = (
-        REPLACE_TOP, "click-one-from-5", "approximate-argmax", "waypoint-correction")) -> dict:
+        REPLACE_TOP, "click-one-from-5", "approximate-argmax", "waypoint-correction"), *,
+        pool: int = 0, summarize: Callable[[dict], dict] | None = None) -> dict:
     """nDCG@1 per iteration of untrained TPP for each feedback kind, with the measured
-    alpha: ``{kind: {'mean', 'se', 'alpha', 'slack'}}``."""
+    alpha: ``{kind: {'mean', 'se', 'alpha', 'slack'}}``; ``pool`` > 0: each task's labelled
+    pool (Table 2.1's protocol); ``summarize``: what to make of the per-seed curves (default
+    mean and s.e. per feedback)."""
     per: dict[str, dict[int, list[list[float]]]] = {k: {} for k in kinds}
     alphas: dict[str, list[float]] = {k: [] for k in kinds}
     slacks: dict[str, list[float]] = {k: [] for k in kinds}
@@ -280,14 +283,15 @@ def feedback_types(cfg: Config, kinds: tuple[str, ...] = (
     for seed, world, user in _runs(cfg, cfg.seeds):
         for cls in TASK_CLASSES:
             for task in range(cfg.tasks_per_class):
-                stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1))
+                stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1),
+                                      pool=pool)
                 for kind in kinds:
                     s = run_online(TPP(scale=sc), user, stream, kind)
                     per[kind].setdefault(seed, []).append(s.ndcg1)
                     a, xi = s.alpha_slack()
                     alphas[kind].append(a)
                     slacks[kind].append(float(np.mean(xi)))
-    curves = _curves(per)
+    curves = (summarize or _curves)(per)
     for kind in kinds:
         curves[kind]["alpha"] = float(np.mean(alphas[kind]))
         curves[kind]["slack"] = float(np.mean(slacks[kind]))

@@ -171,25 +171,9 @@ def feedback_types(cfg: ex.Config, kinds: tuple[str, ...] = (
     (``pool`` 0: the same tasks' fresh samples, as ``experiments.feedback_types``), with the
     measured alpha and mean slack, and the feedbacks needed for the 3-feedback moving
     average to stay at or above ``level`` ('reach')."""
-    per: dict[str, dict[int, list[list[float]]]] = {k: {} for k in kinds}
-    alphas: dict[str, list[float]] = {k: [] for k in kinds}
-    slacks: dict[str, list[float]] = {k: [] for k in kinds}
-    sc = ex.learner_scale(cfg)
-    for seed, world, user in ex._runs(cfg, cfg.seeds):
-        for cls in TASK_CLASSES:
-            for task in range(cfg.tasks_per_class):
-                stream = ex._task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1),
-                                         pool=cfg.pool)
-                for kind in kinds:
-                    s = run_online(TPP(scale=sc), user, stream, kind)
-                    per[kind].setdefault(seed, []).append(s.ndcg1)
-                    a, xi = s.alpha_slack()
-                    alphas[kind].append(a)
-                    slacks[kind].append(float(np.mean(xi)))
-    out = curves(per)
+    out = ex.feedback_types(cfg, kinds, pool=cfg.pool, summarize=curves)
     for kind in kinds:
-        out[kind].update(alpha=float(np.mean(alphas[kind])), slack=float(np.mean(slacks[kind])),
-                         reach=ex.crossover(out[kind]["mean"], level), level=level)
+        out[kind].update(reach=ex.crossover(out[kind]["mean"], level), level=level)
     return out
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -228,24 +229,38 @@ def _pretrain_stream(world: SyntheticWorld | ManipulationWorld, train: dict, cou
     return stream
 
 
-def generalization(cfg: Config, *, mmp_c: float = 1.0) -> dict:
+Streams = Callable[[Any, str, str], tuple[list[Context], list[Context]]]
+
+
+def _split_streams(cfg: Config) -> Streams:
+    """Pre-training on other tasks' fresh samples, then the setting's new task."""
+    def streams(world: Any, cls: str, setting: str) -> tuple[list[Context], list[Context]]:
+        train, test = _split(world, cls, setting)
+        return (_pretrain_stream(world, train, cfg.pretrain, 70_000),
+                _task_stream(world, cls, 0, cfg.iterations, 80_000, envs=test["envs"],
+                             objects=test["objects"]))
+    return streams
+
+
+def generalization(cfg: Config, *, mmp_c: float = 1.0, streams: Streams | None = None,
+                   summarize: Callable[[dict], dict] | None = None) -> dict:
     """nDCG@3 per iteration on new tasks, pre-trained vs untrained TPP / MMP-online and
-    Manual: ``{setting: {alg: {'mean': [...], 'se': [...]}}}``."""
+    Manual: ``{setting: {alg: {'mean': [...], 'se': [...]}}}``; ``streams(world, cls,
+    setting)``: the pre-training stream and the new task's (default: fresh samples);
+    ``summarize`` as in ``feedback_types``."""
     algs = ("TPP pre-trained", "TPP untrained", "MMP-online pre-trained",
             "MMP-online untrained", "Manual")
     out: dict = {}
     sc = learner_scale(cfg)
+    make = streams or _split_streams(cfg)
     for setting in SETTINGS:
         per: dict[str, dict[int, list[list[float]]]] = {a: {} for a in algs}
         for seed, world, user in _runs(cfg, cfg.seeds):
             for cls in TASK_CLASSES:
-                train, test = _split(world, cls, setting)
-                pre = _pretrain_stream(world, train, cfg.pretrain, 70_000)
+                pre, stream = make(world, cls, setting)
                 tpp, mmp = TPP(scale=sc), MMPOnline(C=mmp_c, scale=sc)
                 run_online(tpp, user, pre, REPLACE_TOP)
                 run_online(mmp, user, pre, REPLACE_TOP)
-                stream = _task_stream(world, cls, 0, cfg.iterations, 80_000,
-                                      envs=test["envs"], objects=test["objects"])
                 for name, learner in (("TPP pre-trained", tpp),
                                       ("TPP untrained", TPP(scale=sc)),
                                       ("MMP-online pre-trained", mmp),
@@ -253,7 +268,7 @@ def generalization(cfg: Config, *, mmp_c: float = 1.0) -> dict:
                                       ("Manual", Manual())):
                     per[name].setdefault(seed, []).append(
                         run_online(learner, user, stream, REPLACE_TOP).ndcg3)
-        out[setting] = _curves(per)
+        out[setting] = (summarize or _curves)(per)
     return out
 
 

@@ -18,10 +18,12 @@ expert labels of every trajectory of the same training pools and never learns fr
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from learners.coactive import experiments as ex
-from learners.coactive.algorithms import TPP, Manual, MMPOnline, OracleSVM
+from learners.coactive.algorithms import TPP, OracleSVM
 from learners.coactive.session import Session, regret_bound, run_online
 from learners.coactive.sim import ManipulationWorld
 from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
@@ -125,29 +127,11 @@ def generalization(cfg: ex.Config, *, mmp_c: float = 1.0,
     pools ``shuffled`` unless ``shuffle`` is False."""
     if not cfg.pool:
         return ex.generalization(cfg, mmp_c=mmp_c)
-    sc = ex.learner_scale(cfg)
-    algs = ("TPP pre-trained", "TPP untrained", "MMP-online pre-trained",
-            "MMP-online untrained", "Manual")
-    out: dict = {}
-    for setting in ex.SETTINGS:
-        per: dict[str, dict[int, list[list[float]]]] = {a: {} for a in algs}
-        for seed, world, user in ex._runs(cfg, cfg.seeds):
-            for cls in TASK_CLASSES:
-                pre = _pretrain_stream(cfg, pretrain_pools(cfg, world, setting, cls,
-                                                           pretrain_tasks))
-                tpp, mmp = TPP(scale=sc), MMPOnline(C=mmp_c, scale=sc)
-                run_online(tpp, user, pre, ex.REPLACE_TOP)
-                run_online(mmp, user, pre, ex.REPLACE_TOP)
-                stream = [_test_pool(cfg, world, cls, setting, shuffle)] * cfg.iterations
-                for name, learner in (("TPP pre-trained", tpp),
-                                      ("TPP untrained", TPP(scale=sc)),
-                                      ("MMP-online pre-trained", mmp),
-                                      ("MMP-online untrained", MMPOnline(C=mmp_c, scale=sc)),
-                                      ("Manual", Manual())):
-                    per[name].setdefault(seed, []).append(
-                        run_online(learner, user, stream, ex.REPLACE_TOP).ndcg3)
-        out[setting] = curves(per)
-    return out
+
+    def streams(world: Any, cls: str, setting: str) -> tuple[list[Context], list[Context]]:
+        pre = _pretrain_stream(cfg, pretrain_pools(cfg, world, setting, cls, pretrain_tasks))
+        return pre, [_test_pool(cfg, world, cls, setting, shuffle)] * cfg.iterations
+    return ex.generalization(cfg, mmp_c=mmp_c, streams=streams, summarize=curves)
 
 
 def curves(per: dict[str, dict[int, list[list[float]]]]) -> dict:

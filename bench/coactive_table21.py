@@ -97,6 +97,9 @@ def main() -> None:
     ap.add_argument("--judgment", default="noisy", choices=list(JUDGMENTS),
                     help="how the simulated users judge 'better than the top' (default noisy:"
                     " by their perception of s*, so now and then a worse one)")
+    ap.add_argument("--mmp-accept-top", action="store_true",
+                    help="MMP-online adds the accepted top as a demonstration when the user "
+                    "gives no feedback (the other reading of Algorithm 2; default: no example)")
     ap.add_argument("--json", type=Path, default=None, help="where the numbers go (default: "
                     "bench/results/coactive_table21[_synthetic][_JUDGMENT].json)")
     args = ap.parse_args()
@@ -110,7 +113,8 @@ def main() -> None:
         args.pool = 2 if args.world == "synthetic" else 4
     if args.pool < 0:
         ap.error(f"--pool must be 0 (fresh candidates) or a number of samples, got {args.pool}")
-    cfg = replace(cfg, pool=args.pool, judgment=args.judgment)
+    cfg = replace(cfg, pool=args.pool, judgment=args.judgment,
+                  mmp_accept_top=args.mmp_accept_top)
     t0 = time.perf_counter()
     total = len(cfg.seeds) * cfg.users * len(TASK_CLASSES)
 
@@ -121,6 +125,7 @@ def main() -> None:
     if args.json is None:
         suffix = "_synthetic" if args.world != ex.ManipulationWorld.name else ""
         suffix += f"_{args.judgment}" if args.judgment != "noisy" else ""
+        suffix += "_accept_top" if args.mmp_accept_top else ""
         args.json = ROOT / "bench" / "results" / f"coactive_table21{suffix}.json"
     args.json.parent.mkdir(parents=True, exist_ok=True)
     out: dict = {"config": cfg.__dict__, "published": PUBLISHED}
@@ -150,6 +155,8 @@ def main() -> None:
     print(f"Table 2.1 analogue on the {cfg.world} world: {len(cfg.seeds)} world seeds x "
           f"{cfg.users} users x {cfg.tasks_per_class} tasks per class, {cfg.iterations} "
           f"feedbacks, {cfg.candidates} candidates per sample, {cfg.judgment} users, "
+          + ("MMP-online takes an accepted top as a demonstration, " if cfg.mmp_accept_top
+             else "")
           + (f"a labelled pool of {cfg.pool} samples per task" if cfg.pool else
              "fresh samples at every iteration") + f" ({total} user-worlds)")
     for title, which, table in tables.values():

@@ -151,9 +151,10 @@ def test_the_converged_ssvm_probe_reaches_a_lower_objective_with_a_certificate(
         ctx = world.context("human", "knife", 0, s)
         fb = user.feedback(ctx, ranking(quick, ctx), "click-one-to-replace-top")
         quick.update(ctx, int(ranking(quick, ctx)[0]), fb)
-        exact.examples = list(quick.examples)
-        exact._train()
-    assert len(exact.blocks) == 8
+        if quick.examples:  # no feedback adds no example (and trains nothing)
+            exact.examples = list(quick.examples)
+            exact._train()
+    assert len(exact.blocks) == len(quick.examples) >= 4
     # weak duality: primal - gap is a lower bound of the optimum, which the 60 steps cannot beat
     gap = exact.duality_gap()
     assert gap == pytest.approx(exact.gap) and gap >= -1e-9

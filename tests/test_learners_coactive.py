@@ -132,8 +132,13 @@ def test_mmp_online_trains_on_all_feedback(world: SyntheticWorld) -> None:
     [user] = population(1, seed=2)
     stream = [world.context("environment", "egg", 0, s) for s in range(6)]
     mmp = MMPOnline(C=1.0)
-    run_online(mmp, user, stream, "click-one-from-5")
-    assert len(mmp.examples) == 6 and np.abs(mmp.W).sum() > 0
+    session = run_online(mmp, user, stream, "click-one-from-5")
+    # one example per feedback (an accepted top is none), each retrained on with the rest
+    assert 0 < session.feedbacks < 6 and len(mmp.examples) == session.feedbacks
+    assert np.abs(mmp.W).sum() > 0
+    accepting = MMPOnline(C=1.0, accept_top=True)
+    run_online(accepting, population(1, seed=2)[0], stream, "click-one-from-5")
+    assert len(accepting.examples) == 6
 
 
 def test_oracle_svm_ranks_what_it_was_labelled_on(world: SyntheticWorld) -> None:

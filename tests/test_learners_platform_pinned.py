@@ -526,11 +526,26 @@ def test_mmp_online_subgradient_steps_by_hand() -> None:
     assert (MMPOnline().C, MMPOnline().epochs) == (1.0, 60)
 
 
-def test_mmp_online_keeps_every_example_and_takes_an_accepted_top_as_one() -> None:
-    # the user keeps the top (candidate 0): it is the demonstration, its loss is 0 and the
-    # hinge sqrt2 + w.e_B - w.e_A is active while w_B - w_A > -sqrt2
+def test_mmp_online_adds_no_example_when_the_user_gives_no_feedback() -> None:
+    # section 2.4 Step 2: letting the robot execute the top is no feedback, and section
+    # 2.6.1 makes "each feedback" a demonstration: T and the weights stay as they were
     ctx = _ctx([[1.0], [0.0, 1.0]])
     mmp = MMPOnline(epochs=1)
+    assert mmp.accept_top is False
+    mmp.update(ctx, 0, Feedback("click-one-to-replace-top", None))
+    assert mmp.examples == [] and not mmp.W.any()
+    mmp.update(ctx, 0, Feedback("click-one-to-replace-top", 1))
+    before = mmp.W.copy()
+    mmp.update(ctx, 1, Feedback("click-one-to-replace-top", None))
+    assert len(mmp.examples) == 1 and np.array_equal(mmp.W, before)  # no retrain either
+
+
+def test_mmp_online_keeps_every_example_and_takes_an_accepted_top_as_one() -> None:
+    # accept_top (the other reading, the default until 2026-12-15): the user keeps the top
+    # (candidate 0): it is the demonstration, its loss is 0 and the hinge
+    # sqrt2 + w.e_B - w.e_A is active while w_B - w_A > -sqrt2
+    ctx = _ctx([[1.0], [0.0, 1.0]])
+    mmp = MMPOnline(epochs=1, accept_top=True)
     mmp.update(ctx, 0, Feedback("click-one-to-replace-top", None))
     [(expanded, demo_x, loss)] = mmp.examples
     assert expanded.shape == (2, 7 * D) and demo_x[A] == 1.0 and demo_x.sum() == 1.0

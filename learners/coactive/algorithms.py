@@ -121,22 +121,30 @@ class TPP(LinearModel):
 class MMPOnline(LinearModel):
     """Algorithm 2: every feedback is taken as an optimal demonstration; after each one a
     structural SVM (margin rescaled by the L2 distance of features) is retrained on all of
-    them by subgradient descent on ``1/2 |w|^2 + C sum_i xi_i``."""
+    them by subgradient descent on ``1/2 |w|^2 + C sum_i xi_i``.
+
+    No feedback (the user lets the robot execute the top) is no example: section 2.4's Step 2
+    makes feedback an improvement on the top, and section 2.6.1 turns "each feedback" into a
+    demonstration (docs/learners.md). ``accept_top=True`` is the other reading of Algorithm
+    2, ``ybar_t = y_t``: the accepted top is added as a demonstration."""
 
     name = "MMP-online"
 
-    def __init__(self, C: float = 1.0, epochs: int = 60, *, scale: np.ndarray | None = None
-                 ) -> None:
+    def __init__(self, C: float = 1.0, epochs: int = 60, *, scale: np.ndarray | None = None,
+                 accept_top: bool = False) -> None:
         super().__init__(scale=scale)
         self.C = C
         self.epochs = epochs
+        self.accept_top = accept_top
         self.examples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     def update(self, ctx: Context, shown: int, feedback: Feedback) -> None:
         phi = self.features(ctx)
         demo = _feedback_phi(self, ctx, feedback)
         if demo is None:
-            demo = phi[shown]  # the user accepted the top: it is the demonstration
+            if not self.accept_top:
+                return  # no feedback: T is unchanged, and so is Train-SSVM(T)
+            demo = phi[shown]  # accept_top: the accepted top is the demonstration
         expanded = self.expanded(ctx)
         demo_x = (ctx.mask[:, None] * demo[None, :]).ravel()
         loss = np.linalg.norm(phi - demo[None, :], axis=1)

@@ -54,6 +54,7 @@ class Config:
     cache_dir: str | None = None          # where the manipulation world's contexts are kept
     pool: int = 0                         # Table 2.1: samples in a task's labelled pool (0: fresh)
     judgment: str = "noisy"               # how users judge "better" (users.JUDGMENTS)
+    mmp_accept_top: bool = False          # MMP-online takes an accepted top as a demo
 
 
 def make_world(cfg: Config, seed: int) -> SyntheticWorld | ManipulationWorld:
@@ -124,8 +125,8 @@ def select_mmp_c(cfg: Config, kind: str = REPLACE_TOP) -> float:
         for _, world, user in _runs(cfg, cfg.train_seeds):
             for cls in TASK_CLASSES:
                 stream = _task_stream(world, cls, 0, cfg.iterations, 50_000, pool=cfg.pool)
-                scores.append(run_online(MMPOnline(C=c, scale=scale), user, stream,
-                                         kind).mean()["ndcg@3"])
+                mmp = MMPOnline(C=c, scale=scale, accept_top=cfg.mmp_accept_top)
+                scores.append(run_online(mmp, user, stream, kind).mean()["ndcg@3"])
         if np.mean(scores) > best:
             best, best_c = float(np.mean(scores)), c
     return best_c
@@ -164,7 +165,8 @@ def table21(cfg: Config, *, mmp_c: float | None = None, kind: str = REPLACE_TOP,
     scale = learner_scale(cfg)
     every: dict[str, Callable[[], Ranker]] = {
         "Geometric": Geometric, "Manual": Manual,
-        "MMP-online": lambda: MMPOnline(C=c, scale=scale), "TPP": lambda: TPP(scale=scale),
+        "MMP-online": lambda: MMPOnline(C=c, scale=scale, accept_top=cfg.mmp_accept_top),
+        "TPP": lambda: TPP(scale=scale),
     }
     makers = {a: every[a] for a in algorithms}
     per: dict[str, dict[str, dict[int, list[tuple[float, float]]]]] = {
@@ -258,13 +260,15 @@ def generalization(cfg: Config, *, mmp_c: float = 1.0, streams: Streams | None =
         for seed, world, user in _runs(cfg, cfg.seeds):
             for cls in TASK_CLASSES:
                 pre, stream = make(world, cls, setting)
-                tpp, mmp = TPP(scale=sc), MMPOnline(C=mmp_c, scale=sc)
+                tpp, mmp = TPP(scale=sc), MMPOnline(C=mmp_c, scale=sc,
+                                                     accept_top=cfg.mmp_accept_top)
                 run_online(tpp, user, pre, REPLACE_TOP)
                 run_online(mmp, user, pre, REPLACE_TOP)
                 for name, learner in (("TPP pre-trained", tpp),
                                       ("TPP untrained", TPP(scale=sc)),
                                       ("MMP-online pre-trained", mmp),
-                                      ("MMP-online untrained", MMPOnline(C=mmp_c, scale=sc)),
+                                      ("MMP-online untrained", MMPOnline(
+                                          C=mmp_c, scale=sc, accept_top=cfg.mmp_accept_top)),
                                       ("Manual", Manual())):
                     per[name].setdefault(seed, []).append(
                         run_online(learner, user, stream, REPLACE_TOP).ndcg3)

@@ -99,12 +99,23 @@ def ingest(
                                                    "name from this directory")] = None,
     model: Annotated[list[str] | None, typer.Option(help="pybullet: only this model of "
                                                     "ingest/data/pybullet_synsets.toml (repeat)")] = None,
+    sequential: Annotated[bool, typer.Option("--sequential", help="WordNet: submit every "
+                                             "feed, then build in this one process, instead "
+                                             "of a builder worker process beside the "
+                                             "reader")] = False,
 ) -> None:
-    """Submit feeds to the KB (queued atomically) and apply them to the graph."""
+    """Submit feeds to the KB (queued atomically) and apply them to the graph.
+
+    WordNet is read and submitted here while a builder worker process applies the queue
+    (two cores; ``engine.pipeline``), unless --sequential, --no-apply or another process
+    is the KB's builder."""
     from ingest.errors import FeedError
     from ingest.parser import parse_file, submit_feeds
 
     settings = settings_of(ctx)
+    if what == "wordnet" and apply and not sequential:
+        _ingest_wordnet_pipelined(settings, names_only=names_only, limit=limit)
+        return
     engine = open_engine(ctx)
     try:
         if what == "wordnet":
@@ -125,20 +136,81 @@ def ingest(
                 error(exc)
                 raise typer.Exit(EXIT_INVALID) from None
             submitted = submit_feeds(engine.kb, feeds)
-        new = sum(1 for s in submitted if s.created)
-        err.print(f"{len(submitted)} feed(s) in the KB, {new} new, "
-                  f"{len(submitted) - new} already there")
+        _say_submitted(submitted)
         if apply and engine.kb.queue_length() and _builder_or_say(engine):
             report = build_with_progress(engine)
-            err.print(f"applied {report.applied} feed(s), rejected {report.rejected}; "
-                      f"graph: {engine.store.count_nodes():,} nodes, "
-                      f"{engine.store.count_edges():,} edges")
-            for doc_id, reason in report.rejections[:10]:
-                err.print(f"  rejected {doc_id}: {reason}", markup=False)
+            _say_applied(report, engine.store.count_nodes(), engine.store.count_edges())
         if what not in ("wordnet", "pybullet", "imagenet", "coco") and len(submitted) == 1:
             out.print(submitted[0].id)
     finally:
         engine.close()
+
+
+def _say_submitted(submitted: list[Any]) -> None:
+    new = sum(1 for s in submitted if s.created)
+    err.print(f"{len(submitted)} feed(s) in the KB, {new} new, "
+              f"{len(submitted) - new} already there")
+
+
+def _say_applied(report: Any, nodes: int, edges: int) -> None:
+    err.print(f"applied {report.applied} feed(s), rejected {report.rejected}; "
+              f"graph: {nodes:,} nodes, {edges:,} edges")
+    for doc_id, reason in report.rejections[:10]:
+        err.print(f"  rejected {doc_id}: {reason}", markup=False)
+
+
+def _ingest_wordnet_pipelined(settings: Settings, *, names_only: bool,
+                              limit: int | None) -> None:
+    """WordNet read and submitted here while a spawned builder worker applies the queue
+    (``engine.pipeline``): the two halves of the CPU overlap on two cores. The same lines
+    as the sequential path; the worker's report comes back through its pipe."""
+    from api.runtime import open_engine as open_full_engine
+    from engine.pipeline import WorkerFailed, ingest_pipelined
+    from ingest import wordnet
+    from ingest.parser import submit_feeds
+
+    _require_wordnet(settings)
+    total = wordnet.count_synsets(settings.wordnet_dir, limit=limit)
+    feeds = wordnet.wordnet_feeds(settings.wordnet_dir, names_only=names_only, limit=limit)
+    with progress_bar() as bar:
+        read = bar.add_task("reading WordNet 3.0", total=total, info="")
+        build = bar.add_task("building graph (worker)", total=None, info="")
+        count = [0]
+
+        def submitted(feed: dict[str, Any], got: list[Any]) -> None:
+            count[0] += len(got)
+            bar.update(read, advance=feed.get("props", {}).get("synsets", 0),
+                       info=f"{count[0]} feeds")
+
+        def applied(done: int, to_apply: int, edges: int) -> None:
+            bar.update(build, completed=done, total=to_apply, info=f"{edges:,} edges")
+
+        try:
+            result = ingest_pipelined(settings, feeds, submit=submit_feeds,
+                                      open_engine=open_full_engine, on_submitted=submitted,
+                                      on_applied=applied)
+        except WorkerFailed as exc:
+            bar.stop()
+            _say_submitted(exc.submitted)
+            error(exc)
+            raise typer.Exit(EXIT_FAILURE) from None
+        bar.update(read, completed=total)
+        if result.report is None:
+            bar.update(build, visible=False)
+    _say_submitted(result.submitted)
+    if result.builder is not None:
+        err.print(f"queued: {result.builder} is the builder and applies them",
+                  markup=False, highlight=False)
+    elif result.report is not None and (result.report.applied + result.report.rejected
+                                        + result.report.held):
+        _say_applied(result.report, result.nodes, result.edges)
+
+
+def _require_wordnet(settings: Settings) -> None:
+    if not Path(settings.wordnet_dir, "data.noun").exists():
+        error(f"WordNet 3.0 not found in {settings.wordnet_dir}: install the Debian package "
+              "wordnet-base (make setup does) or set ROBOBRAIN_WORDNET_DIR")
+        raise typer.Exit(EXIT_NOT_FOUND)
 
 
 def _with_media(settings: Settings, feeds: list[Any], media_dir: Path | None) -> list[Any]:
@@ -189,10 +261,7 @@ def _submit_wordnet(engine: Engine, settings: Settings, *, names_only: bool,
     from ingest import wordnet
     from ingest.parser import submit_feeds
 
-    if not Path(settings.wordnet_dir, "data.noun").exists():
-        error(f"WordNet 3.0 not found in {settings.wordnet_dir}: install the Debian package "
-              "wordnet-base (make setup does) or set ROBOBRAIN_WORDNET_DIR")
-        raise typer.Exit(EXIT_NOT_FOUND)
+    _require_wordnet(settings)
     total = wordnet.count_synsets(settings.wordnet_dir, limit=limit)
     submitted: list[Any] = []
     with progress_bar() as bar:

@@ -9,7 +9,7 @@ the snapshot is the same), for a before / after on one machine.
 
     .venv/bin/python bench/ingest_wordnet.py [--limit N] [--per-record] [--split] [--data-dir DIR]
         [--json]
-    .venv/bin/python bench/ingest_wordnet.py --pipelined [--limit N]   # producer + builder worker
+    .venv/bin/python bench/ingest_wordnet.py --pipelined [--limit N]   # the command's path
 """
 
 from __future__ import annotations
@@ -30,9 +30,10 @@ import networkx as nx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from engine.kb import KB  # noqa: E402
+from api.runtime import open_engine  # noqa: E402
 from engine.perf import gc_paused  # noqa: E402
-from engine.runtime import KB_FILE, Engine  # noqa: E402
+from engine.pipeline import ingest_pipelined  # noqa: E402
+from engine.runtime import Engine  # noqa: E402
 from engine.settings import Settings  # noqa: E402
 from ingest import wordnet  # noqa: E402
 from ingest.parser import submit_feeds  # noqa: E402
@@ -47,52 +48,30 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def _worker(data_dir: Path, done: Any, result: Any, bulk: bool) -> None:
-    """The graph-builder worker process: applies the queue until the producer is done."""
-    engine = Engine(Settings(data_dir=data_dir, starter_knowledge="none"))
-    engine.builder.bulk = bulk
-    while True:
-        finished = done.is_set()
-        engine.drain(snapshot_when_idle=False)
-        if finished and engine.kb.queue_length() == 0:
-            break
-        time.sleep(0.02)
-    # no snapshot here: it is timed apart in the sequential run (a cache written when idle)
-    result.put((engine.store.count_nodes(), engine.store.count_edges()))
-    engine.close()
-
-
-def pipelined(data_dir: Path, limit: int | None, bulk: bool) -> tuple[float, float, int]:
-    """Producer (read, validate, KB) here and the builder in a worker process, at once, as
-    the queue lets them run in a deployment; returns (seconds, CPU seconds of both
-    processes, edges)."""
-    ctx = mp.get_context("fork")
-    done, result = ctx.Event(), ctx.Queue()
-    kb = KB(data_dir / KB_FILE)
-    c0, children0 = time.process_time(), _children_cpu()
-    t0 = time.perf_counter()
-    worker = ctx.Process(target=_worker, args=(data_dir, done, result, bulk))
-    worker.start()
-    for feed in wordnet.wordnet_feeds(limit=limit):
-        submit_feeds(kb, [feed], bulk=bulk)
-    done.set()
-    _, edges = result.get()
+def pipelined(data_dir: Path, limit: int | None) -> tuple[float, float, int, float]:
+    """What ``robobrain ingest wordnet`` runs (``engine.pipeline.ingest_pipelined``, the same
+    submit and engine opener as the command): WordNet read and submitted here while a
+    spawned builder worker applies the queue and saves the snapshot at the end; returns
+    (seconds, CPU seconds of both processes, edges, CPU seconds of the worker)."""
+    settings = Settings(data_dir=data_dir, starter_knowledge="none")
+    c0, t0 = time.process_time(), time.perf_counter()
+    result = ingest_pipelined(settings, wordnet.wordnet_feeds(settings.wordnet_dir, limit=limit),
+                              submit=submit_feeds, open_engine=open_engine)
     seconds = time.perf_counter() - t0
-    worker.join()
-    cpu = time.process_time() - c0 + _children_cpu() - children0
-    kb.close()
-    return seconds, cpu, edges
+    assert result.report is not None and result.report.rejected == 0, result
+    cpu = time.process_time() - c0 + result.worker_cpu_s
+    return seconds, cpu, result.edges, result.worker_cpu_s
 
 
-def _pipelined_child(data_dir: Path, limit: int | None, bulk: bool, out: Any) -> None:
-    out.put(pipelined(data_dir, limit, bulk))
+def _pipelined_child(data_dir: Path, limit: int | None, out: Any) -> None:
+    out.put(pipelined(data_dir, limit))
 
 
-def pipelined_fresh(data_dir: Path, limit: int | None, bulk: bool) -> tuple[float, float, int]:
+def pipelined_fresh(data_dir: Path, limit: int | None) -> tuple[float, float, int, float]:
     """``pipelined`` in a freshly spawned process: it inherits none of this process's state."""
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
-    child = ctx.Process(target=_pipelined_child, args=(data_dir, limit, bulk, out))
+    child = ctx.Process(target=_pipelined_child, args=(data_dir, limit, out))
     child.start()
     result = out.get()
     child.join()
@@ -123,30 +102,41 @@ def fresh_floor(limit: int | None) -> tuple[float, float]:
     return result
 
 
-def pipelined_only(data_dir: Path, limit: int | None, bulk: bool, as_json: bool) -> None:
-    """``--pipelined``: the pipelined run and the floor, each in a fresh process, twice in
-    turn, best of each. Run after the sequential measurements in one process (gigabytes
-    allocated and freed) they took 2-4x as long on this machine, the VM's memory reclaim and
-    not the write path, so they have their own invocation."""
+def pipelined_only(data_dir: Path, limit: int | None, as_json: bool) -> None:
+    """``--pipelined``: the command's pipelined ingest and the floor, each in a fresh process,
+    twice in turn, best of each. Run after the sequential measurements in one process
+    (gigabytes allocated and freed) they took 2-4x as long on this machine, the VM's memory
+    reclaim and not the write path, so they have their own invocation."""
     floors, runs = [], []
     for i in range(2):
         floors.append(fresh_floor(limit))
         run_dir = data_dir / f"pipelined{i}"
         run_dir.mkdir()
-        runs.append(pipelined_fresh(run_dir, limit, bulk))
+        runs.append(pipelined_fresh(run_dir, limit))
     floor_s, floor_cpu = min(f[0] for f in floors), min(f[1] for f in floors)
-    pipe_s, pipe_cpu, edges = min(runs)
-    r = {"pipelined_s": pipe_s, "pipelined_cpu_s": pipe_cpu, "edges": edges,
-         "floor_s": floor_s, "floor_cpu_s": floor_cpu, "ratio_pipelined_to_floor": pipe_s / floor_s,
-         "cpu_ratio_pipelined_to_floor": pipe_cpu / floor_cpu, "edges_per_s": edges / pipe_s}
+    pipe_s, pipe_cpu, edges, worker_cpu = min(runs)
+    r = {"pipelined_s": pipe_s, "pipelined_cpu_s": pipe_cpu, "worker_cpu_s": worker_cpu,
+         "producer_cpu_s": pipe_cpu - worker_cpu, "edges": edges, "floor_s": floor_s,
+         "floor_cpu_s": floor_cpu, "ratio_pipelined_to_floor": pipe_s / floor_s,
+         "cpu_ratio_pipelined_to_floor": pipe_cpu / floor_cpu, "edges_per_s": edges / pipe_s,
+         "edges_per_cpu_s": edges / pipe_cpu,
+         "runs_s": [run[0] for run in runs], "runs_cpu_s": [run[1] for run in runs]}
     shutil.rmtree(data_dir, ignore_errors=True)
     if as_json:
         print(json.dumps(r))
         return
-    print(f"pipelined (producer + builder worker process at once, best of 2): {pipe_s:.2f}s for "
-          f"{edges:,} edges -> {r['edges_per_s']:,.0f} edges/s; floor (fresh process, best of 2) "
-          f"{floor_s:.2f}s -> {r['ratio_pipelined_to_floor']:.1f}x the floor; CPU of both "
-          f"processes {pipe_cpu:.2f}s = {r['cpu_ratio_pipelined_to_floor']:.1f}x the floor's CPU")
+    goal = r["ratio_pipelined_to_floor"] <= GOAL_RATIO and r["edges_per_s"] >= GOAL_EDGES
+    print(f"pipelined (robobrain ingest wordnet's path: producer + spawned builder worker at "
+          f"once, snapshot included; best of 2, runs {runs[0][0]:.2f}s / {runs[1][0]:.2f}s): "
+          f"{pipe_s:.2f}s wall for {edges:,} edges -> {r['edges_per_s']:,.0f} edges/s; floor "
+          f"(fresh process, best of 2) {floor_s:.2f}s -> {r['ratio_pipelined_to_floor']:.1f}x "
+          f"the floor (wall, two cores)")
+    print(f"  CPU of both processes {pipe_cpu:.2f}s (producer {r['producer_cpu_s']:.2f}s + "
+          f"worker {worker_cpu:.2f}s, its start-up included) = "
+          f"{r['cpu_ratio_pipelined_to_floor']:.1f}x the floor's CPU ({floor_cpu:.2f}s), "
+          f"{r['edges_per_cpu_s']:,.0f} edges per CPU second")
+    print(f"  goal in wall time (<= {GOAL_RATIO:.0f}x the floor, >= {GOAL_EDGES:,} edges/s): "
+          f"{'met' if goal else 'missed'}; in CPU it is the sequential run's figure")
 
 
 def _time_builder_parts(engine: Engine) -> dict[str, float]:
@@ -171,12 +161,6 @@ def _time_builder_parts(engine: Engine) -> dict[str, float]:
     return spent
 
 
-def _children_cpu() -> float:
-    """CPU seconds of the child processes waited for so far (the builder worker)."""
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--limit", type=int, default=None, help="only the first N synsets")
@@ -197,7 +181,9 @@ def main() -> None:
     r: dict[str, float | int | str] = {"path": "per-record" if args.per_record else "fast"}
     bulk = not args.per_record
     if args.pipelined:
-        return pipelined_only(data_dir, args.limit, bulk, args.json)
+        if args.per_record or args.split:
+            sys.exit("--pipelined runs the command's path: without --per-record or --split")
+        return pipelined_only(data_dir, args.limit, args.json)
 
     # CPU seconds of this process next to each wall time: on a loaded machine (other jobs on
     # the cores) they move far less than wall times do.

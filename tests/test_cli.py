@@ -76,3 +76,23 @@ def test_ingest_wordnet_slice(run):
     assert stats["nodes_by_source"]["wordnet"] == stats["nodes"]
     again = run("ingest", "wordnet", "--limit", "300")
     assert "0 new" in again.stderr  # resubmission is a no-op
+
+
+def test_ingest_wordnet_no_apply_then_both_paths_apply_the_queue(run, tmp_path):
+    """--no-apply only queues; the pipelined default then applies what was queued before
+    (the worker drains the whole queue), as --sequential does."""
+    queued = run("ingest", "wordnet", "--limit", "300", "--no-apply")
+    assert queued.exit_code == 0 and "applied" not in queued.stderr
+    assert json.loads(run("stats", "--json").stdout)["queued"] == 1
+    piped = run("ingest", "wordnet", "--limit", "300")
+    assert "0 new, 1 already there" in piped.stderr and "applied 1 feed(s)" in piped.stderr
+    other = tmp_path / "other"
+    runner = CliRunner()
+    for args in (["--no-apply"], ["--sequential"]):
+        result = runner.invoke(app, ["--data-dir", str(other), "ingest", "wordnet", "--limit",
+                                     "300", *args], catch_exceptions=False)
+        assert result.exit_code == 0, result.output
+    assert "applied 1 feed(s)" in result.stderr
+    assert (json.loads(run("stats", "--json").stdout)["edges"]
+            == json.loads(runner.invoke(app, ["--data-dir", str(other), "stats", "--json"]
+                                        ).stdout)["edges"])

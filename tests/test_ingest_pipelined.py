@@ -1,0 +1,224 @@
+"""``robobrain ingest wordnet`` with the builder in a spawned worker process
+(``engine.pipeline``), tried with real processes: the same graph, ops log and snapshot as the
+sequential path; a worker that is killed or fails loses nothing and a later ``worker``
+finishes the job; a bad feed stops the stream as it does sequentially; another builder holding
+the lease gets the feeds instead of a worker."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from typer.testing import CliRunner
+
+from api.cli import EXIT_FAILURE, app
+from api.runtime import open_engine
+from engine.kb import KB
+from engine.pipeline import WorkerFailed, ingest_pipelined
+from engine.runtime import Engine
+from engine.settings import Settings
+from engine.store import graph_signature
+from ingest import wordnet
+from ingest.errors import FeedError
+from ingest.parser import submit_feeds
+from ingest.wordnet_db import WORDNET_DIR, WordNetError
+
+ROOT = Path(__file__).parent.parent
+LIMIT = 6000  # three feeds of 2000 synsets
+
+
+def cli(data: Path, *args: str, **env: str) -> Any:
+    return CliRunner().invoke(app, ["--data-dir", str(data), *args], env=env or None,
+                              catch_exceptions=False)
+
+
+def settings(data: Path) -> Settings:
+    return Settings(data_dir=data, starter_knowledge="none")
+
+
+def state(data: Path) -> dict[str, Any]:
+    """What must not depend on the path taken: the graph (records by value; created and
+    updated times are the feeds' arrival times, so they are left out), the ops log, the
+    applied order, and the graph a cold start loads from the snapshot alone."""
+    kb = KB(data / "kb.sqlite")
+    ops = [(doc_id, records) for _, doc_id, records in kb.ops()]
+    order = sorted((d.applied_order, d.id, d.status) for d in kb.list_documents(limit=1000))
+    kb.close()
+    engine = Engine(settings(data))
+    loaded = {k: engine.loaded[k] for k in ("from", "snapshot_order", "replayed")}
+    nodes, edges = graph_signature(engine.store)
+    engine.close()
+    untimed = [[{k: v for k, v in r.items() if k not in ("created_at", "updated_at")}
+                for r in part] for part in (nodes, edges)]
+    return {"ops": ops, "order": order, "loaded": loaded, "graph": untimed}
+
+
+def messages(result: Any) -> list[str]:
+    """The command's own lines on stderr (not the progress bars)."""
+    return [line for line in result.stderr.splitlines() if "━" not in line and line.strip()]
+
+
+@pytest.fixture(scope="module")
+def sequential(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[str], dict[str, Any]]:
+    data = tmp_path_factory.mktemp("sequential") / "data"
+    result = cli(data, "ingest", "wordnet", "--limit", str(LIMIT), "--sequential")
+    assert result.exit_code == 0, result.output
+    return messages(result), state(data)
+
+
+def test_pipelined_equals_sequential(tmp_path: Path, sequential) -> None:
+    """Same lines printed, same graph, ops log, order and snapshot (a cold start loads the
+    snapshot and replays nothing)."""
+    result = cli(tmp_path / "data", "ingest", "wordnet", "--limit", str(LIMIT))
+    assert result.exit_code == 0, result.output
+    assert "building graph (worker)" in result.stderr  # the worker's progress bar
+    lines, reference = sequential
+    assert messages(result) == lines
+    assert lines[-1].startswith("applied 3 feed(s), rejected 0; graph: ")
+    got = state(tmp_path / "data")
+    assert got["loaded"] == {"from": "snapshot", "snapshot_order": 3, "replayed": 0}
+    assert got == reference
+    again = cli(tmp_path / "data", "ingest", "wordnet", "--limit", str(LIMIT))
+    assert messages(again) == ["3 feed(s) in the KB, 0 new, 3 already there"]
+    assert state(tmp_path / "data") == reference
+
+
+def robobrain(data: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')",
+         "--data-dir", str(data), *args],
+        env={**os.environ, "ROBOBRAIN_STARTER_KNOWLEDGE": "none"}, cwd=ROOT,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_a_killed_worker_loses_nothing_and_a_worker_finishes(tmp_path: Path,
+                                                             sequential) -> None:
+    """SIGKILL the builder worker once it has applied a feed: the command exits 1 naming it,
+    every feed is in the KB (applied or queued), and ``robobrain worker`` ends with the
+    sequential path's graph, log and snapshot."""
+    data = tmp_path / "data"
+    proc = robobrain(data, "ingest", "wordnet", "--limit", str(LIMIT))
+    killed = None
+    deadline = time.monotonic() + 120
+    while killed is None and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.002)
+        if not (data / "kb.sqlite").exists():
+            continue
+        kb = KB(data / "kb.sqlite")
+        lease, counts = kb.builder_lease(), kb.counts()
+        kb.close()
+        if lease is not None and lease.pid != proc.pid and counts.get("applied", 0) >= 1:
+            os.kill(lease.pid, signal.SIGKILL)
+            killed = lease.pid
+    _, stderr = proc.communicate(timeout=120)
+    assert killed is not None, f"the worker finished before it could be killed: {stderr}"
+    assert proc.returncode == EXIT_FAILURE, stderr
+    assert f"the graph builder worker (pid {killed}) was killed (SIGKILL)" in stderr
+    assert "3 feed(s) in the KB, 3 new" in stderr and "robobrain worker" in stderr
+    kb = KB(data / "kb.sqlite")
+    counts = kb.counts()
+    kb.close()
+    assert counts.get("applied", 0) >= 1 and sum(counts.values()) == 3, counts
+    assert cli(data, "worker").exit_code == 0
+    assert state(data) == sequential[1]
+
+
+def _failing_engine(s: Settings) -> Engine:
+    """The command's engine, whose KB fails the second time the builder records a feed
+    (a fault injected into the real worker process)."""
+    engine = open_engine(s)
+    mark, calls = engine.kb.mark_applied, [0]
+
+    def failing(doc_id: str, ops: list) -> None:
+        calls[0] += 1
+        if calls[0] == 2:
+            raise RuntimeError("disk on fire")
+        mark(doc_id, ops)
+
+    engine.kb.mark_applied = failing  # type: ignore[method-assign]
+    return engine
+
+
+def test_a_failing_worker_says_why_and_a_worker_finishes(tmp_path: Path, sequential) -> None:
+    data = tmp_path / "data"
+    with pytest.raises(WorkerFailed) as failed:
+        ingest_pipelined(settings(data), wordnet.wordnet_feeds(limit=LIMIT),
+                         submit=submit_feeds, open_engine=_failing_engine)
+    assert "failed: RuntimeError: disk on fire" in str(failed.value)
+    assert len(failed.value.submitted) == 3 and failed.value.queued == 2
+    assert cli(data, "worker").exit_code == 0
+    assert state(data) == sequential[1]
+
+
+def test_a_bad_feed_stops_the_stream_as_sequentially(tmp_path: Path) -> None:
+    """The same error as submitting one by one; what came before it is in the KB (applied by
+    the worker), nothing after it is."""
+    feeds = list(wordnet.wordnet_feeds(limit=4000))
+    bad = {"source": "s", "nodes": [{"handle": "a"}],
+           "edges": [{"src": "a", "type": "NoSuchType", "dst": "a"}]}
+    stream = [feeds[0], bad, feeds[1]]
+    alone = KB(tmp_path / "alone.sqlite")
+    with pytest.raises(FeedError) as one_by_one:
+        for feed in stream:
+            submit_feeds(alone, [feed])
+    alone.close()
+    data = tmp_path / "data"
+    with pytest.raises(FeedError) as pipelined:
+        ingest_pipelined(settings(data), iter(stream), submit=submit_feeds,
+                         open_engine=open_engine)
+    assert str(pipelined.value) == str(one_by_one.value)
+    kb = KB(data / "kb.sqlite")
+    assert kb.counts() == {"applied": 1} and kb.queue_length() == 0
+    kb.close()
+
+
+def test_a_malformed_wordnet_line_fails_both_paths_alike(tmp_path: Path) -> None:
+    """A corrupt data.noun: the same WordNetError from both paths, the same feeds in the KB."""
+    wn = tmp_path / "wordnet"
+    wn.mkdir()
+    for f in Path(WORDNET_DIR).iterdir():
+        if f.is_file() and f.name != "data.noun":
+            (wn / f.name).symlink_to(f)
+    lines = Path(WORDNET_DIR, "data.noun").read_text().splitlines(keepends=True)
+    synsets = [i for i, line in enumerate(lines) if not line.startswith("  ")]
+    victim = synsets[4500]  # in the third feed of 2000 synsets
+    head = lines[victim].split(" ")
+    head[3] = "zz"  # the word count is hex: not a number
+    lines[victim] = " ".join(head)
+    (wn / "data.noun").write_text("".join(lines))
+    errors, kept = [], []
+    for mode in ("--sequential", None):
+        data = tmp_path / f"data{len(errors)}"
+        with pytest.raises(WordNetError) as raised:
+            cli(data, "ingest", "wordnet", "--limit", str(LIMIT), *([mode] if mode else []),
+                ROBOBRAIN_WORDNET_DIR=str(wn))
+        errors.append(str(raised.value))
+        kb = KB(data / "kb.sqlite")
+        kept.append(sorted(d.id for d in kb.list_documents(limit=10)))
+        kb.close()
+    assert errors[0] == errors[1] and "malformed data line" in errors[0]
+    assert kept[0] == kept[1] and len(kept[0]) == 2
+
+
+def test_another_builder_gets_the_feeds(tmp_path: Path) -> None:
+    """With the lease held elsewhere (a running service or worker), no worker is started:
+    the feeds are queued for that builder and the command says so."""
+    data = tmp_path / "data"
+    holder = KB(data / "kb.sqlite")
+    assert holder.acquire_builder().mine
+    result = cli(data, "ingest", "wordnet", "--limit", "2000")
+    assert result.exit_code == 0, result.output
+    assert messages(result)[-1] == (f"queued: {holder.builder_lease().describe()} is the "
+                                    "builder and applies them")
+    assert holder.counts() == {"queued": 1} and holder.builder_lease().mine
+    holder.close()
+    assert cli(data, "worker").exit_code == 0
+    kb = KB(data / "kb.sqlite")
+    assert kb.counts() == {"applied": 1}
+    kb.close()

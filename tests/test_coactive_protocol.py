@@ -34,6 +34,25 @@ def test_a_pool_is_the_candidates_of_its_samples(world: SyntheticWorld) -> None:
         pooled([])
 
 
+def test_a_pool_holds_each_trajectory_once_and_corrects_the_samples_candidates(
+        world: SyntheticWorld) -> None:
+    # section 2.5.3: diverse candidates; the sampler's repeated straight path is kept once
+    a, b = (world.context("environment", "egg", 1, s) for s in (3, 4))
+    calls: list[tuple[int, int]] = []
+
+    def correct(top: int, target: int, step: float) -> list[np.ndarray]:
+        calls.append((top, target))
+        return []
+
+    pool = pooled([a, a, b], correct=correct)
+    assert pool.n == a.n + b.n == 12
+    assert np.array_equal(pool.phi, np.concatenate([a.phi, b.phi]))
+    assert np.array_equal(pool.length, np.concatenate([a.length, b.length]))
+    pool.correct(0, a.n, 0.5)  # b's first candidate is the samples' candidate 2 * a.n
+    assert calls == [(0, 2 * a.n)]
+    assert pooled([a]).n == a.n and np.array_equal(pooled([a]).phi, a.phi)
+
+
 def test_the_pool_protocol_re_ranks_one_labelled_set(world: SyntheticWorld) -> None:
     stream = ex._task_stream(world, "human", 0, 5, 100, pool=2)
     assert len(stream) == 5 and all(c is stream[0] for c in stream)

@@ -115,7 +115,11 @@ def pooled(contexts: list[Context],
     Why: Table 2.1 was measured on datasets of expert-labelled trajectories (1300 for 16
     grocery tasks, 2100 for 35 household ones: 60-80 per task), so its 20 feedbacks on a
     task re-rank that task's labelled set; they are not fresh samples (section 2.6.1).
-    ``correct`` edits pool candidates (indices into the pool), if the world can.
+    ``correct`` edits the samples' candidates (indices into the concatenated samples), if
+    the world can. A pool holds each trajectory once: of candidates with identical features
+    (the sampler returns the free straight path several times) the first is kept, as a
+    labelled dataset of "diverse" trajectories (section 2.5.3) would; ``correct`` is called
+    with the kept candidates' original indices.
     """
     if not contexts:
         raise ValueError("a pool needs at least one context of the task")
@@ -125,10 +129,23 @@ def pooled(contexts: list[Context],
                                                     first.environment):
             raise ValueError(f"cannot pool {c.key} with {first.key}: a pool holds samples of "
                              "one task (the same class, object and environment)")
+    phi_o = np.concatenate([c.phi_O for c in contexts])
+    phi_e = np.concatenate([c.phi_E for c in contexts])
+    length = np.concatenate([c.length for c in contexts])
+    flat = np.ascontiguousarray(np.concatenate([phi_o.reshape(len(phi_o), -1), phi_e], axis=1))
+    seen: set[bytes] = set()
+    keep = []
+    for i, row in enumerate(flat):
+        if row.tobytes() not in seen:
+            seen.add(row.tobytes())
+            keep.append(i)
+    kept = np.asarray(keep)
+    edit = None
+    if correct is not None:
+        def edit(top: int, target: int, step: float) -> list[np.ndarray]:
+            return correct(int(kept[top]), int(kept[target]), step)
     return Context(f"{first.key}+pool{len(contexts)}", first.task_class, first.obj,
-                   first.environment, np.concatenate([c.phi_O for c in contexts]),
-                   np.concatenate([c.phi_E for c in contexts]),
-                   np.concatenate([c.length for c in contexts]), correct=correct)
+                   first.environment, phi_o[kept], phi_e[kept], length[kept], correct=edit)
 
 
 OBJECTS: dict[str, tuple[ObjectSpec, ...]] = {

@@ -48,26 +48,31 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def pipelined(data_dir: Path, limit: int | None) -> tuple[float, float, int, float]:
+def pipelined(data_dir: Path, limit: int | None) -> dict[str, float]:
     """What ``robobrain ingest wordnet`` runs (``engine.pipeline.ingest_pipelined``, the same
     submit and engine opener as the command): WordNet read and submitted here while a
-    spawned builder worker applies the queue and saves the snapshot at the end; returns
-    (seconds, CPU seconds of both processes, edges, CPU seconds of the worker)."""
+    spawned builder worker applies the queue and saves the snapshot at the end. Returns the
+    wall seconds until the last feed is applied and recorded (queryable: the sequential run's
+    end to end) and until the command's end (snapshot written), the CPU seconds of both
+    processes (the worker's start-up included) and the edges."""
     settings = Settings(data_dir=data_dir, starter_knowledge="none")
-    c0, t0 = time.process_time(), time.perf_counter()
+    c0, t0 = time.process_time(), time.monotonic()
     result = ingest_pipelined(settings, wordnet.wordnet_feeds(settings.wordnet_dir, limit=limit),
                               submit=submit_feeds, open_engine=open_engine)
-    seconds = time.perf_counter() - t0
+    end = time.monotonic() - t0
+    producer_cpu = time.process_time() - c0
     assert result.report is not None and result.report.rejected == 0, result
-    cpu = time.process_time() - c0 + result.worker_cpu_s
-    return seconds, cpu, result.edges, result.worker_cpu_s
+    assert result.applied_at is not None
+    return {"applied_s": result.applied_at - t0, "end_s": end, "edges": result.edges,
+            "producer_cpu_s": producer_cpu, "worker_cpu_s": result.worker_cpu_s,
+            "cpu_s": producer_cpu + result.worker_cpu_s}
 
 
 def _pipelined_child(data_dir: Path, limit: int | None, out: Any) -> None:
     out.put(pipelined(data_dir, limit))
 
 
-def pipelined_fresh(data_dir: Path, limit: int | None) -> tuple[float, float, int, float]:
+def pipelined_fresh(data_dir: Path, limit: int | None) -> dict[str, float]:
     """``pipelined`` in a freshly spawned process: it inherits none of this process's state."""
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
@@ -114,29 +119,32 @@ def pipelined_only(data_dir: Path, limit: int | None, as_json: bool) -> None:
         run_dir.mkdir()
         runs.append(pipelined_fresh(run_dir, limit))
     floor_s, floor_cpu = min(f[0] for f in floors), min(f[1] for f in floors)
-    pipe_s, pipe_cpu, edges, worker_cpu = min(runs)
-    r = {"pipelined_s": pipe_s, "pipelined_cpu_s": pipe_cpu, "worker_cpu_s": worker_cpu,
-         "producer_cpu_s": pipe_cpu - worker_cpu, "edges": edges, "floor_s": floor_s,
-         "floor_cpu_s": floor_cpu, "ratio_pipelined_to_floor": pipe_s / floor_s,
-         "cpu_ratio_pipelined_to_floor": pipe_cpu / floor_cpu, "edges_per_s": edges / pipe_s,
-         "edges_per_cpu_s": edges / pipe_cpu,
-         "runs_s": [run[0] for run in runs], "runs_cpu_s": [run[1] for run in runs]}
+    best = min(runs, key=lambda run: run["applied_s"])
+    edges = int(best["edges"])
+    r: dict[str, Any] = {**best, "floor_s": floor_s, "floor_cpu_s": floor_cpu,
+                         "ratio_to_floor": best["applied_s"] / floor_s,
+                         "ratio_with_snapshot_to_floor": best["end_s"] / floor_s,
+                         "cpu_ratio_to_floor": best["cpu_s"] / floor_cpu,
+                         "edges_per_s": edges / best["applied_s"],
+                         "edges_per_cpu_s": edges / best["cpu_s"], "runs": runs}
     shutil.rmtree(data_dir, ignore_errors=True)
     if as_json:
         print(json.dumps(r))
         return
-    goal = r["ratio_pipelined_to_floor"] <= GOAL_RATIO and r["edges_per_s"] >= GOAL_EDGES
-    print(f"pipelined (robobrain ingest wordnet's path: producer + spawned builder worker at "
-          f"once, snapshot included; best of 2, runs {runs[0][0]:.2f}s / {runs[1][0]:.2f}s): "
-          f"{pipe_s:.2f}s wall for {edges:,} edges -> {r['edges_per_s']:,.0f} edges/s; floor "
-          f"(fresh process, best of 2) {floor_s:.2f}s -> {r['ratio_pipelined_to_floor']:.1f}x "
-          f"the floor (wall, two cores)")
-    print(f"  CPU of both processes {pipe_cpu:.2f}s (producer {r['producer_cpu_s']:.2f}s + "
-          f"worker {worker_cpu:.2f}s, its start-up included) = "
-          f"{r['cpu_ratio_pipelined_to_floor']:.1f}x the floor's CPU ({floor_cpu:.2f}s), "
+    each = " / ".join(f"{run['applied_s']:.2f}s ({run['end_s']:.2f}s)" for run in runs)
+    print(f"pipelined, robobrain ingest wordnet's path (producer + spawned builder worker at "
+          f"once), runs {each}: best {best['applied_s']:.2f}s wall until every feed is "
+          f"applied for {edges:,} edges -> {r['edges_per_s']:,.0f} edges/s; "
+          f"{best['end_s']:.2f}s with the snapshot written (the command's end)")
+    print(f"  floor (fresh process, best of 2) {floor_s:.2f}s -> wall {r['ratio_to_floor']:.1f}x "
+          f"the floor ({r['ratio_with_snapshot_to_floor']:.1f}x with the snapshot), on two cores")
+    print(f"  CPU of both processes {best['cpu_s']:.2f}s (producer {best['producer_cpu_s']:.2f}s"
+          f" + worker {best['worker_cpu_s']:.2f}s, its start-up and the snapshot included) = "
+          f"{r['cpu_ratio_to_floor']:.1f}x the floor's CPU ({floor_cpu:.2f}s), "
           f"{r['edges_per_cpu_s']:,.0f} edges per CPU second")
+    goal = r["ratio_to_floor"] <= GOAL_RATIO and r["edges_per_s"] >= GOAL_EDGES
     print(f"  goal in wall time (<= {GOAL_RATIO:.0f}x the floor, >= {GOAL_EDGES:,} edges/s): "
-          f"{'met' if goal else 'missed'}; in CPU it is the sequential run's figure")
+          f"{'met' if goal else 'missed'}; in CPU seconds see the sequential run")
 
 
 def _time_builder_parts(engine: Engine) -> dict[str, float]:

@@ -81,6 +81,9 @@ class PipelineResult:
     edges: int = 0
     builder: str | None = None
     worker_cpu_s: float = 0.0  # CPU seconds of the worker process, start-up included
+    # ``time.monotonic()`` (one clock for every process of a host) when the worker recorded
+    # its last feed: queryable from then on; the snapshot is written after it
+    applied_at: float | None = None
 
 
 def open_producer_kb(settings: Settings) -> KBProtocol:
@@ -162,8 +165,9 @@ def _run(kb: KBProtocol, settings: Settings, feeds: Iterable[Any], submit: Submi
     proc.join(JOIN_S)
     kind = final[0] if final else None
     if kind == "done":
-        _, report, nodes, edges, cpu = final
-        return PipelineResult(submitted, report, nodes, edges, worker_cpu_s=cpu)
+        _, report, nodes, edges, cpu, applied_at = final
+        return PipelineResult(submitted, report, nodes, edges, worker_cpu_s=cpu,
+                              applied_at=applied_at)
     if kind == "busy":  # another process took the lease first: it applies them
         return PipelineResult(submitted, builder=final[1])
     why = f"failed: {final[1]}" if kind == "failed" else _exit_words(proc)
@@ -248,12 +252,13 @@ def _worker(settings: Settings, open_engine: Opener, conn: Connection, done: Eve
             say("busy", exc.lease.describe())
             return
         parent = mp.parent_process()
-        total, applied = BuildReport(), 0
+        total, applied, applied_at = BuildReport(), 0, None
         store = engine.store
 
         def tick(doc: Document, n_ops: int) -> None:
-            nonlocal applied
+            nonlocal applied, applied_at
             applied += 1
+            applied_at = time.monotonic()
             say("applied", applied, store.count_edges())
             if stop.is_set():
                 raise _Stopped
@@ -264,7 +269,8 @@ def _worker(settings: Settings, open_engine: Opener, conn: Connection, done: Eve
             if finished:
                 break
             done.wait(POLL_S)
-        say("done", total, store.count_nodes(), store.count_edges(), time.process_time())
+        say("done", total, store.count_nodes(), store.count_edges(), time.process_time(),
+            applied_at)
     except _Stopped:
         say("failed", "was stopped (the ingest was interrupted)")
     except BaseException as exc:

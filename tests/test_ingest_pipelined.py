@@ -222,3 +222,42 @@ def test_another_builder_gets_the_feeds(tmp_path: Path) -> None:
     kb = KB(data / "kb.sqlite")
     assert kb.counts() == {"applied": 1}
     kb.close()
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie left by its dead parent does not)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+
+
+def test_a_worker_whose_producer_dies_applies_what_was_accepted(tmp_path: Path) -> None:
+    """SIGKILL the command (the producer) while its worker builds: the worker applies every
+    feed the KB accepted, saves the snapshot and exits."""
+    data = tmp_path / "data"
+    proc = robobrain(data, "ingest", "wordnet", "--limit", str(LIMIT))
+    worker = None
+    deadline = time.monotonic() + 120
+    while worker is None and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.002)
+        if not (data / "kb.sqlite").exists():
+            continue
+        kb = KB(data / "kb.sqlite")
+        lease, counts = kb.builder_lease(), kb.counts()
+        kb.close()
+        if lease is not None and lease.pid != proc.pid and sum(counts.values()) >= 1:
+            proc.kill()
+            worker = lease.pid
+    proc.communicate(timeout=60)
+    assert worker is not None, "the command ended before its worker could be seen"
+    while alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(worker), "the worker did not exit after its producer died"
+    kb = KB(data / "kb.sqlite")
+    counts, submitted = kb.counts(), kb.queue_length()
+    kb.close()
+    assert submitted == 0 and set(counts) == {"applied"}, counts
+    assert state(data)["loaded"] == {"from": "snapshot", "snapshot_order": counts["applied"],
+                                     "replayed": 0}

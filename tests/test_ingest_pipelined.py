@@ -6,8 +6,10 @@ the lease gets the feeds instead of a worker."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -47,16 +49,30 @@ def state(data: Path) -> dict[str, Any]:
     updated times are the feeds' arrival times, so they are left out), the ops log, the
     applied order, and the graph a cold start loads from the snapshot alone."""
     kb = KB(data / "kb.sqlite")
-    ops = [(doc_id, records) for _, doc_id, records in kb.ops()]
     order = sorted((d.applied_order, d.id, d.status) for d in kb.list_documents(limit=1000))
     kb.close()
+    db = sqlite3.connect(data / "kb.sqlite")  # the log as stored, every record's fields
+    ops = [(doc_id, untimed(json.loads(text)))
+           for doc_id, text in db.execute("SELECT doc_id, ops FROM ops ORDER BY seq")]
+    db.close()
     engine = Engine(settings(data))
     loaded = {k: engine.loaded[k] for k in ("from", "snapshot_order", "replayed")}
-    nodes, edges = graph_signature(engine.store)
+    graph = untimed(list(graph_signature(engine.store)))
     engine.close()
-    untimed = [[{k: v for k, v in r.items() if k not in ("created_at", "updated_at")}
-                for r in part] for part in (nodes, edges)]
-    return {"ops": ops, "order": order, "loaded": loaded, "graph": untimed}
+    return {"ops": ops, "order": order, "loaded": loaded, "graph": graph}
+
+
+TIMED = ("created_at", "updated_at", "after")
+
+
+def untimed(value: Any) -> Any:
+    """``value`` without its ``created_at`` / ``updated_at`` fields, at any depth: a merge or
+    split record keeps the nodes it changed with their times, and ``after``, their digest."""
+    if isinstance(value, dict):
+        return {k: untimed(v) for k, v in value.items() if k not in TIMED}
+    if isinstance(value, list | tuple):
+        return [untimed(v) for v in value]
+    return value
 
 
 def messages(result: Any) -> list[str]:
@@ -87,6 +103,19 @@ def test_pipelined_equals_sequential(tmp_path: Path, sequential) -> None:
     again = cli(tmp_path / "data", "ingest", "wordnet", "--limit", str(LIMIT))
     assert messages(again) == ["3 feed(s) in the KB, 0 new, 3 already there"]
     assert state(tmp_path / "data") == reference
+
+
+def test_pipelined_names_only_equals_sequential(tmp_path: Path) -> None:
+    """Names-only feeds go through the inference (merge and split decisions that depend on
+    what was applied before): the same decisions in the worker as in one process."""
+    got = []
+    for mode in ("--sequential", None):
+        data = tmp_path / f"data{len(got)}"
+        result = cli(data, "ingest", "wordnet", "--names-only", "--limit", "4000",
+                     *([mode] if mode else []))
+        assert result.exit_code == 0, result.output
+        got.append((messages(result), state(data)))
+    assert got[0] == got[1]
 
 
 def robobrain(data: Path, *args: str) -> subprocess.Popen:

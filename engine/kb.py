@@ -16,7 +16,7 @@ import time
 import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -135,6 +135,18 @@ class Document:
     status: str
     reason: str | None
     applied_order: int | None
+    # (the body object, the stored text it was parsed from), set by the KB that read it:
+    # ``sealed`` checks the seal on that text instead of serializing the body again (all
+    # of WordNet: 0.15 s of the builder's CPU). A Document made with another body (not
+    # this object) is checked on its body's canonical JSON, as before.
+    read: tuple[dict[str, Any], str] | None = field(default=None, compare=False, repr=False)
+
+
+def stored_text(doc: Document) -> str:
+    """The canonical JSON of ``doc.body``: the text the KB read it from when this is still
+    that body, else written anew."""
+    read = doc.read
+    return read[1] if read is not None and read[0] is doc.body else canonical_json(doc.body)
 
 
 @dataclass(frozen=True, slots=True)
@@ -320,7 +332,7 @@ class KB:
         onto another body, from another KB, or a body changed in place does not verify)."""
         seal = doc.meta.get(SEAL)
         return isinstance(seal, str) and hmac.compare_digest(
-            seal, self._seal(doc.kind, canonical_json(doc.body)))
+            seal, self._seal(doc.kind, stored_text(doc)))
 
     def mark_applied(self, doc_id: str, ops: list[OpRecord]) -> None:
         """Record the builder's operations and dequeue, in one transaction."""
@@ -414,9 +426,10 @@ class KB:
 
     @staticmethod
     def _doc(row: tuple) -> Document:
-        seq, id_, kind, source, at, meta, body, status, reason, order = row
-        return Document(seq, id_, kind, source, at, orjson.loads(meta), orjson.loads(body), status,
-                        reason, order)
+        seq, id_, kind, source, at, meta, text, status, reason, order = row
+        body = orjson.loads(text)
+        return Document(seq, id_, kind, source, at, orjson.loads(meta), body, status, reason,
+                        order, (body, text))
 
     def get(self, doc_id: str) -> Document | None:
         with self._lock:

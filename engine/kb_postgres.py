@@ -39,6 +39,7 @@ from engine.kb import (
     body_text,
     canonical_json,
     seal_of,
+    stored_text,
 )
 from engine.lease import BuilderBusy, Lease, LeaseLost
 from engine.oplog import OpRecord, parse_op
@@ -330,7 +331,7 @@ class PostgresKB:
         """Whether ``doc`` carries this KB's seal of exactly its kind and body."""
         seal = doc.meta.get(SEAL)
         return isinstance(seal, str) and hmac.compare_digest(
-            seal, self._seal(doc.kind, canonical_json(doc.body)))
+            seal, self._seal(doc.kind, stored_text(doc)))
 
     def mark_applied(self, doc_id: str, ops: list[OpRecord]) -> None:
         """Record the builder's operations and dequeue, in one fenced transaction."""
@@ -400,9 +401,10 @@ class PostgresKB:
 
     @staticmethod
     def _doc(row: tuple) -> Document:
-        seq, id_, kind, source, at, meta, body, status, reason, order = row
-        return Document(seq, id_, kind, source, at, orjson.loads(meta), orjson.loads(body),
-                        status, reason, order)
+        seq, id_, kind, source, at, meta, text, status, reason, order = row
+        body = orjson.loads(text)
+        return Document(seq, id_, kind, source, at, orjson.loads(meta), body, status, reason,
+                        order, (body, text))
 
     def _rows(self, sql: str, args: tuple | list = ()) -> list[tuple]:
         with self._lock:

@@ -4,6 +4,7 @@ the ops log, trust, meta, the builder lease and its fence, and the crash cases."
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -17,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from engine.input_policy import InputRejected
+from engine.kb import canonical_json, stored_text
 from engine.kb_protocol import KBProtocol, open_kb
 from engine.lease import BuilderBusy, LeaseLost
 from engine.oplog import EdgeOp, NodeOp
@@ -185,6 +187,23 @@ def test_seals_verify_only_their_own_body_and_kb(open_one: Opener) -> None:
     forged = type(doc)(**{**{f: getattr(doc, f) for f in doc.__slots__}, "body": feed(3)})
     assert not kb.sealed(forged)
     assert open_one().sealed(doc)  # one KB, one key: a second object verifies it too
+
+
+def test_a_read_document_is_sealed_on_the_text_it_was_read_from(kb: KBProtocol) -> None:
+    """The builder checks every queued body's seal: on the stored text it was just parsed
+    from, not on a new serialization of the body (the same answer, by the same text)."""
+    doc_id = kb.submit("feed", feed(1), source="t", seal=True).id
+    [queued] = kb.queued(1)
+    got = kb.get(doc_id)
+    for doc in (queued, got):
+        assert doc.read is not None and doc.read[0] is doc.body
+        assert doc.read[1] == canonical_json(doc.body)  # the stored canonical text
+        assert stored_text(doc) is doc.read[1]  # not written anew
+        assert kb.sealed(doc)
+    other = dataclasses.replace(got, body=feed(2))  # another body: checked on its own JSON
+    assert stored_text(other) == canonical_json(feed(2)) and not kb.sealed(other)
+    assert dataclasses.replace(other, body=feed(1)) == got and kb.sealed(
+        dataclasses.replace(other, body=feed(1)))  # equal to the stored body: sealed again
 
 
 def test_everything_survives_a_reopen(open_one: Opener) -> None:

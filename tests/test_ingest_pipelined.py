@@ -290,3 +290,22 @@ def test_a_worker_whose_producer_dies_applies_what_was_accepted(tmp_path: Path) 
     assert submitted == 0 and set(counts) == {"applied"}, counts
     assert state(data)["loaded"] == {"from": "snapshot", "snapshot_order": counts["applied"],
                                      "replayed": 0}
+
+
+def test_pipelined_on_a_postgresql_kb(tmp_path: Path, postgres_url: str) -> None:
+    """The worker opens the same KB from the settings: a PostgreSQL KB gets the graph and
+    the snapshot a sequential ingest into the embedded KB gets."""
+    result = cli(tmp_path / "pg", "ingest", "wordnet", "--limit", "4000",
+                 ROBOBRAIN_KB=postgres_url)
+    assert result.exit_code == 0, result.output
+    assert messages(result)[-1].startswith("applied 2 feed(s), rejected 0")
+    assert not (tmp_path / "pg" / "kb.sqlite").exists()  # nothing went to an embedded KB
+    reference = cli(tmp_path / "sqlite", "ingest", "wordnet", "--limit", "4000", "--sequential")
+    assert messages(reference) == messages(result)
+    graphs = []
+    for data, kb in ((tmp_path / "pg", postgres_url), (tmp_path / "sqlite", "sqlite")):
+        engine = Engine(Settings(data_dir=data, kb=kb, starter_knowledge="none"))
+        assert engine.loaded["from"] == "snapshot" and engine.loaded["replayed"] == 0
+        graphs.append(untimed(list(graph_signature(engine.store))))
+        engine.close()
+    assert graphs[0] == graphs[1]

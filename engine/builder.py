@@ -212,7 +212,7 @@ class GraphBuilder:
         fresh = posterior(self.source_prior((doc.id,)))
         existing, pending, ref_handle, created = self._resolve_nodes(
             doc, body.get("nodes", []), ops, fresh)
-        changed_nodes = self._settle_nodes(doc, existing, pending, fresh, ops)
+        changed_nodes = self._settle_nodes(doc, existing, pending, created, fresh, ops)
         edges = self._feed_edges(doc, body.get("edges", []), ref_handle, fresh)
         changed_edges = self._settle_edges(doc, edges, created, ops)
         if changed_nodes:
@@ -308,16 +308,18 @@ class GraphBuilder:
 
     def _settle_nodes(
         self, doc: Document, existing: Mapping[str, Node | None], pending: dict[str, Node],
-        fresh: float, ops: list[Op],
+        created: Container[str], fresh: float, ops: list[Op],
     ) -> list[Node]:
-        """Beliefs of the merged nodes; the new and changed ones (appends ``~n`` ops)."""
+        """Beliefs of the merged nodes; the new and changed ones (appends ``~n`` ops).
+        ``created``: the handles not stored before this feed (a feed-sized container: asking
+        it, not the store's mapping of every node, keeps the lookups in the cache)."""
         changed: list[Node] = []
         for handle, node in pending.items():
-            old = existing.get(handle)
-            if old is None:  # new: this document is its only evidence, no feedback yet
+            if handle in created:  # new: this document is its only evidence, no feedback yet
                 node.belief = fresh
                 changed.append(node)
                 continue
+            old = existing[handle]
             node.belief = self.belief(node)
             # a new source (the common change) is seen without comparing every field
             if len(node.sources) != len(old.sources) or node != old:

@@ -81,22 +81,53 @@ class MemoryStore:
             by_type[node.type].add(handle)
 
     def put_edges(self, edges: Iterable[Edge]) -> None:
-        succ, pred = self._out, self._in
+        """Write the edges; a batch with an edge whose end does not exist writes nothing
+        (KeyError naming the first such edge and end). The ends are checked by the lookups
+        that the writes make anyway (a separate pass asked the node table twice more per
+        edge: 0.15 s of all of WordNet's build); the edges of the batch written before a bad
+        one are taken back."""
+        succ, pred, counts = self._out, self._in, self._edge_counts
         batch = list(edges)
-        for edge in batch:  # check the whole batch first: a bad edge writes nothing
-            if edge.src not in succ or edge.dst not in succ:
-                missing = edge.src if edge.src not in succ else edge.dst
-                raise KeyError(f"edge {edge.key}: node '{missing}' does not exist")
-        self._writes += 1
-        counts = self._edge_counts
-        for edge in batch:
+        replaced: dict[int, Edge] = {}  # position in the batch -> the edge it replaced
+        before = dict(counts)
+        for i, edge in enumerate(batch):
             src, type_, dst = edge.src, edge.type, edge.dst
-            keydict = succ[src].get(dst)
+            out = succ.get(src)
+            keydict = None if out is None else out.get(dst)
             if keydict is None:
-                keydict = succ[src][dst] = pred[dst][src] = {}
-            if type_ not in keydict:
+                inn = pred.get(dst)
+                if out is None or inn is None:
+                    self._take_back(batch, i, replaced, before)
+                    missing = src if out is None else dst
+                    raise KeyError(f"edge {edge.key}: node '{missing}' does not exist")
+                # an existing pair has both ends: delete_nodes drops a node's pairs with it
+                keydict = out[dst] = inn[src] = {}
                 counts[type_] += 1
+            else:
+                old = keydict.get(type_)
+                if old is None:
+                    counts[type_] += 1
+                else:
+                    replaced[i] = old
             keydict[type_] = edge
+        self._writes += 1
+
+    def _take_back(self, batch: list[Edge], n: int, replaced: dict[int, Edge],
+                   counts: dict[str, int]) -> None:
+        """Undo the first ``n`` writes of ``batch``, last first (``put_edges`` refused it)."""
+        succ, pred = self._out, self._in
+        for i in range(n - 1, -1, -1):
+            edge = batch[i]
+            keydict = succ[edge.src][edge.dst]
+            if i in replaced:
+                keydict[edge.type] = replaced[i]
+                continue
+            del keydict[edge.type]
+            if not keydict:  # a pair this batch made
+                del succ[edge.src][edge.dst]
+                del pred[edge.dst][edge.src]
+        self._edge_counts.clear()
+        self._edge_counts.update(counts)
 
     def delete_nodes(self, handles: Iterable[str]) -> None:
         succ, pred, counts = self._out, self._in, self._edge_counts

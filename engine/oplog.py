@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from itertools import repeat
+from operator import add
 from typing import Any, ClassVar, NamedTuple
 
 NODE_KINDS = ("+n", "~n", "-n")
@@ -221,15 +223,14 @@ def _from_positional(raw: list[Any]) -> OpRecord:
 
 
 def added_nodes(handles: Iterable[str]) -> list[NodeOp]:
-    """``NodeOp("+n", handle)`` of each handle, built in C (a large feed's new nodes)."""
-    new = tuple.__new__
-    return [new(NodeOp, ("+n", handle)) for handle in handles]
+    """``NodeOp("+n", handle)`` of each handle, built in C (a large feed's new nodes): no
+    Python frame per record."""
+    return list(map(tuple.__new__, repeat(NodeOp), zip(repeat("+n"), handles)))
 
 
 def added_edges(keys: Iterable[tuple[str, str, str]]) -> list[EdgeOp]:
     """``EdgeOp("+e", *key)`` of each key, built in C (a large feed's new edges at once)."""
-    new = tuple.__new__
-    return [new(EdgeOp, ("+e", *key)) for key in keys]
+    return list(map(tuple.__new__, repeat(EdgeOp), map(add, repeat(("+e",)), keys)))
 
 
 def to_json(ops: Iterable[OpRecord]) -> list[Any]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -107,13 +108,14 @@ def ingest(
     """Submit feeds to the KB (queued atomically) and apply them to the graph.
 
     WordNet is read and submitted here while a builder worker process applies the queue
-    (two cores; ``engine.pipeline``), unless --sequential, --no-apply or another process
-    is the KB's builder."""
+    (``engine.pipeline``), unless --sequential, --no-apply, this process may run on one core
+    only, or another process is the KB's builder."""
     from ingest.errors import FeedError
     from ingest.parser import parse_file, submit_feeds
 
     settings = settings_of(ctx)
-    if what == "wordnet" and apply and not sequential:
+    if what == "wordnet" and apply and not sequential and len(os.sched_getaffinity(0)) > 1:
+        # two processes only where two cores can run them: on one, the worker adds CPU
         _ingest_wordnet_pipelined(settings, names_only=names_only, limit=limit)
         return
     engine = open_engine(ctx)

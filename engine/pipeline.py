@@ -154,8 +154,8 @@ def _run(kb: KBProtocol, settings: Settings, feeds: Iterable[Any], submit: Submi
             raise
         done.set()
         final = watch.wait()
-    except BaseException:  # interrupted: stop the worker after its current document
-        stop.set()
+    except BaseException:  # the worker has finished (a bad feed), or stops after the
+        stop.set()  # document it is applying (interrupted): never left running alone
         proc.join(JOIN_S)
         if proc.is_alive():
             proc.terminate()

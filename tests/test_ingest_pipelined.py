@@ -309,3 +309,18 @@ def test_pipelined_on_a_postgresql_kb(tmp_path: Path, postgres_url: str) -> None
         graphs.append(untimed(list(graph_signature(engine.store))))
         engine.close()
     assert graphs[0] == graphs[1]
+
+
+def test_one_core_takes_the_sequential_path(tmp_path: Path) -> None:
+    """A process allowed one core only builds in itself: a worker beside it would only add
+    its start-up and the bodies read back to the same core."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')",
+         "--data-dir", str(tmp_path / "data"), "ingest", "wordnet", "--limit", "2000"],
+        env={**os.environ, "ROBOBRAIN_STARTER_KNOWLEDGE": "none"}, cwd=ROOT,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: os.sched_setaffinity(0, {min(os.sched_getaffinity(0))}))
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr
+    assert "building graph" in stderr and "(worker)" not in stderr
+    assert "applied 1 feed(s), rejected 0" in stderr

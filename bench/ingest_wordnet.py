@@ -65,6 +65,7 @@ def pipelined(data_dir: Path, limit: int | None) -> dict[str, float]:
     assert result.applied_at is not None
     return {"applied_s": result.applied_at - t0, "end_s": end, "edges": result.edges,
             "producer_cpu_s": producer_cpu, "worker_cpu_s": result.worker_cpu_s,
+            "worker_start_cpu_s": result.worker_start_cpu_s,
             "cpu_s": producer_cpu + result.worker_cpu_s}
 
 
@@ -139,7 +140,8 @@ def pipelined_only(data_dir: Path, limit: int | None, as_json: bool) -> None:
     print(f"  floor (fresh process, best of 2) {floor_s:.2f}s -> wall {r['ratio_to_floor']:.1f}x "
           f"the floor ({r['ratio_with_snapshot_to_floor']:.1f}x with the snapshot), on two cores")
     print(f"  CPU of both processes {best['cpu_s']:.2f}s (producer {best['producer_cpu_s']:.2f}s"
-          f" + worker {best['worker_cpu_s']:.2f}s, its start-up and the snapshot included) = "
+          f" + worker {best['worker_cpu_s']:.2f}s, its start-up {best['worker_start_cpu_s']:.2f}s"
+          f" and the snapshot included) = "
           f"{r['cpu_ratio_to_floor']:.1f}x the floor's CPU ({floor_cpu:.2f}s), "
           f"{r['edges_per_cpu_s']:,.0f} edges per CPU second")
     goal = r["ratio_to_floor"] <= GOAL_RATIO and r["edges_per_s"] >= GOAL_EDGES

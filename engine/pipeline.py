@@ -81,6 +81,7 @@ class PipelineResult:
     edges: int = 0
     builder: str | None = None
     worker_cpu_s: float = 0.0  # CPU seconds of the worker process, start-up included
+    worker_start_cpu_s: float = 0.0  # of which before it could build (interpreter, engine)
     # ``time.monotonic()`` (one clock for every process of a host) when the worker recorded
     # its last feed: queryable from then on; the snapshot is written after it
     applied_at: float | None = None
@@ -165,9 +166,9 @@ def _run(kb: KBProtocol, settings: Settings, feeds: Iterable[Any], submit: Submi
     proc.join(JOIN_S)
     kind = final[0] if final else None
     if kind == "done":
-        _, report, nodes, edges, cpu, applied_at = final
+        _, report, nodes, edges, cpu, start_cpu, applied_at = final
         return PipelineResult(submitted, report, nodes, edges, worker_cpu_s=cpu,
-                              applied_at=applied_at)
+                              worker_start_cpu_s=start_cpu, applied_at=applied_at)
     if kind == "busy":  # another process took the lease first: it applies them
         return PipelineResult(submitted, builder=final[1])
     why = f"failed: {final[1]}" if kind == "failed" else _exit_words(proc)
@@ -251,6 +252,7 @@ def _worker(settings: Settings, open_engine: Opener, conn: Connection, done: Eve
         except BuilderBusy as exc:
             say("busy", exc.lease.describe())
             return
+        start_cpu = time.process_time()
         parent = mp.parent_process()
         total, applied, applied_at = BuildReport(), 0, None
         store = engine.store
@@ -270,7 +272,7 @@ def _worker(settings: Settings, open_engine: Opener, conn: Connection, done: Eve
                 break
             done.wait(POLL_S)
         say("done", total, store.count_nodes(), store.count_edges(), time.process_time(),
-            applied_at)
+            start_cpu, applied_at)
     except _Stopped:
         say("failed", "was stopped (the ingest was interrupted)")
     except BaseException as exc:

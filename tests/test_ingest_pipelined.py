@@ -324,3 +324,34 @@ def test_one_core_takes_the_sequential_path(tmp_path: Path) -> None:
     assert proc.returncode == 0, stderr
     assert "building graph" in stderr and "(worker)" not in stderr
     assert "applied 1 feed(s), rejected 0" in stderr
+
+
+def test_a_running_worker_applies_what_the_command_submits(tmp_path: Path) -> None:
+    """``robobrain worker --forever`` holds the lease: the command starts no worker of its
+    own, says who builds, and that process applies the feed."""
+    data = tmp_path / "data"
+    KB(data / "kb.sqlite").close()
+    running = robobrain(data, "worker", "--forever", "--poll", "0.05")
+    try:
+        deadline = time.monotonic() + 60
+        lease = None
+        while lease is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+            kb = KB(data / "kb.sqlite")
+            lease = kb.builder_lease()
+            kb.close()
+        assert lease is not None and lease.pid == running.pid
+        result = cli(data, "ingest", "wordnet", "--limit", "2000")
+        assert result.exit_code == 0, result.output
+        assert messages(result)[-1] == (f"queued: {lease.describe()} is the builder and "
+                                        "applies them")
+        counts: dict[str, int] = {}
+        while counts != {"applied": 1} and time.monotonic() < deadline:
+            time.sleep(0.05)
+            kb = KB(data / "kb.sqlite")
+            counts = kb.counts()
+            kb.close()
+        assert counts == {"applied": 1}
+    finally:
+        running.terminate()
+        running.communicate(timeout=60)

@@ -179,3 +179,13 @@ def test_the_converged_ssvm_probe_reaches_a_lower_objective_with_a_certificate(
     assert gap == pytest.approx(exact.gap) and gap >= -1e-9
     assert ssvm_objective(exact) - gap <= ssvm_objective(quick) + 1e-9
     assert ssvm_objective(exact) <= ssvm_objective(quick) + 1e-9
+
+
+def test_the_accepted_top_reading_is_an_option_of_the_experiments() -> None:
+    # Config.mmp_accept_top (bench/coactive_table21.py --mmp-accept-top) reaches MMP-online:
+    # truthful users often keep the top, so the two readings of Algorithm 2 rank differently
+    cfg = ex.Config(seeds=(0,), users=1, tasks_per_class=1, iterations=8, candidates=8,
+                    train_seeds=(100,), pool=2, judgment="truthful")
+    runs = [ex.table21(replace(cfg, mmp_accept_top=a), mmp_c=1.0, algorithms=("MMP-online",))
+            ["MMP-online"] for a in (False, True)]
+    assert runs[0] != runs[1]

@@ -61,7 +61,9 @@ class Settings(BaseSettings):
         True, description="the resolver also compares a name-only mention's images with each "
         "candidate's (DeepFeature vectors in the media store, docs/multimodal.md)"
     )
-    builder_batch: int = Field(64, ge=1, description="feeds the graph builder applies per batch")
+    builder_batch: int = Field(
+        64, ge=1, description="feeds the graph builder applies per batch (golden queries check "
+        "a batch as a whole; without any, the queue is read a few feeds at a time)")
     builder_batch_max_s: float = Field(
         0.05, gt=0, description="the builder holds the graph's write lock about this long per "
         "batch (fewer feeds when they are large), so readers get in between batches"

@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from operator import methodcaller
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,7 @@ from engine.store import GraphStore
 MAX_CANDIDATES_SHOWN = 5
 MAX_ATTRACTORS = 20
 NEIGHBOR_SCAN = 50
+_HANDLE = methodcaller("get", "handle")  # a spec's handle, None when it names only
 
 
 @dataclass(frozen=True)
@@ -176,7 +178,7 @@ class InferenceBuilder(GraphBuilder):
 
     def apply_feed(self, doc: Document) -> list[Op]:
         specs = doc.body.get("nodes", [])
-        if all(s.get("handle") for s in specs):
+        if all(map(_HANDLE, specs)):  # (C-level: 265K specs for all of WordNet)
             return super().apply_feed(doc)  # exact handles: the core union, nothing to infer
         self._ensure_index()
         state = self._begin(doc)

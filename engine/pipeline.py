@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
@@ -142,10 +144,11 @@ def _run(kb: KBProtocol, settings: Settings, feeds: Iterable[Any], submit: Submi
     done, stop = ctx.Event(), ctx.Event()
     proc = ctx.Process(target=_worker, args=(settings, open_engine, writer, done, stop),
                        name="robobrain-builder", daemon=True)
-    proc.start()
-    writer.close()  # the worker's copy is the only one left: its exit is our EOF
-    watch = _Watch(reader, proc, kb.queue_length(), on_applied)
     try:
+        with _sigint_deferred():  # inherited: Ctrl-C is the producer's to handle (``stop``)
+            proc.start()
+        writer.close()  # the worker's copy is the only one left: its exit is our EOF
+        watch = _Watch(reader, proc, kb.queue_length(), on_applied)
         try:
             submitted = _submit_all(kb, feeds, submit, _count_new(watch, on_submitted),
                                     watch.poll)
@@ -157,12 +160,14 @@ def _run(kb: KBProtocol, settings: Settings, feeds: Iterable[Any], submit: Submi
         final = watch.wait()
     except BaseException:  # the worker has finished (a bad feed), or stops after the
         stop.set()  # document it is applying (interrupted): never left running alone
-        proc.join(JOIN_S)
+        if proc.pid is not None:
+            proc.join(JOIN_S)
         if proc.is_alive():
             proc.terminate()
         raise
     finally:
         reader.close()
+        writer.close()
     proc.join(JOIN_S)
     kind = final[0] if final else None
     if kind == "done":
@@ -173,6 +178,29 @@ def _run(kb: KBProtocol, settings: Settings, feeds: Iterable[Any], submit: Submi
         return PipelineResult(submitted, builder=final[1])
     why = f"failed: {final[1]}" if kind == "failed" else _exit_words(proc)
     raise WorkerFailed(proc.pid, why, submitted, kb.queue_length())
+
+
+@contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """A Ctrl-C held back while a child is started, then raised here. The signal is blocked
+    in this thread, and the child inherits the mask, so one sent to the whole process group
+    stays pending in the child until the worker has set it to be ignored (it never stops in
+    its start-up or inside a document); one that another thread takes is only noted, so a
+    start is never cut off halfway (the child would read half its instructions). Only the
+    main thread may set handlers; elsewhere nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # a pending one: noted
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def _count_new(watch: _Watch, on_submitted: OnSubmitted | None) -> OnSubmitted:
@@ -241,8 +269,10 @@ def _worker(settings: Settings, open_engine: Opener, conn: Connection, done: Eve
     """The builder process: takes the lease, applies the queue as it fills, and after the
     producer's last feed (or its death) drains the rest and snapshots when idle."""
     # Ctrl-C reaches the whole process group: the producer decides (``stop``), so this
-    # process ends after a recorded document instead of inside one.
+    # process ends after a recorded document instead of inside one (blocked from its start,
+    # ``_sigint_deferred``; a pending one is dropped here).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     say = _Say(conn)
     engine: Engine | None = None
     try:
@@ -266,6 +296,8 @@ def _worker(settings: Settings, open_engine: Opener, conn: Connection, done: Eve
                 raise _Stopped
 
         while True:
+            if stop.is_set():
+                raise _Stopped
             finished = done.is_set() or (parent is not None and not parent.is_alive())
             _add(total, engine.drain(progress=tick, snapshot_when_idle=finished))
             if finished:

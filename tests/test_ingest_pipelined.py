@@ -355,3 +355,58 @@ def test_a_running_worker_applies_what_the_command_submits(tmp_path: Path) -> No
     finally:
         running.terminate()
         running.communicate(timeout=60)
+
+
+def spawned_child(pid: int) -> int | None:
+    """The multiprocessing child of ``pid`` (the builder worker), if it runs yet."""
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and b"spawn_main" in cmdline:
+            return int(stat.parent.name)
+    return None
+
+
+@pytest.mark.parametrize("moment", ["starting", "building"])
+def test_ctrl_c_stops_both_and_a_worker_finishes(tmp_path: Path, sequential,
+                                                 moment: str) -> None:
+    """SIGINT to the command's process group (a Ctrl-C) while its worker starts, or once it
+    has applied a feed: the worker, which starts with SIGINT ignored, stops after the feed it
+    is applying (no traceback), both exit, the lease is free, and the same ingest again
+    finishes the job with the sequential path's graph, log and snapshot."""
+    data = tmp_path / "data"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from api.cli import app; app(prog_name='robobrain')",
+         "--data-dir", str(data), "ingest", "wordnet", "--limit", str(LIMIT)],
+        env={**os.environ, "ROBOBRAIN_STARTER_KNOWLEDGE": "none"}, cwd=ROOT,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    worker = None
+    deadline = time.monotonic() + 120
+    while worker is None and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.002)
+        if moment == "starting":
+            worker = spawned_child(proc.pid)
+        elif (data / "kb.sqlite").exists():
+            kb = KB(data / "kb.sqlite")
+            lease, counts = kb.builder_lease(), kb.counts()
+            kb.close()
+            if lease is not None and lease.pid != proc.pid and counts.get("applied", 0) >= 1:
+                worker = lease.pid
+        if worker is not None:
+            os.killpg(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert worker is not None, f"the ingest finished before the interrupt: {stderr}"
+    assert proc.returncode != 0
+    while alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive(worker) and "Traceback" not in stderr, stderr
+    kb = KB(data / "kb.sqlite")
+    assert kb.builder_lease() is None
+    kb.close()
+    again = cli(data, "ingest", "wordnet", "--limit", str(LIMIT))
+    assert again.exit_code == 0, again.output
+    assert state(data) == sequential[1]

@@ -30,7 +30,7 @@ from learners.coactive.sim import ManipulationWorld
 from learners.coactive.users import feature_scale, population
 from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
 
-__all__ = ["Config", "feedback_types", "generalization", "mean_se", "oracle_crossover",
+__all__ = ["Config", "feedback_types", "generalization", "mean_se", "oracle_crossover", "paired",
            "crossover", "learner_scale", "make_world", "regret", "select_mmp_c", "select_oracle_c",
            "table21"]
 
@@ -178,8 +178,9 @@ def table21(cfg: Config, *, mmp_c: float | None = None, kind: str = REPLACE_TOP,
             for task in range(cfg.tasks_per_class):
                 stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1),
                                       pool=cfg.pool)
+                key = (TASK_CLASSES.index(cls), task)  # common random numbers per task
                 for name, make in makers.items():
-                    m = run_online(make(), user, stream, kind).mean()
+                    m = run_online(make(), user.fork(key), stream, kind).mean()
                     per[name][cls].setdefault(seed, []).append((m["ndcg@1"], m["ndcg@3"]))
             done += 1
             if progress is not None:
@@ -196,6 +197,35 @@ def table21(cfg: Config, *, mmp_c: float | None = None, kind: str = REPLACE_TOP,
                             for s in cfg.seeds])
         row["mean"] = {"ndcg@1": mean_se(overall[:, 0]), "ndcg@3": mean_se(overall[:, 1])}
         out[name] = row
+    if "TPP" in makers:
+        out["paired"] = {x: paired(per["TPP"], per[x], cfg.seeds) for x in makers if x != "TPP"}
+    return out
+
+
+def paired(ours: dict[str, dict[int, list[tuple[float, float]]]],
+           other: dict[str, dict[int, list[tuple[float, float]]]],
+           seeds: tuple[int, ...]) -> dict:
+    """The paired difference ours - other per class (and 'mean') and metric: per seed the
+    mean over its (user, task) runs of ours minus other's on the same user, task and noise;
+    ``{cls: {metric: {'mean', 'se', 'ahead', 'seeds'}}}``, ``ahead``: seeds where ours > other."""
+    diff: dict[str, np.ndarray] = {}
+    for cls in TASK_CLASSES:
+        rows = []
+        for s in seeds:
+            a, b = np.asarray(ours[cls][s], float), np.asarray(other[cls][s], float)
+            if a.shape != b.shape:
+                raise ValueError(f"paired runs differ in number for class {cls!r}, seed {s}: "
+                                 f"{a.shape} vs {b.shape}; run both learners on the same tasks")
+            rows.append((a - b).mean(axis=0))
+        diff[cls] = np.array(rows)
+    diff["mean"] = np.mean([diff[cls] for cls in TASK_CLASSES], axis=0)
+    out: dict = {}
+    for cls, d in diff.items():
+        out[cls] = {}
+        for j, metric in enumerate(("ndcg@1", "ndcg@3")):
+            m, se = mean_se(d[:, j])
+            out[cls][metric] = {"mean": m, "se": se, "ahead": int((d[:, j] > 0).sum()),
+                                "seeds": len(seeds)}
     return out
 
 
@@ -304,8 +334,9 @@ def feedback_types(cfg: Config, kinds: tuple[str, ...] = (
             for task in range(cfg.tasks_per_class):
                 stream = _task_stream(world, cls, task, cfg.iterations, 10_000 * (task + 1),
                                       pool=pool)
+                key = (TASK_CLASSES.index(cls), task)  # Table 2.1's noise for this task
                 for kind in kinds:
-                    s = run_online(TPP(scale=sc), user, stream, kind)
+                    s = run_online(TPP(scale=sc), user.fork(key), stream, kind)
                     per[kind].setdefault(seed, []).append(s.ndcg1)
                     a, xi = s.alpha_slack()
                     alphas[kind].append(a)

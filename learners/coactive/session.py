@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learners.coactive.algorithms import OnlineLearner, Ranker, ranking
-from learners.coactive.users import User
+from learners.coactive.users import Feedback, User
 from learners.coactive.world import Context
 
 __all__ = ["Session", "evaluate_ranker", "ndcg", "regret_bound", "run_online"]
@@ -51,6 +51,7 @@ class Session:
     gain: list[float] = field(default_factory=list)         # s*(ybar_t) - s*(y_t)
     feature_norm: float = 0.0                               # C: max ||phi|| (learner's)
     feedbacks: int = 0
+    given: list[Feedback] = field(default_factory=list)     # what the user answered, in order
 
     def mean(self) -> dict[str, float]:
         return {"ndcg@1": float(np.mean(self.ndcg1)), "ndcg@3": float(np.mean(self.ndcg3))}
@@ -84,6 +85,7 @@ def run_online(learner: OnlineLearner | Ranker, user: User, stream: list[Context
         out.regret.append(room)
         out.gain.append(gain)
         out.feature_norm = max(out.feature_norm, norm)
+        out.given.append(fb)
         if fb.index is not None or fb.phi is not None:
             out.feedbacks += 1
         if update and hasattr(learner, "update"):

@@ -98,7 +98,7 @@ class Feedback:
 class User:
     """A user whose s* the learner cannot read: only feedback and expert labels come out."""
 
-    __slots__ = ("name", "_score", "_rng", "_norm", "noise", "judgment")
+    __slots__ = ("name", "_score", "_rng", "_norm", "_seed", "noise", "judgment")
 
     def __init__(self, name: str, weights: np.ndarray, *, noise: float = 0.3,
                  seed: int = 0, task_specific: float = 0.0,
@@ -146,11 +146,26 @@ class User:
         self._norm: Callable[[np.ndarray | None], float] = norm
         self._score: Callable[..., np.ndarray] = score
         self._rng = np.random.default_rng(seed)
+        self._seed = int(seed)
         self.noise = noise
         self.judgment = judgment
 
     def __repr__(self) -> str:
         return f"User({self.name!r})"
+
+    def fork(self, key: tuple[int, ...] | int) -> User:
+        """The same user (same hidden s*, same labels) with a fresh noise stream seeded
+        from the user's seed and ``key`` only: common random numbers, so every learner
+        given ``user.fork(key)`` meets the same perceptions whichever learner ran before."""
+        parts = (key,) if isinstance(key, int) else tuple(key)
+        if not parts or any(not isinstance(k, int) or k < 0 for k in parts):
+            raise ValueError(f"User.fork key must be non-negative integers, got {key!r}: "
+                             "e.g. (class index, task index)")
+        twin = object.__new__(User)
+        for slot in User.__slots__:
+            object.__setattr__(twin, slot, getattr(self, slot))
+        twin._rng = np.random.default_rng([self._seed, *parts])
+        return twin
 
     # -- what a person can give ------------------------------------------------------------
     def feedback(self, ctx: Context, ranking: np.ndarray, kind: str) -> Feedback:

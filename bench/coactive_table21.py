@@ -1,5 +1,9 @@
 """Table 2.1 analogue: nDCG@1 (nDCG@3) averaged over 20 feedbacks, untrained, per task class.
 
+Every learner meets each user with the same noise stream (common random numbers,
+``User.fork``), and each table is followed by the paired differences TPP - X (mean ± s.e.
+over seeds, and in how many seeds TPP is ahead), also in the JSON under ``paired``.
+
 Simulated users (hidden s* = w* . phi, shared structure + personal + object / environment
 specific preferences) on the pybullet manipulation world (planners.manipulation: OMPL
 candidates, section 2.5's features from pybullet geometry), or with ``--world synthetic``
@@ -78,6 +82,25 @@ def print_table(title: str, table: dict, algorithms: tuple[str, ...]) -> None:
             if pub:
                 print(f"{'  paper ' + setting[:4]:<11}" + "".join(
                     f"{f'{a:.2f} ({b:.2f})':>26}" for a, b in pub))
+
+
+def print_paired(table: dict) -> None:
+    """TPP - X per class and metric, paired on the same users, tasks and noise (common
+    random numbers): mean ± s.e. over seeds and in how many seeds TPP is ahead."""
+    paired = table.get("paired") or {}
+    if not paired:
+        return
+    print("  paired TPP - X: nDCG@1 (nDCG@3), mean ± s.e. over seeds, [seeds TPP ahead "
+          "@1/@3 of n]")
+    for x in ("MMP-online", "Manual", "Geometric"):
+        if x not in paired:
+            continue
+        cells = []
+        for c in COLUMNS:
+            d1, d3 = paired[x][c]["ndcg@1"], paired[x][c]["ndcg@3"]
+            cells.append(f"{d1['mean']:+.2f}±{d1['se']:.2f} ({d3['mean']:+.2f}±{d3['se']:.2f})"
+                         f" [{d1['ahead']}/{d3['ahead']} of {d1['seeds']}]")
+        print(f"{'- ' + x:<11}" + "".join(f"{x_:>36}" for x_ in cells))
 
 
 def main() -> None:
@@ -161,6 +184,7 @@ def main() -> None:
              "fresh samples at every iteration") + f" ({total} user-worlds)")
     for title, which, table in tables.values():
         print_table(title.format(c=table["mmp_c"]), table, which)
+        print_paired(table)
     print(f"\nwall time {wall:.1f} s")
 
 if __name__ == "__main__":

@@ -65,3 +65,23 @@ def test_the_table_reports_paired_differences() -> None:
                 assert d["mean"] == pytest.approx(want, abs=1e-12)
                 assert d["se"] >= 0 and 0 <= d["ahead"] <= d["seeds"] == len(CFG.seeds)
     assert "paired" not in ex.table21(CFG, mmp_c=1.0, algorithms=("Manual",))
+
+
+def test_the_bench_prints_the_paired_table(capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "bench" / "coactive_table21.py"
+    spec = importlib.util.spec_from_file_location("coactive_table21", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    table = ex.table21(CFG, mmp_c=1.0, algorithms=("Geometric", "MMP-online", "TPP"))
+    bench.print_paired(table)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("  paired TPP - X")
+    assert [ln.split()[1] for ln in lines[1:]] == ["MMP-online", "Geometric"]
+    d = table["paired"]["MMP-online"]["mean"]["ndcg@1"]
+    assert f"{d['mean']:+.2f}±{d['se']:.2f}" in lines[1] and "of 2]" in lines[1]
+    bench.print_paired(ex.table21(CFG, mmp_c=1.0, algorithms=("Manual",)))
+    assert capsys.readouterr().out == ""

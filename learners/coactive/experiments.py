@@ -10,6 +10,9 @@ Protocol (as the section's, on simulated users; docs/learners.md says where it d
   same user's feedback on other tasks (other objects / environments, by the setting);
 - per iteration the ranking shown is scored with the user's expert labels (nDCG@1 / @3)
   before the learner sees the feedback; Table 2.1 averages the 20 iterations;
+- common random numbers: in Table 2.1 (and Fig. 2.11) every learner (feedback kind) meets a
+  user through ``user.fork((class, task))``, the same noise for all, and the table carries
+  the paired differences TPP - X (``paired``);
 - every number is a mean over world seeds x users x tasks, with the standard error over world
   seeds; hyper-parameters (MMP-online's and Oracle-SVM's C) are chosen on training worlds
   (seeds disjoint from the reported ones) only.

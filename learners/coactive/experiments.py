@@ -12,7 +12,9 @@ Protocol (as the section's, on simulated users; docs/learners.md says where it d
   before the learner sees the feedback; Table 2.1 averages the 20 iterations;
 - common random numbers: in Table 2.1 (and Fig. 2.11) every learner (feedback kind) meets a
   user through ``user.fork((class, task))``, the same noise for all, and the table carries
-  the paired differences TPP - X (``paired``);
+  the paired differences TPP - X (``paired``); in Figs. 2.10, 2.12 and the regret figure
+  every learner's session on a new task meets ``user.fork(fork_key('test', ...))`` and
+  pre-training draws from ``fork_key('pretrain', ...)``, keys no test session uses;
 - every number is a mean over world seeds x users x tasks, with the standard error over world
   seeds; hyper-parameters (MMP-online's and Oracle-SVM's C) are chosen on training worlds
   (seeds disjoint from the reported ones) only.
@@ -33,13 +35,33 @@ from learners.coactive.sim import ManipulationWorld
 from learners.coactive.users import feature_scale, population
 from learners.coactive.world import TASK_CLASSES, Context, SyntheticWorld
 
-__all__ = ["Config", "feedback_types", "generalization", "mean_se", "oracle_crossover", "paired",
-           "crossover", "learner_scale", "make_world", "regret", "select_mmp_c", "select_oracle_c",
-           "table21"]
+__all__ = ["Config", "GENERALIZATION_ALGORITHMS", "REGRET_KEY", "SETTINGS", "feedback_types",
+           "fork_key", "generalization", "mean_se", "oracle_crossover", "paired", "crossover",
+           "learner_scale", "make_world", "regret", "select_mmp_c", "select_oracle_c", "table21"]
 
 REPLACE_TOP = "click-one-to-replace-top"
 C_GRID = (0.01, 0.1, 1.0, 10.0)
 ALPHAS = tuple(np.round(np.linspace(0.05, 1.0, 20), 3))
+#: Fig. 2.10's settings (Fig. 2.12 is the last one's new tasks).
+SETTINGS = ("new object", "new environment", "new object and environment")
+#: The first part of a ``User.fork`` key by purpose; Table 2.1's keys are (class, task) with
+#: a class index below 3, so no key here equals one of Table 2.1's or another purpose's.
+_FORK_BASE = {"test": 10, "pretrain": 20}
+#: The regret figure's fork: one stream per user for every feedback kind.
+REGRET_KEY = (30, 0)
+
+
+def fork_key(purpose: str, setting: str, cls: str) -> tuple[int, int]:
+    """The ``User.fork`` key of a new task's sessions (``purpose`` 'test': the same for every
+    learner) or of the pre-training before it ('pretrain'): common random numbers, so two
+    learners that rank alike on the new task get the same feedback whatever ran before."""
+    if purpose not in _FORK_BASE:
+        raise ValueError(f"unknown fork purpose {purpose!r}: use 'test' or 'pretrain'")
+    if setting not in SETTINGS:
+        raise ValueError(f"unknown setting {setting!r}: use one of {', '.join(SETTINGS)}")
+    if cls not in TASK_CLASSES:
+        raise ValueError(f"unknown task class {cls!r}: use one of {', '.join(TASK_CLASSES)}")
+    return _FORK_BASE[purpose] + SETTINGS.index(setting), TASK_CLASSES.index(cls)
 
 
 @dataclass(frozen=True)
@@ -233,7 +255,8 @@ def paired(ours: dict[str, dict[int, list[tuple[float, float]]]],
 
 
 # -- Fig. 2.10: generalization --------------------------------------------------------------
-SETTINGS = ("new object", "new environment", "new object and environment")
+GENERALIZATION_ALGORITHMS = ("TPP pre-trained", "TPP untrained", "MMP-online pre-trained",
+                             "MMP-online untrained", "Manual")
 
 
 def _split(world: SyntheticWorld | ManipulationWorld, cls: str, setting: str
@@ -278,33 +301,38 @@ def _split_streams(cfg: Config) -> Streams:
 
 
 def generalization(cfg: Config, *, mmp_c: float = 1.0, streams: Streams | None = None,
-                   summarize: Callable[[dict], dict] | None = None) -> dict:
+                   summarize: Callable[[dict], dict] | None = None,
+                   algorithms: tuple[str, ...] = GENERALIZATION_ALGORITHMS) -> dict:
     """nDCG@3 per iteration on new tasks, pre-trained vs untrained TPP / MMP-online and
     Manual: ``{setting: {alg: {'mean': [...], 'se': [...]}}}``; ``streams(world, cls,
     setting)``: the pre-training stream and the new task's (default: fresh samples);
-    ``summarize`` as in ``feedback_types``."""
-    algs = ("TPP pre-trained", "TPP untrained", "MMP-online pre-trained",
-            "MMP-online untrained", "Manual")
+    ``summarize`` as in ``feedback_types``. Common random numbers: every learner's session
+    on the new task meets ``user.fork(fork_key('test', ...))``, pre-training its own fork."""
+    unknown = [a for a in algorithms if a not in GENERALIZATION_ALGORITHMS]
+    if unknown or not algorithms:
+        raise ValueError(f"unknown generalization algorithms {unknown or algorithms!r}: use "
+                         f"some of {', '.join(GENERALIZATION_ALGORITHMS)}")
     out: dict = {}
     sc = learner_scale(cfg)
     make = streams or _split_streams(cfg)
+    build: dict[str, Callable[[], Ranker]] = {
+        "TPP": lambda: TPP(scale=sc),
+        "MMP-online": lambda: MMPOnline(C=mmp_c, scale=sc, accept_top=cfg.mmp_accept_top),
+        "Manual": Manual}
     for setting in SETTINGS:
-        per: dict[str, dict[int, list[list[float]]]] = {a: {} for a in algs}
+        per: dict[str, dict[int, list[list[float]]]] = {a: {} for a in algorithms}
         for seed, world, user in _runs(cfg, cfg.seeds):
             for cls in TASK_CLASSES:
                 pre, stream = make(world, cls, setting)
-                tpp, mmp = TPP(scale=sc), MMPOnline(C=mmp_c, scale=sc,
-                                                     accept_top=cfg.mmp_accept_top)
-                run_online(tpp, user, pre, REPLACE_TOP)
-                run_online(mmp, user, pre, REPLACE_TOP)
-                for name, learner in (("TPP pre-trained", tpp),
-                                      ("TPP untrained", TPP(scale=sc)),
-                                      ("MMP-online pre-trained", mmp),
-                                      ("MMP-online untrained", MMPOnline(
-                                          C=mmp_c, scale=sc, accept_top=cfg.mmp_accept_top)),
-                                      ("Manual", Manual())):
+                test = fork_key("test", setting, cls)
+                for name in algorithms:
+                    base, _, how = name.partition(" ")
+                    learner = build[base]()
+                    if how == "pre-trained":
+                        run_online(learner, user.fork(fork_key("pretrain", setting, cls)),
+                                   pre, REPLACE_TOP)
                     per[name].setdefault(seed, []).append(
-                        run_online(learner, user, stream, REPLACE_TOP).ndcg3)
+                        run_online(learner, user.fork(test), stream, REPLACE_TOP).ndcg3)
         out[setting] = (summarize or _curves)(per)
     return out
 
@@ -367,16 +395,19 @@ def oracle_crossover(cfg: Config) -> dict:
             c = select_oracle_c(pre, labels, scale=sc)
             chosen.append(c)
             oracle = OracleSVM(C=c, seed=seed, scale=sc).fit(pre, labels)
+            setting = SETTINGS[-1]  # Fig. 2.10's third setting: its forks too
             tpp_pre = TPP(scale=sc)
-            run_online(tpp_pre, user, pre, REPLACE_TOP)
+            run_online(tpp_pre, user.fork(fork_key("pretrain", setting, cls)), pre,
+                       REPLACE_TOP)
             stream = _task_stream(world, cls, 0, cfg.iterations, 80_000, envs=test["envs"],
                                   objects=test["objects"])
+            key = fork_key("test", setting, cls)
             per["Oracle-SVM"].setdefault(seed, []).append(
-                run_online(oracle, user, stream, REPLACE_TOP, update=False).ndcg1)
+                run_online(oracle, user.fork(key), stream, REPLACE_TOP, update=False).ndcg1)
             per["TPP untrained"].setdefault(seed, []).append(
-                run_online(TPP(scale=sc), user, stream, REPLACE_TOP).ndcg1)
+                run_online(TPP(scale=sc), user.fork(key), stream, REPLACE_TOP).ndcg1)
             per["TPP pre-trained"].setdefault(seed, []).append(
-                run_online(tpp_pre, user, stream, REPLACE_TOP).ndcg1)
+                run_online(tpp_pre, user.fork(key), stream, REPLACE_TOP).ndcg1)
     curves = _curves(per)
     level = float(np.mean(curves["Oracle-SVM"]["mean"]))
     for name in ("TPP untrained", "TPP pre-trained"):
@@ -403,7 +434,8 @@ def regret(cfg: Config, *, T: int = 100, kinds: tuple[str, ...] = (
         REPLACE_TOP, "click-one-from-5", "approximate-argmax", "waypoint-correction")) -> dict:
     """Average regret REG_T of TPP over a mixed stream of T contexts and the bound of eq.
     A.2 with the measured alpha, slacks xi_t, C = max ||phi|| and ||w*||. The appendix
-    assumes one w* for every round, so these users have no task-specific preferences."""
+    assumes one w* for every round, so these users have no task-specific preferences; every
+    kind meets ``user.fork(REGRET_KEY)`` (common random numbers)."""
     out: dict = {}
     sc = learner_scale(cfg)
     for kind in kinds:
@@ -411,7 +443,7 @@ def regret(cfg: Config, *, T: int = 100, kinds: tuple[str, ...] = (
         for _seed, world, user in _runs(cfg, cfg.seeds, task_specific=0.0):
             stream = [c for i in range(T) for c in world.contexts(
                 TASK_CLASSES[i % 3], 1, start=40_000 + i)]
-            s: Session = run_online(TPP(scale=sc), user, stream, kind)
+            s: Session = run_online(TPP(scale=sc), user.fork(REGRET_KEY), stream, kind)
             reg = np.cumsum(s.regret) / np.arange(1, T + 1)
             # the bound holds for every alpha in (0, 1] with its slacks: take the tightest
             slack = {a: s.alpha_slack(a)[1] for a in ALPHAS}

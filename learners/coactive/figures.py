@@ -167,7 +167,9 @@ def oracle_crossover(cfg: ex.Config, *, pretrain_tasks: int = PRETRAIN_TASKS,
     """nDCG@1 per feedback on each class's task with a new object and environment:
     Oracle-SVM (fitted on the expert labels of the training pools, C by cross-validation
     over them) vs TPP untrained and pre-trained on the same pools' feedback; the test
-    pools ``shuffled`` unless ``shuffle`` is False."""
+    pools ``shuffled`` unless ``shuffle`` is False. Every session on the new task meets
+    Fig. 2.10's ``user.fork(fork_key('test', setting, cls))`` (common random numbers), so
+    TPP's curves here are Fig. 2.10's third setting's sessions, scored with nDCG@1."""
     if not cfg.pool:
         return ex.oracle_crossover(cfg)
     setting = "new object and environment"
@@ -184,14 +186,17 @@ def oracle_crossover(cfg: ex.Config, *, pretrain_tasks: int = PRETRAIN_TASKS,
             chosen.append(c)
             oracle = OracleSVM(C=c, seed=seed, scale=sc,
                                pairs_per_context=PAIRS_PER_SAMPLE * cfg.pool).fit(pools, labels)
-            tpp_pre = TPP(scale=sc)
-            run_online(tpp_pre, user, _pretrain_stream(cfg, pools), ex.REPLACE_TOP)
+            tpp_pre = TPP(scale=sc)  # Fig. 2.10's forks for this setting and class
+            run_online(tpp_pre, user.fork(ex.fork_key("pretrain", setting, cls)),
+                       _pretrain_stream(cfg, pools), ex.REPLACE_TOP)
             stream = [_test_pool(cfg, world, cls, setting, shuffle)] * cfg.iterations
-            level = run_online(oracle, user, stream, ex.REPLACE_TOP, update=False).ndcg1
+            key = ex.fork_key("test", setting, cls)
+            level = run_online(oracle, user.fork(key), stream, ex.REPLACE_TOP,
+                               update=False).ndcg1
             per["Oracle-SVM"].setdefault(seed, []).append(level)
             for name, learner in (("TPP untrained", TPP(scale=sc)),
                                   ("TPP pre-trained", tpp_pre)):
-                got = run_online(learner, user, stream, ex.REPLACE_TOP).ndcg1
+                got = run_online(learner, user.fork(key), stream, ex.REPLACE_TOP).ndcg1
                 per[name].setdefault(seed, []).append(got)
                 crossings[name].append(ex.crossover(got, float(np.mean(level))))
     out = curves(per)
@@ -222,7 +227,7 @@ def regret(cfg: ex.Config, *, T: int = 60, kinds: tuple[str, ...] = (
                                      pool=cfg.pool)[0]
                      for task in range(cfg.tasks_per_class) for cls in TASK_CLASSES]
             stream = [pools[i % len(pools)] for i in range(T)]
-            s: Session = run_online(TPP(scale=sc), user, stream, kind)
+            s: Session = run_online(TPP(scale=sc), user.fork(ex.REGRET_KEY), stream, kind)
             slack = {a: s.alpha_slack(a)[1] for a in ex.ALPHAS}
             norm = user.weight_norm(sc)
             regs.setdefault(seed, []).append(np.cumsum(s.regret) / np.arange(1, T + 1))

@@ -74,6 +74,9 @@ def main() -> None:
                     help="Figs. 2.10 / 2.12: test pools in the planner's order (its first "
                     "candidate, the plain path, is an untrained learner's first pick) instead "
                     "of shuffled; files get an _ordered suffix")
+    ap.add_argument("--paired", action="store_true",
+                    help="only print the paired differences of Figs. 2.10 / 2.12 stored in "
+                    "the JSON by the last run (no run)")
     args = ap.parse_args()
     if args.pool is None:
         args.pool = 2 if args.world == "synthetic" else 4
@@ -101,6 +104,11 @@ def main() -> None:
     times: dict[str, float] = {}
 
     store = args.out / f"coactive_figures{sfx}.json"
+    if args.paired:
+        if not store.exists():
+            ap.error(f"--paired reads {store}, which does not exist: run the figures first")
+        print_stored_paired(json.loads(store.read_text()))
+        return
     saved = json.loads(store.read_text()) if store.exists() and args.only else {}
     results: dict = {k: v for k, v in saved.items() if k in (*PARTS, "mmp_c", "configs")}
     configs = results.setdefault("configs", {})  # the configuration each part last ran with
@@ -121,6 +129,41 @@ def main() -> None:
           + f"; total {wall:.1f} s")
     store.write_text(json.dumps({"config": cfg.__dict__, **results, "wall_s": wall,
                                  "times_s": times}, default=list))
+
+
+#: The paired comparisons each figure prints (a - b on the same users, tasks and noise).
+PAIRS = {"fig2_10": [("TPP pre-trained", "TPP untrained"),
+                     ("MMP-online pre-trained", "MMP-online untrained"),
+                     ("TPP pre-trained", "MMP-online pre-trained")],
+         "fig2_12": [("TPP untrained", "Oracle-SVM"), ("TPP pre-trained", "Oracle-SVM"),
+                     ("TPP pre-trained", "TPP untrained")]}
+
+
+def paired_lines(curves: dict, pairs: list[tuple[str, str]]) -> list[str]:
+    """Paired differences a - b of the mean over feedbacks, per world seed (under common
+    random numbers both met the same users, tasks and noise), mean ± s.e. over seeds and the
+    seeds where a is ahead; pairs without per-seed figures (the fresh protocol) are left out."""
+    out = []
+    for a, b in pairs:
+        if "seed_avg" not in curves.get(a, {}) or "seed_avg" not in curves.get(b, {}):
+            continue
+        d = np.array(curves[a]["seed_avg"]) - np.array(curves[b]["seed_avg"])
+        m, se = ex.mean_se(d)
+        out.append(f"    paired {a} - {b}: {m:+.3f}±{se:.3f} "
+                   f"(ahead in {int((d > 0).sum())} of {len(d)} seeds)")
+    return out
+
+
+def print_stored_paired(results: dict) -> None:
+    """The paired differences of the Figs. 2.10 / 2.12 a stored run holds."""
+    if "fig2_10" in results:
+        print("Fig. 2.10, paired differences of the mean nDCG@3 over the feedbacks:")
+        for setting in ex.SETTINGS:
+            print(f"  {setting}:")
+            print("\n".join(paired_lines(results["fig2_10"][setting], PAIRS["fig2_10"])))
+    if "fig2_12" in results:
+        print("Fig. 2.12, paired differences of the mean nDCG@1 over the feedbacks:")
+        print("\n".join(paired_lines(results["fig2_12"], PAIRS["fig2_12"])))
 
 
 def _shuffled_part(part: str, cfg: ex.Config, shuffle: bool) -> bool:
@@ -170,6 +213,8 @@ def _fig2_10(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa
             avg = c.get("avg", (float(np.mean(c["mean"])), float("nan")))
             print(f"    {n:<24} {_pm(first)} / {_pm(avg)}   last 5 "
                   f"{np.mean(c['mean'][-5:]):.3f}")
+        for line in paired_lines(gen[setting], PAIRS["fig2_10"]):
+            print(line)
     results.update(fig2_10=gen, mmp_c=mmp_c)
 
 
@@ -225,6 +270,8 @@ def _fig2_12(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa
               f"{np.mean(c['mean'][-10:]):.3f}; crossover (3-feedback moving average stays "
               f"above the oracle) at {c['crossover']} (paper: about 5)"
               + (f"; per task {per_task}" if per_task is not None else ""))
+    for line in paired_lines(oracle, PAIRS["fig2_12"]):
+        print(line)
     results.update(fig2_12=oracle)
 
 

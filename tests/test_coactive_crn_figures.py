@@ -94,3 +94,25 @@ def test_fork_keys_never_collide_and_bad_ones_are_refused() -> None:
         ex.fork_key("test", "new", "human")
     with pytest.raises(ValueError, match="unknown task class 'kitchen'"):
         ex.fork_key("test", ex.SETTINGS[0], "kitchen")
+
+
+def test_the_bench_prints_paired_differences_from_a_stored_run(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "bench" / "coactive_figures.py"
+    spec = importlib.util.spec_from_file_location("coactive_figures_bench", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    curves = {"TPP pre-trained": {"seed_avg": [0.8, 0.7, 0.9]},
+              "TPP untrained": {"seed_avg": [0.7, 0.75, 0.8]},
+              "Oracle-SVM": {"mean": [0.6]}}  # no per-seed figures: left out
+    lines = bench.paired_lines(curves, [("TPP pre-trained", "TPP untrained"),
+                                        ("TPP pre-trained", "Oracle-SVM")])
+    assert lines == ["    paired TPP pre-trained - TPP untrained: +0.050±0.050 "
+                     "(ahead in 2 of 3 seeds)"]
+    bench.print_stored_paired({"fig2_12": curves})
+    out = capsys.readouterr().out.splitlines()
+    assert out == ["Fig. 2.12, paired differences of the mean nDCG@1 over the feedbacks:", lines[0]]

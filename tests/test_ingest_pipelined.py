@@ -13,6 +13,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -126,6 +127,22 @@ def robobrain(data: Path, *args: str) -> subprocess.Popen:
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def worker_of(proc: subprocess.Popen, data: Path, ready: Callable[[dict[str, int]], bool],
+              deadline: float) -> int | None:
+    """The pid of ``proc``'s builder worker once it holds the lease and the KB's counts are
+    ``ready`` (None if the command ended or the deadline passed first)."""
+    while proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.002)
+        if not (data / "kb.sqlite").exists():
+            continue
+        kb = KB(data / "kb.sqlite")
+        lease, counts = kb.builder_lease(), kb.counts()
+        kb.close()
+        if lease is not None and lease.pid != proc.pid and ready(counts):
+            return lease.pid
+    return None
+
+
 def test_a_killed_worker_loses_nothing_and_a_worker_finishes(tmp_path: Path,
                                                              sequential) -> None:
     """SIGKILL the builder worker once it has applied a feed: the command exits 1 naming it,
@@ -133,18 +150,10 @@ def test_a_killed_worker_loses_nothing_and_a_worker_finishes(tmp_path: Path,
     sequential path's graph, log and snapshot."""
     data = tmp_path / "data"
     proc = robobrain(data, "ingest", "wordnet", "--limit", str(LIMIT))
-    killed = None
-    deadline = time.monotonic() + 120
-    while killed is None and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.002)
-        if not (data / "kb.sqlite").exists():
-            continue
-        kb = KB(data / "kb.sqlite")
-        lease, counts = kb.builder_lease(), kb.counts()
-        kb.close()
-        if lease is not None and lease.pid != proc.pid and counts.get("applied", 0) >= 1:
-            os.kill(lease.pid, signal.SIGKILL)
-            killed = lease.pid
+    killed = worker_of(proc, data, lambda counts: counts.get("applied", 0) >= 1,
+                       time.monotonic() + 120)
+    if killed is not None:
+        os.kill(killed, signal.SIGKILL)
     _, stderr = proc.communicate(timeout=120)
     assert killed is not None, f"the worker finished before it could be killed: {stderr}"
     assert proc.returncode == EXIT_FAILURE, stderr
@@ -267,18 +276,10 @@ def test_a_worker_whose_producer_dies_applies_what_was_accepted(tmp_path: Path) 
     feed the KB accepted, saves the snapshot and exits."""
     data = tmp_path / "data"
     proc = robobrain(data, "ingest", "wordnet", "--limit", str(LIMIT))
-    worker = None
     deadline = time.monotonic() + 120
-    while worker is None and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.002)
-        if not (data / "kb.sqlite").exists():
-            continue
-        kb = KB(data / "kb.sqlite")
-        lease, counts = kb.builder_lease(), kb.counts()
-        kb.close()
-        if lease is not None and lease.pid != proc.pid and sum(counts.values()) >= 1:
-            proc.kill()
-            worker = lease.pid
+    worker = worker_of(proc, data, lambda counts: sum(counts.values()) >= 1, deadline)
+    if worker is not None:
+        proc.kill()
     proc.communicate(timeout=60)
     assert worker is not None, "the command ended before its worker could be seen"
     while alive(worker) and time.monotonic() < deadline:

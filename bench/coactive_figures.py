@@ -31,6 +31,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -304,32 +305,33 @@ def _regret(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa:
     results.update(regret=reg)
 
 
-def _transfer(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001, ARG001
+def _pool_diagnostic(name: str, run: Any, title: str, width: int, cfg: Any, times: dict,
+                     results: dict) -> None:
+    """Run a diagnostic of the pool protocol (transfer, adaptation) and print its rows."""
     if not cfg.pool:
-        print("transfer: a diagnostic of the pool protocol only (--pool > 0)")
+        print(f"{name}: a diagnostic of the pool protocol only (--pool > 0)")
         return
     t = time.perf_counter()
-    rows = fg.transfer(cfg)
-    times["transfer"] = time.perf_counter() - t
-    print(f"Transfer to Fig. 2.12's new tasks (nDCG@1 of the first ranking, ± s.e. over "
-          f"{len(cfg.seeds)} seeds; pre-training / labels: {fg.PRETRAIN_TASKS} other tasks):")
-    for name, ms in rows.items():
-        print(f"  {name:<58} {_pm(ms)}")
-    results.update(transfer=rows)
+    rows = run(cfg)
+    times[name] = time.perf_counter() - t
+    print(title)
+    for row, ms in rows.items():
+        print(f"  {row:<{width}} {_pm(ms)}")
+    results[name] = rows
+
+
+def _transfer(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001, ARG001
+    _pool_diagnostic("transfer", fg.transfer,
+                     f"Transfer to Fig. 2.12's new tasks (nDCG@1 of the first ranking, ± s.e. over "
+                     f"{len(cfg.seeds)} seeds; pre-training / labels: {fg.PRETRAIN_TASKS} other "
+                     "tasks):", 58, cfg, times, results)
 
 
 def _adaptation(cfg, out, sfx, plt, times, results, shuffle: bool) -> None:  # noqa: ANN001, ARG001
-    if not cfg.pool:
-        print("adaptation: a diagnostic of the pool protocol only (--pool > 0)")
-        return
-    t = time.perf_counter()
-    rows = fg.adaptation(cfg)
-    times["adaptation"] = time.perf_counter() - t
-    print(f"Adaptation on Fig. 2.12's new tasks (TPP, nDCG@1, ± s.e. over {len(cfg.seeds)} "
-          "seeds; pre-trained weights rescaled: the same first ranking, another step size):")
-    for name, ms in rows.items():
-        print(f"  {name:<52} {_pm(ms)}")
-    results.update(adaptation=rows)
+    _pool_diagnostic("adaptation", fg.adaptation,
+                     f"Adaptation on Fig. 2.12's new tasks (TPP, nDCG@1, ± s.e. over "
+                     f"{len(cfg.seeds)} seeds; pre-trained weights rescaled: the same first "
+                     "ranking, another step size):", 52, cfg, times, results)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api.errors import CatchAll, error_response, error_responses, install_error_handlers
-from api.limits import KeyLimits, RateLimit, serve_fairly
+from api.limits import EXEMPT, KeyLimits, RateLimit, serve_fairly
 from api.routers import ROUTERS
 from api.runtime import open_engine
 from api.service import Service
@@ -167,7 +167,8 @@ def _mount_static(app: FastAPI) -> None:
 
 
 def _openapi(app: FastAPI) -> dict[str, Any]:
-    """The generated schema plus the models only named in hand-written request bodies."""
+    """The generated schema plus the models only named in hand-written request bodies, and
+    the 429 that ``RateLimit`` may answer on every operation it guards."""
     if app.openapi_schema:
         return app.openapi_schema
     schema = get_openapi(title=app.title, version=app.version, description=app.description,
@@ -179,8 +180,27 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
     for name, sub in extra.pop("$defs", {}).items():
         components.setdefault(name, sub)
     components.setdefault("Feed", extra)
+    _document_rate_limit(schema)
     app.openapi_schema = schema
     return schema
+
+
+def _document_rate_limit(schema: dict[str, Any]) -> None:
+    """The middleware answers before any route runs, so no route declares its 429 itself."""
+    entry = error_responses(429)[429]
+    too_many = {
+        "description": entry["description"],
+        "headers": {"Retry-After": {"description": "seconds to wait before retrying",
+                                    "schema": {"type": "integer"}}},
+        "content": {"application/json": {
+            "schema": {"$ref": "#/components/schemas/ErrorEnvelope"}}},
+    }
+    for path, operations in schema.get("paths", {}).items():
+        if path in EXEMPT:
+            continue
+        for operation in operations.values():
+            if isinstance(operation, dict):  # not a path-level "parameters" list
+                operation.setdefault("responses", {})["429"] = too_many
 
 
 def app_from_env() -> FastAPI:

@@ -44,6 +44,7 @@ _DESCRIPTIONS = {
     401: "no API key, or an unknown one", 403: "the key's role is not enough",
     404: "not found", 409: "conflicts with the current state",
     413: "the body is over the size limit", 422: "invalid input: details name each field",
+    429: "over this client's request rate or RQL slots; retry after Retry-After seconds",
     500: "internal error (the envelope names an incident id; no internals)",
     502: "a backend (media store) failed", 503: "not available (starting, or not installed)",
 }

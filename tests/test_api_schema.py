@@ -1,6 +1,8 @@
 """Schemathesis against the published OpenAPI schema: generated requests (valid and not) to
 every operation never get a 5xx, and answers match their declared schema and status codes.
-Bounded: a few examples per operation, on a small seeded store."""
+Bounded: a few examples per operation, on a small seeded store. The rate limiter is off for
+the generated calls (they would otherwise test the limiter, not the routes); the 429 it
+answers is checked against the schema on its own app."""
 
 from __future__ import annotations
 
@@ -29,10 +31,10 @@ from engine.settings import Settings
 MAX_EXAMPLES = 12
 
 
-def _app(root: Path):
+def _app(root: Path, rate_limit_per_s: float = 0.0):
     s = Settings(data_dir=root, starter_knowledge="none", api_keys=KEYS,
                  anonymous_role="contribute", sync_interval_s=0.05, max_request_bytes=256_000,
-                 media_max_bytes=64_000, apply_wait_s=2.0)
+                 media_max_bytes=64_000, apply_wait_s=2.0, rate_limit_per_s=rate_limit_per_s)
     eng = Engine(s)
     seed(eng)
     return create_app(s, eng), eng
@@ -64,3 +66,34 @@ def test_no_server_errors(case: schemathesis.Case) -> None:
     headers = {"X-API-Key": "admin-key"} if case.path.startswith("/admin") else None
     response = case.call(headers=headers)
     case.validate_response(response, checks=[not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance])
+
+
+def test_every_guarded_operation_documents_429() -> None:
+    """The limiter answers before any route runs; the schema must still say it may."""
+    paths = APP.openapi()["paths"]
+    for path, operations in paths.items():
+        for method, operation in operations.items():
+            documented = "429" in operation["responses"]
+            assert documented == (path not in ("/healthz", "/readyz")), (method, path)
+            if documented:
+                assert "Retry-After" in operation["responses"]["429"]["headers"]
+
+
+def test_a_rate_limited_answer_conforms_to_the_schema(tmp_path: Path) -> None:
+    app, engine = _app(tmp_path, rate_limit_per_s=0.5)  # a burst of one: /openapi.json's
+    limited = schemathesis.openapi.from_asgi("/openapi.json", app)
+    edit = {"op": "add_node", "node": {"handle": "sweet_tea", "name": "sweet tea",
+                                       "type": "Object"}}
+    cases = [limited["/stats"]["GET"].Case(), limited["/edits"]["POST"].Case(body=edit)]
+    try:
+        with TestClient(app):
+            statuses = []
+            for case in cases:
+                response = case.call()
+                statuses.append(response.status_code)
+                case.validate_response(response, checks=[
+                    status_code_conformance, content_type_conformance,
+                    response_schema_conformance])
+    finally:
+        engine.close()
+    assert statuses[-1] == 429, statuses

@@ -169,19 +169,21 @@ def _exact_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],
                 edges.append({"src": wh, "type": "HasSense", "dst": handle, "props": {
                     "sense": sense, "count": count}})
         for (a, etype, b), props in edges_of(syn).items():
-            sa = nodes.get(a)
-            if sa is None:
-                h, nm, _ = idents.get(a) or ident(a)
-                sa = nodes[a] = {"handle": h, "name": nm, "type": "Concept"}
-            sb = nodes.get(b)
-            if sb is None:
-                h, nm, _ = idents.get(b) or ident(b)
-                sb = nodes[b] = {"handle": h, "name": nm, "type": "Concept"}
-            if props:
-                edges.append({"src": sa["handle"], "type": etype, "dst": sb["handle"],
-                              "props": props})
+            # one end is this synset (its spec is in ``nodes``); the other may need a
+            # reference spec, added as the first look-up of it would add it
+            other = b if a == key else a
+            spec = nodes.get(other)
+            if spec is None:
+                h, nm, _ = idents.get(other) or ident(other)
+                spec = nodes[other] = {"handle": h, "name": nm, "type": "Concept"}
+            if a == key:
+                src, dst = handle, spec["handle"]
             else:
-                edges.append({"src": sa["handle"], "type": etype, "dst": sb["handle"]})
+                src, dst = spec["handle"], handle
+            if props:
+                edges.append({"src": src, "type": etype, "dst": dst, "props": props})
+            else:
+                edges.append({"src": src, "type": etype, "dst": dst})
         n += 1
         if n == chunk_size:
             yield _feed(list(nodes.values()), edges, synsets=n, chunk=chunk, names_only=False)

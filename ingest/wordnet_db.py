@@ -451,9 +451,14 @@ class WordNet:
                 src, dst = sk, tk
                 if mode is SYMMETRIC and tk != sk:
                     line = line_of.get(tk) or self.line(tk)
-                    back = _fields(line, (sym,), sp, needle)
-                    if back and srank < (_RANK[(idents.get(tk) or self.ident(tk))[2]], tk[1:]):
-                        continue  # the canonical end owns the pair
+                    # the other end's ss_type from its line's third field (fixed columns)
+                    tpos = line[12] if line[8] == line[11] == line[13] == " " else \
+                        (idents.get(tk) or self.ident(tk))[2]
+                    if srank < (_RANK[tpos], tk[1:]):  # the canonical end owns it if pointed back
+                        if _points(line, (sym,), sp, needle):
+                            continue
+                    else:
+                        back = _fields(line, (sym,), sp, needle)
                 elif inverse and st != "0000":
                     line = line_of.get(tk) or self.line(tk)
                     back = _fields(line, (inverse,), sp, needle)

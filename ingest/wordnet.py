@@ -123,11 +123,14 @@ def _exact_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],
     edges_of, sense_key_prefix, ident = wn.edges_of, wn.sense_key_prefix, wn.ident
     nodes: dict[str, dict[str, Any]] = {}  # synset key or word handle -> spec
     edges: list[dict[str, Any]] = []
+    add_edge = edges.append
     n = chunk = 0
+    last_p, offsets = "", {}
     for key, line in selected:
         syn = parse_line(key, line)
         p, off, ss, num = key[0], key[1:], syn.pos, syn.lex_filenum
-        offsets = index.get(p) or wn.index(p)
+        if p != last_p:  # a slice runs through one pos after the other
+            last_p, offsets = p, index.get(p) or wn.index(p)
         got = idents.get(key)
         if got is None:  # ident(key, syn), sharing the first lemma's sense lookup below
             first = syn.words[0]
@@ -142,12 +145,14 @@ def _exact_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],
             "gloss": syn.gloss, "lemmas": syn.words}}
         # Word specs and ``word -HasSense-> synset`` edges for the lemmas of the synset.
         prefix: tuple[str, str] | None = None  # the sense keys' parts: only for tag counts
-        seen: set[str] = set()
-        for word, lex_id, marker in zip(syn.words, syn.lex_ids, syn.markers, strict=True):
+        words = syn.words
+        seen: set[str] | None = set() if len(words) > 1 else None
+        for word, lex_id, marker in zip(words, syn.lex_ids, syn.markers, strict=True):
             lemma = word.lower()
-            if lemma in seen:  # two spellings of one word in a synset ('Sun', 'sun')
-                continue
-            seen.add(lemma)
+            if seen is not None:
+                if lemma in seen:  # two spellings of one word in a synset ('Sun', 'sun')
+                    continue
+                seen.add(lemma)
             wh = "word:" + lemma
             if wh not in nodes:
                 if lemma in forms:
@@ -163,10 +168,10 @@ def _exact_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],
                 count = counts.get(lemma + mid + (lex_id_field(lex_id)) + tail,
                                    0)
             if marker:
-                edges.append({"src": wh, "type": "HasSense", "dst": handle, "props": {
+                add_edge({"src": wh, "type": "HasSense", "dst": handle, "props": {
                     "sense": sense, "count": count, "marker": marker}})
             else:
-                edges.append({"src": wh, "type": "HasSense", "dst": handle, "props": {
+                add_edge({"src": wh, "type": "HasSense", "dst": handle, "props": {
                     "sense": sense, "count": count}})
         for (a, etype, b), props in edges_of(syn).items():
             # one end is this synset (its spec is in ``nodes``); the other may need a
@@ -181,13 +186,14 @@ def _exact_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],
             else:
                 src, dst = spec["handle"], handle
             if props:
-                edges.append({"src": src, "type": etype, "dst": dst, "props": props})
+                add_edge({"src": src, "type": etype, "dst": dst, "props": props})
             else:
-                edges.append({"src": src, "type": etype, "dst": dst})
+                add_edge({"src": src, "type": etype, "dst": dst})
         n += 1
         if n == chunk_size:
             yield _feed(list(nodes.values()), edges, synsets=n, chunk=chunk, names_only=False)
             nodes, edges, n = {}, [], 0
+            add_edge = edges.append
             chunk += 1
     if n:
         yield _feed(list(nodes.values()), edges, synsets=n, chunk=chunk, names_only=False)

@@ -102,9 +102,9 @@ def _body(obj: Any) -> dict[str, Any] | None:
     checked = _edges(edges, limit)
     if checked is None:
         return None
-    kept, ends, edge_types = checked
+    kept, srcs, dsts, edge_types = checked
     ref_set = set(refs)
-    if len(ref_set) != len(refs) or not ends <= ref_set:
+    if len(ref_set) != len(refs) or not (ref_set.issuperset(srcs) and ref_set.issuperset(dsts)):
         return None  # a repeated ref or a dangling edge end: the schema says which
     if not (_handles_ok(handles) and _names_ok(names)):
         return None
@@ -174,10 +174,11 @@ def _nodes(specs: Any, limit: int) -> tuple[list, list, list, set, list] | None:
 _EMPTY_DEFAULTS = frozenset({"context", "props", "media"})
 
 
-def _edges(specs: list, limit: int) -> tuple[list, set[str], set[str]] | None:
-    """(edge bodies, their ends, edge types) or None."""
+def _edges(specs: list, limit: int) -> tuple[list, list[str], list[str], set[str]] | None:
+    """(edge bodies, their sources, their destinations, edge types) or None. The ends as
+    lists: testing them against the refs needs no set of them."""
     if not specs:
-        return [], set(), set()
+        return [], [], [], set()
     if set(map(type, specs)) != {dict}:
         return None
     keys = set(chain.from_iterable(specs))  # iterating a dict gives its keys
@@ -197,7 +198,7 @@ def _edges(specs: list, limit: int) -> tuple[list, set[str], set[str]] | None:
     if not all(props):  # leave out empty props, as the schema's body does
         specs = [e if e.get("props", True) else {"src": e["src"], "type": e["type"],
                                                   "dst": e["dst"]} for e in specs]
-    return specs, {*srcs, *dsts}, set(types)
+    return specs, srcs, dsts, set(types)
 
 
 def _plain(dicts: list[dict], level: int, limit: int) -> bool:

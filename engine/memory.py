@@ -6,20 +6,18 @@ construction. Durability comes from the KB (snapshot + ops replay), not from thi
 
 from __future__ import annotations
 
-import dataclasses
-import pickle
 from collections import defaultdict
 from collections.abc import Collection, Iterable, Iterator, Mapping
-from operator import attrgetter
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import networkx as nx
 
 from engine.model import Edge, EdgeKey, Node
+from engine.snapshot import SNAPSHOT_VERSION, SnapshotReader, write_snapshot
 from engine.store import Direction
 
-SNAPSHOT_VERSION = 2
+__all__ = ["SNAPSHOT_VERSION", "Adjacency", "MemoryStore"]
 
 Adjacency = Mapping[str, Mapping[str, Mapping[str, Edge]]]
 
@@ -303,48 +301,27 @@ class MemoryStore:
     # -- snapshot -------------------------------------------------------------------------
     def save_snapshot(self, path: Path, meta: dict[str, Any]) -> None:
         """Write every record atomically (temp file + rename), with ``meta`` (e.g. the KB
-        position it reflects). Records are stored as field tuples: 5x cheaper than dicts."""
+        position it reflects), in ``engine.snapshot``'s format: row chunks, each document id and
+        type name once (all of WordNet: 78 MB instead of 108, in two thirds of the CPU)."""
         tmp = path.with_suffix(".tmp")
-        payload = {
-            "version": SNAPSHOT_VERSION,
-            "meta": meta,
-            "node_fields": _NODE_FIELDS,
-            "edge_fields": _EDGE_FIELDS,
-            "nodes": [_node_tuple(n) for n in self.iter_nodes()],
-            "edges": [_edge_tuple(e) for e in self.iter_edges()],
-        }
         with open(tmp, "wb") as f:
-            _dump(payload, f)
+            write_snapshot(f, meta, self._nodes, self._out, self.count_edges())
         tmp.replace(path)
 
     def load_snapshot(self, path: Path) -> dict[str, Any]:
-        """Replace the graph with the snapshot's records; returns its ``meta``."""
+        """Replace the graph with the snapshot's records; returns its ``meta``. ValueError
+        (the graph as it was) for a file of another version; a file cut short leaves the
+        store empty, and the callers replay the KB."""
         with open(path, "rb") as f:
-            payload = pickle.load(f)
-        if payload.get("version") != SNAPSHOT_VERSION or (
-            payload["node_fields"], payload["edge_fields"]) != (_NODE_FIELDS, _EDGE_FIELDS):
-            raise ValueError(f"{path}: snapshot format is not this version's; replay instead")
-        self.clear()
-        self.put_nodes(Node(*t) for t in payload["nodes"])
-        self.put_edges(Edge(*t) for t in payload["edges"])
-        return payload["meta"]
-
-
-def _dump(payload: dict[str, Any], f: BinaryIO) -> None:
-    """Pickle without the memo (much faster on a WordNet graph: no table entry per string,
-    dict and list); records are acyclic JSON values, so nothing needs it. A cycle (which
-    the memo-less pickler refuses) is written with the memo instead."""
-    pickler = pickle.Pickler(f, protocol=pickle.HIGHEST_PROTOCOL)
-    pickler.fast = True  # documented as deprecated, still the one memo switch (CPython 3.13)
-    try:
-        pickler.dump(payload)
-    except ValueError:  # "fast mode: can't pickle cyclic objects"
-        f.seek(0)
-        f.truncate()
-        pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
-
-
-_NODE_FIELDS = tuple(f.name for f in dataclasses.fields(Node))
-_EDGE_FIELDS = tuple(f.name for f in dataclasses.fields(Edge))
-_node_tuple = attrgetter(*_NODE_FIELDS)  # one C call per record, not a getattr per field
-_edge_tuple = attrgetter(*_EDGE_FIELDS)
+            reader = SnapshotReader(f, path)
+            self.clear()
+            try:
+                for tag, records in reader.chunks():
+                    if tag == "n":
+                        self.put_nodes(records)  # type: ignore[arg-type]
+                    else:
+                        self.put_edges(records)  # type: ignore[arg-type]
+            except BaseException:
+                self.clear()
+                raise
+        return reader.meta

@@ -65,6 +65,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+from engine.perf import gc_paused
 from ingest.wordnet_db import (
     ALL_POS,
     CONTEXT_MAX,
@@ -101,14 +102,22 @@ def _feed(nodes: list[dict[str, Any]], edges: list[dict[str, Any]], *, synsets: 
 def iter_feeds(wn: WordNet, *, names_only: bool = False, chunk_size: int = 2000,
                pos: Iterable[str] = ALL_POS, limit: int | None = None,
                seeds: Iterable[str] | None = None) -> Iterator[dict[str, Any]]:
-    """Feeds of a slice read through ``wn`` (which keeps its caches between calls)."""
+    """Feeds of a slice read through ``wn`` (which keeps its caches between calls).
+
+    Each chunk is built with the cyclic collector paused (``engine.perf.gc_paused``): a
+    chunk is tens of thousands of acyclic dicts, which the collector, when on (as while the
+    pipelined ingest reads), rescanned again and again while they were made
+    (``bench/ingest_producer.py``). Between feeds the collector is as the caller had it."""
     if chunk_size < 1:
         raise ValueError("chunk_size must be at least 1")
     selected = wn.select(pos, limit, seeds)
-    if names_only:
-        yield from _names_only_feeds(wn, selected, chunk_size)
-    else:
-        yield from _exact_feeds(wn, selected, chunk_size)
+    chunks = (_names_only_feeds if names_only else _exact_feeds)(wn, selected, chunk_size)
+    while True:
+        with gc_paused():
+            feed = next(chunks, None)
+        if feed is None:
+            return
+        yield feed
 
 
 def _exact_feeds(wn: WordNet, selected: Iterable[tuple[str, str]],

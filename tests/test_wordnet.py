@@ -349,3 +349,41 @@ def test_slice_ingests_in_any_chunk_order(engine):
     edges = {(e["src"], e["type"], e["dst"]) for f in feeds for e in f["edges"]}
     assert store.count_edges() == len(edges)
     assert ("mug.n.04", "HasPart", "handle.n.01") in store.get_edges(edges)
+
+
+@pytest.mark.parametrize("names_only", [False, True])
+def test_no_collection_runs_while_a_chunk_is_built_and_the_collector_is_back_between_feeds(
+        names_only):
+    """A chunk is millions of acyclic dicts for all of WordNet: the cyclic collector would
+    rescan them again and again while they are made (the pipelined ingest reads with it on),
+    so the reader pauses it per chunk and gives it back as it was before each feed."""
+    import gc
+
+    collections: list[str] = []
+
+    def seen(phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            collections.append(phase)
+
+    assert gc.isenabled()
+    gc.callbacks.append(seen)
+    try:
+        feeds = wordnet_feeds(WORDNET_DIR, names_only=names_only, limit=1500, chunk_size=500)
+        while True:
+            collections.clear()
+            feed = next(feeds, None)
+            assert collections == [], "the collector ran while a chunk was built"
+            assert gc.isenabled()
+            if feed is None:
+                break
+            assert len(feed["nodes"]) >= 500
+            junk = [[] for _ in range(5000)]  # between feeds the collector is the caller's
+            del junk
+        gc.disable()
+        try:
+            for _ in wordnet_feeds(WORDNET_DIR, names_only=names_only, limit=600):
+                assert not gc.isenabled()  # a caller's paused collector stays paused
+        finally:
+            gc.enable()
+    finally:
+        gc.callbacks.remove(seen)

@@ -23,6 +23,9 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 
+if __name__ in ("__main__", "__mp_main__"):  # as the command's main script (api.cli) is,
+    import api.cli  # noqa: F401  which spawn runs again in the worker unless it is left out
+
 
 def timed_open(settings: Any) -> Any:
     """The command's engine opener (``api.runtime.open_engine``), with its ``save_snapshot``
@@ -48,7 +51,6 @@ def timed_open(settings: Any) -> Any:
 def one_run(data_dir: Path, limit: int | None) -> dict[str, float]:
     """One pipelined ingest into the empty ``data_dir`` (the command's function, its submit,
     this module's timed opener), then one load of the snapshot it wrote."""
-    import api.cli  # noqa: F401  the command's main module: a spawned worker imports it too
     from engine.memory import MemoryStore
     from engine.perf import gc_paused
     from engine.pipeline import ingest_pipelined

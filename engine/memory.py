@@ -9,13 +9,14 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Collection, Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
-
-import networkx as nx
+from typing import TYPE_CHECKING, Any
 
 from engine.model import Edge, EdgeKey, Node
 from engine.snapshot import SNAPSHOT_VERSION, SnapshotReader, write_snapshot
 from engine.store import Direction
+
+if TYPE_CHECKING:  # networkx is imported by the export only: a builder worker never needs it
+    import networkx as nx
 
 __all__ = ["SNAPSHOT_VERSION", "Adjacency", "MemoryStore"]
 
@@ -284,7 +285,10 @@ class MemoryStore:
     def to_networkx(self) -> nx.MultiDiGraph:
         """A new networkx MultiDiGraph of the store, for graph algorithms: node attribute
         ``n`` is the Node, each edge is keyed by its type with attribute ``e``, the Edge.
-        Same node and edge order as :meth:`iter_nodes` / :meth:`iter_edges`. O(V + E)."""
+        Same node and edge order as :meth:`iter_nodes` / :meth:`iter_edges`. O(V + E).
+        networkx is imported here, not with the store: 0.1 s of every process's start-up."""
+        import networkx as nx
+
         g = nx.MultiDiGraph()
         g.add_nodes_from((h, {"n": n}) for h, n in self._nodes.items())
         g.add_edges_from((e.src, e.dst, e.type, {"e": e}) for e in self.iter_edges())

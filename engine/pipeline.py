@@ -24,11 +24,13 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from importlib.machinery import ModuleSpec
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 from multiprocessing.synchronize import Event
@@ -145,8 +147,8 @@ def _run(kb: KBProtocol, settings: Settings, feeds: Iterable[Any], submit: Submi
     proc = ctx.Process(target=_worker, args=(settings, open_engine, writer, done, stop),
                        name="robobrain-builder", daemon=True)
     try:
-        with _sigint_deferred():  # inherited: Ctrl-C is the producer's to handle (``stop``)
-            proc.start()
+        with _sigint_deferred(), _main_left_out(open_engine, settings):
+            proc.start()  # (SIGINT inherited blocked: Ctrl-C is the producer's, ``stop``)
         writer.close()  # the worker's copy is the only one left: its exit is our EOF
         watch = _Watch(reader, proc, kb.queue_length(), on_applied)
         try:
@@ -201,6 +203,28 @@ def _sigint_deferred() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
     if caught:
         raise KeyboardInterrupt
+
+
+@contextmanager
+def _main_left_out(*passed: object) -> Iterator[None]:
+    """Start a spawned child without running this process's main script again. Why: spawn
+    runs the parent's ``__main__`` file in the child (as ``__mp_main__``) so that what was
+    defined there can be unpickled; for ``robobrain`` that is the CLI module and all its
+    commands (0.1 s of the worker's start-up CPU), which the worker never uses. It is left out
+    only when nothing handed to the child comes from ``__main__`` (the opener, the settings'
+    class): then the child needs nothing from it. How: for the start, the main module's spec
+    names ``__main__``, which spawn's child skips, as it does for ``python -m pkg``."""
+    main = sys.modules.get("__main__")
+    needed = any(getattr(obj, "__module__", None) == "__main__" for obj in passed) or any(
+        type(obj).__module__ == "__main__" for obj in passed)
+    if main is None or needed or getattr(main, "__spec__", None) is not None:
+        yield  # a ``-m`` module is imported by name, as before
+        return
+    main.__spec__ = ModuleSpec("__main__", None)
+    try:
+        yield
+    finally:
+        main.__spec__ = None
 
 
 def _count_new(watch: _Watch, on_submitted: OnSubmitted | None) -> OnSubmitted:

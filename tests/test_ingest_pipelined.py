@@ -411,3 +411,48 @@ def test_ctrl_c_stops_both_and_a_worker_finishes(tmp_path: Path, sequential,
     again = cli(data, "ingest", "wordnet", "--limit", str(LIMIT))
     assert again.exit_code == 0, again.output
     assert state(data) == sequential[1]
+
+
+MAIN_SCRIPT = '''
+import os, sys
+from pathlib import Path
+
+marker_dir = Path(sys.argv[1])
+if __name__ != "__main__":  # run again in a spawned child (as __mp_main__)
+    (marker_dir / f"main-run-in-{os.getpid()}").touch()
+
+
+def local_opener(settings):
+    from api.runtime import open_engine
+    return open_engine(settings)
+
+
+if __name__ == "__main__":
+    from api.runtime import open_engine
+    from engine.pipeline import ingest_pipelined
+    from engine.settings import Settings
+    from ingest import wordnet
+    from ingest.parser import submit_feeds
+
+    opener = local_opener if sys.argv[2] == "local" else open_engine
+    result = ingest_pipelined(Settings(data_dir=marker_dir / "data", starter_knowledge="none"),
+                              wordnet.wordnet_feeds(limit=300), submit=submit_feeds,
+                              open_engine=opener)
+    print(result.report.applied, result.edges)
+'''
+
+
+@pytest.mark.parametrize("opener", ["library", "local"])
+def test_the_worker_runs_the_main_script_only_when_it_needs_it(tmp_path: Path,
+                                                              opener: str) -> None:
+    """A spawned worker runs the parent's main script again only when something handed to it
+    is defined there: ``robobrain``'s main is the whole CLI, which the worker never uses."""
+    script = tmp_path / "main_script.py"
+    script.write_text(MAIN_SCRIPT)
+    done = subprocess.run([sys.executable, str(script), str(tmp_path), opener], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    applied, edges = map(int, done.stdout.split())
+    assert applied == 1 and edges > 300
+    ran = list(tmp_path.glob("main-run-in-*"))
+    assert len(ran) == (1 if opener == "local" else 0), ran

@@ -38,8 +38,13 @@ class MemoryStore:
         self._nodes: dict[str, Node] = {}
         self._out: dict[str, dict[str, dict[str, Edge]]] = {}
         self._in: dict[str, dict[str, dict[str, Edge]]] = {}
+        # name -> handles and type -> handles, made by the first read that needs them
+        # (find_nodes, counts_by_type), then kept up to date by every write. Why not at once:
+        # a build or a load writes every node and most never ask (all of WordNet's build and
+        # its snapshot's load: 0.25 s each for sets nobody read).
         self._by_name: dict[str, set[str]] = defaultdict(set)
         self._by_type: dict[str, set[str]] = defaultdict(set)
+        self._indexed = False
         self._edge_counts: dict[str, int] = defaultdict(int)
         self._writes = 0  # bumped by every write: the networkx export is rebuilt when stale
         self._export: tuple[int, nx.MultiDiGraph] | None = None
@@ -65,6 +70,15 @@ class MemoryStore:
         attrs, succ, pred = self._nodes, self._out, self._in
         by_name, by_type = self._by_name, self._by_type
         self._writes += 1
+        if not self._indexed:  # no index to keep (see __init__)
+            for node in nodes:
+                handle = node.handle
+                old = attrs.get(handle)
+                attrs[handle] = node
+                if old is None:
+                    succ[handle] = {}
+                    pred[handle] = {}
+            return
         for node in nodes:
             handle = node.handle
             old = attrs.get(handle)
@@ -145,7 +159,8 @@ class MemoryStore:
                     for type_ in keydict:
                         counts[type_] -= 1
                     del succ[src][handle]
-            self._unindex(node)
+            if self._indexed:
+                self._unindex(node)
 
     def delete_edges(self, keys: Iterable[EdgeKey]) -> None:
         succ, pred = self._out, self._in
@@ -159,6 +174,19 @@ class MemoryStore:
             if not keydict:  # no edge left between the two: drop the pair, as networkx does
                 del succ[src][dst]
                 del pred[dst][src]
+
+    def _index(self) -> None:
+        """Make the name and type indexes from the nodes (once: writes keep them after)."""
+        if self._indexed:
+            return
+        by_name: dict[str, set[str]] = defaultdict(set)
+        by_type: dict[str, set[str]] = defaultdict(set)
+        for handle, node in self._nodes.items():
+            by_name[node.name].add(handle)
+            by_type[node.type].add(handle)
+        # complete before it is used: a reader that sees _indexed sees the whole index
+        self._by_name, self._by_type = by_name, by_type
+        self._indexed = True
 
     def _unindex(self, node: Node) -> None:
         self._by_name[node.name].discard(node.handle)
@@ -198,6 +226,8 @@ class MemoryStore:
         limit: int | None = None,
     ) -> list[Node]:
         candidates: set[str] | None = None
+        if name is not None or type is not None:
+            self._index()
         if name is not None:
             candidates = set(self._by_name.get(name, ()))
         if type is not None:
@@ -277,6 +307,7 @@ class MemoryStore:
         return sum(self._edge_counts.values())  # O(edge types)
 
     def counts_by_type(self) -> tuple[dict[str, int], dict[str, int]]:
+        self._index()
         nodes = {t: len(hs) for t, hs in sorted(self._by_type.items())}
         edges = {t: c for t, c in sorted(self._edge_counts.items()) if c}
         return nodes, edges

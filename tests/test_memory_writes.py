@@ -140,3 +140,53 @@ def test_replacing_a_node_keeps_its_edges_and_indexes() -> None:
     assert [n.name for n in store.find_nodes(name="Alpha")] == ["Alpha"]
     assert store.find_nodes(name="A") == []
     assert [n.handle for n in store.find_nodes(type="Word")] == ["a"]
+
+
+def _index_answers(store: MemoryStore) -> tuple:
+    """What the name and type indexes answer for every name and type in use."""
+    nodes = list(store.iter_nodes())
+    names = sorted({n.name for n in nodes} | {"nobody"})
+    types = sorted({n.type for n in nodes} | {"NoType"})
+    return ([[n.handle for n in store.find_nodes(name=x)] for x in names],
+            [[n.handle for n in store.find_nodes(type=t)] for t in types],
+            [[n.handle for n in store.find_nodes(name=x, type=t)] for x in names for t in types],
+            store.counts_by_type())
+
+
+def _expected(store: MemoryStore) -> tuple:
+    """The same answers computed from the nodes alone."""
+    nodes = list(store.iter_nodes())
+    names = sorted({n.name for n in nodes} | {"nobody"})
+    types = sorted({n.type for n in nodes} | {"NoType"})
+    by = sorted(nodes, key=lambda n: n.handle)
+    counts = {t: sum(n.type == t for n in nodes) for t in sorted({n.type for n in nodes})}
+    return ([[n.handle for n in by if n.name == x] for x in names],
+            [[n.handle for n in by if n.type == t] for t in types],
+            [[n.handle for n in by if n.name == x and n.type == t] for x in names for t in types],
+            (counts, store.counts_by_type()[1]))
+
+
+def _random_node_writes(store: MemoryStore, rng: random.Random, n: int) -> None:
+    for _ in range(n):
+        h = f"h{rng.randrange(30)}"
+        if rng.random() < 0.2:
+            store.delete_nodes([h])
+        else:  # a new node, or the stored one renamed or retyped (or as it was)
+            store.put_nodes([Node(h, f"name{rng.randrange(6)}", rng.choice(["Concept", "Word"]))])
+
+
+def test_the_indexes_are_made_when_first_read_and_kept_after() -> None:
+    """A build or a load writes the nodes without the name and type indexes; the first read
+    that needs one makes them, and later writes keep them: the answers are those of the
+    nodes, whichever writes came before and after."""
+    rng = random.Random(7)
+    store = MemoryStore()
+    _random_node_writes(store, rng, 200)
+    assert not store._indexed  # nothing asked yet: no index made
+    assert _index_answers(store) == _expected(store)
+    assert store._indexed
+    for _ in range(5):
+        _random_node_writes(store, rng, 60)
+        assert _index_answers(store) == _expected(store)
+    store.clear()
+    assert not store._indexed and store.find_nodes(name="name1") == []

@@ -262,10 +262,14 @@ def wordnet_feeds(wordnet_dir: Path | str = WORDNET_DIR, *, names_only: bool = F
                       pos=pos, limit=limit, seeds=seeds)
 
 
-def count_synsets(wordnet_dir: Path | str = WORDNET_DIR, *, pos: Iterable[str] = ALL_POS,
-                  limit: int | None = None, seeds: Iterable[str] | None = None) -> int:
-    """How many synsets ``wordnet_feeds`` with the same arguments covers (progress total)."""
-    wn = WordNet(wordnet_dir)
+def count_synsets(wordnet_dir: Path | str | WordNet = WORDNET_DIR, *,
+                  pos: Iterable[str] = ALL_POS, limit: int | None = None,
+                  seeds: Iterable[str] | None = None) -> int:
+    """How many synsets ``wordnet_feeds`` with the same arguments covers (progress total).
+
+    Given the ``WordNet`` that ``iter_feeds`` then reads, the count splits the data files
+    into that object's tables, so the reader does not read and split them a second time."""
+    wn = wordnet_dir if isinstance(wordnet_dir, WordNet) else WordNet(wordnet_dir)
     if seeds is not None:
         return sum(1 for _ in wn.select(pos, limit, seeds))
     total = wn.count(pos)

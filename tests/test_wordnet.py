@@ -387,3 +387,16 @@ def test_no_collection_runs_while_a_chunk_is_built_and_the_collector_is_back_bet
             gc.enable()
     finally:
         gc.callbacks.remove(seen)
+
+
+def test_a_count_over_the_readers_wordnet_is_the_feeds_and_splits_the_files_once():
+    """The progress total counted on the WordNet the feeds are then read from (the data
+    files split once, not once for the count and once for the reader)."""
+    wn = WordNet(WORDNET_DIR)
+    total = count_synsets(wn, limit=1500)
+    assert total == count_synsets(WORDNET_DIR, limit=1500) == 1500
+    tables = dict(wn._lines)
+    feeds = list(iter_feeds(wn, limit=1500, chunk_size=700))
+    assert sum(f["props"]["synsets"] for f in feeds) == total
+    assert all(wn._lines[p] is table for p, table in tables.items())  # reused, not redone
+    assert count_synsets(wn, pos="v") == count_synsets(WORDNET_DIR, pos="v")

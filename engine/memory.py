@@ -337,7 +337,7 @@ class MemoryStore:
     def save_snapshot(self, path: Path, meta: dict[str, Any]) -> None:
         """Write every record atomically (temp file + rename), with ``meta`` (e.g. the KB
         position it reflects), in ``engine.snapshot``'s format: row chunks, each document id and
-        type name once (all of WordNet: 78 MB instead of 108, in two thirds of the CPU)."""
+        type name once (all of WordNet: 80 MB instead of 108, about 3/4 of the CPU)."""
         tmp = path.with_suffix(".tmp")
         with open(tmp, "wb") as f:
             write_snapshot(f, meta, self._nodes, self._out, self.count_edges())

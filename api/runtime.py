@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import rql
 from engine.golden_guard import Runner
 from engine.runtime import Engine
 from engine.settings import Settings
@@ -22,9 +21,13 @@ def open_engine(settings: Settings, *, store: GraphStore | None = None) -> Engin
 
 
 def golden_runner(settings: Settings) -> Runner:
-    """Runs one golden query's program for the guard, under the settings' RQL limits."""
+    """Runs one golden query's program for the guard, under the settings' RQL limits. RQL
+    (lark and its grammar, 0.15 s) is imported at the first run: a builder without golden
+    queries, such as ``ingest wordnet``'s worker, never loads it."""
 
     def run(store: GraphStore, program: str, params: dict[str, Any]) -> dict[str, Any]:
+        import rql
+
         return rql.execute(store, program, params=params, settings=settings)
 
     return run

@@ -462,8 +462,8 @@ class _Typer:
         return NUM
 
     def fetch(self, f: A.Fetch, env: dict[str, Kind]) -> None:
-        for n in f.template.nodes:
-            for p in n.props:
+        for part in (*f.template.nodes, *f.template.edges):  # the same rule on either
+            for p in part.props:
                 k = self.infer(p.value, env)
                 if k.name in ("list", "edge", "path", "record", "map", "function"):
                     hint = None

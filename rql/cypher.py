@@ -394,9 +394,7 @@ def _static(expr: A.Expr, params: dict[str, Any] | None) -> Any:
         return expr.value
     if isinstance(expr, A.Param) and params is not None and expr.name in params:
         return params[expr.name]
-    if isinstance(expr, A.ListExpr) and all(isinstance(i, A.Literal) for i in expr.items):
-        return [i.value for i in expr.items]
-    raise LookupError
+    raise LookupError  # a list is refused by the analyzer before this runs
 
 
 def static_params(tc: TemplateCypher, params: dict[str, Any] | None) -> dict[str, Any]:

@@ -11,7 +11,7 @@ from engine.bolt import BoltStore
 from engine.model import UnknownEdgeType
 from rql import ast as A
 from rql.cypher import INTERPRETER, RUNTIME, CypherQuery, explain, pred_param, to_cypher
-from rql.errors import RQLAnalysisError, RQLLimitError, RQLUnsupportedError
+from rql.errors import RQLAnalysisError, RQLLimitError, RQLTypeError, RQLUnsupportedError
 
 HOSTILE = "x'}) DETACH DELETE n //"
 
@@ -190,12 +190,17 @@ def test_values_not_known_before_running_show_as_run_time() -> None:
     assert qs[1].params["p1"] == qs[3].params["p1"] == qs[4].params["p0"] == RUNTIME
     # a filter value the interpreter would compare differently ('high' > a belief): run time
     assert to_cypher(PROGRAM, {"n": "cup", "b": "high"})[4].params["p0"] == RUNTIME
-    # an edge property: a literal, a parameter, a list of literals, a list with a parameter
+    # an edge property: a literal, a parameter, a parameter holding a list (the
+    # interpreter refuses it when it runs); a list written in the program is refused before
+    # anything runs, as in a node predicate
     assert to_cypher("fetch (a) -[e {w: 2}]-> (b)")[0].params["p0"] == [2]
     assert to_cypher("fetch (a) -[e {w: $x}]-> (b)", {"x": 1})[0].params["p0"] == [1, True]
     assert to_cypher("fetch (a) -[e {w: $x}]-> (b)")[0].params["p0"] == RUNTIME
-    assert to_cypher("fetch (a) -[e {w: [1, 2]}]-> (b)")[0].params["p0"] == INTERPRETER
-    assert to_cypher("fetch (a) -[e {w: [1, $x]}]-> (b)", {"x": 1})[0].params["p0"] == RUNTIME
+    assert to_cypher("fetch (a) -[e {w: $x}]-> (b)", {"x": [1, 2]})[0].params["p0"] == (
+        INTERPRETER)
+    for listed in ("[1, 2]", "[1, $x]"):
+        with pytest.raises(RQLTypeError, match="needs one value, but gets a list"):
+            to_cypher(f"fetch (a) -[e {{w: {listed}}}]-> (b)", {"x": 1})
 
 
 def test_a_map_or_filter_that_cannot_be_expressed_is_left_out_not_raised() -> None:

@@ -272,6 +272,8 @@ FETCH_TYPE_ERRORS = [
      LIST_HINT),
     ("pred_list_name", "x := fetch (v)\nfetch (a {name: x})", 2, 17,
      PREDICATE_OF + "a list of nodes", ONE_VALUE, LIST_HINT),
+    ("pred_list_on_edge", "fetch (a) -[e {name: [1, 2]}]-> (b)", 1, 22,
+     PREDICATE_OF + "a list of numbers", ONE_VALUE, LIST_HINT),
     ("pred_edge", f"fetch (a {{name: {ONE_RECORD}.e}})", 1, 17, PREDICATE_OF + "an edge",
      ONE_VALUE, None),
     ("pred_path", "fetch (a {name: (find (λr → true) (fetch p = (u) -[*1..2]-> (v))).p})", 1,

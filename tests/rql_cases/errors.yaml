@@ -203,7 +203,12 @@ cases:
   - name: analysis, an edge condition given twice
     program: "fetch (a) -[:HasPart {k: 1, k: 2}]-> (b)"
     error: {kind: analysis, line: 1, column: 29, message: "property 'k' is given twice"}
-  - name: type at run time, a list in an edge condition
+  - name: type at analysis, a list in an edge condition
     program: "fetch (a) -[:HasPart {k: [1, 2]}]-> (b)"
+    error: {kind: type, line: 1, column: 26, message: "the predicate 'k' needs one value, but gets a list of numbers",
+            hint: map over the list}
+  - name: type at run time, a list in an edge condition
+    program: "fetch (a) -[:HasPart {k: $ks}]-> (b)"
+    params: {ks: [1, 2]}
     error: {kind: type, line: 1, column: 26, message: "the predicate 'k' needs one value, but gets a list of 2 values",
             hint: map over the list}

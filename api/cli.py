@@ -10,7 +10,6 @@ import importlib
 import json
 import os
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -169,9 +168,12 @@ def _ingest_wordnet_pipelined(settings: Settings, *, names_only: bool,
     as the sequential path; the worker's report comes back through its pipe."""
     from api.runtime import open_engine as open_full_engine
     from engine.pipeline import WorkerFailed, ingest_pipelined
+    from ingest import wordnet
     from ingest.parser import submit_feeds
 
-    total, feeds = _wordnet_reader(settings, names_only=names_only, limit=limit)
+    _require_wordnet(settings)
+    total, feeds = wordnet.counted_feeds(settings.wordnet_dir, names_only=names_only,
+                                         limit=limit)
     with progress_bar() as bar:
         read = bar.add_task("reading WordNet 3.0", total=total, info="")
         build = bar.add_task("building graph (worker)", total=None, info="")
@@ -256,23 +258,14 @@ def _submit_categories(engine: Engine, settings: Settings, which: str,
         raise typer.Exit(EXIT_INVALID) from None
 
 
-def _wordnet_reader(settings: Settings, *, names_only: bool,
-                    limit: int | None) -> tuple[int, Iterator[dict[str, Any]]]:
-    """The progress total and the lazy feeds, from one ``WordNet``: the count splits the
-    data files into the tables the feeds then read (not split a second time)."""
-    from ingest import wordnet
-
-    _require_wordnet(settings)
-    wn = wordnet.WordNet(settings.wordnet_dir)
-    total = wordnet.count_synsets(wn, limit=limit)
-    return total, wordnet.iter_feeds(wn, names_only=names_only, limit=limit)
-
-
 def _submit_wordnet(engine: Engine, settings: Settings, *, names_only: bool,
                     limit: int | None) -> list[Any]:
+    from ingest import wordnet
     from ingest.parser import submit_feeds
 
-    total, feeds = _wordnet_reader(settings, names_only=names_only, limit=limit)
+    _require_wordnet(settings)
+    total, feeds = wordnet.counted_feeds(settings.wordnet_dir, names_only=names_only,
+                                         limit=limit)
     submitted: list[Any] = []
     with progress_bar() as bar:
         task = bar.add_task("reading WordNet 3.0", total=total, info="")

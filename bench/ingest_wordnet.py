@@ -57,8 +57,8 @@ def pipelined(data_dir: Path, limit: int | None) -> dict[str, float]:
     processes (the worker's start-up included) and the edges."""
     settings = Settings(data_dir=data_dir, starter_knowledge="none")
     c0, t0 = time.process_time(), time.monotonic()
-    result = ingest_pipelined(settings, wordnet.wordnet_feeds(settings.wordnet_dir, limit=limit),
-                              submit=submit_feeds, open_engine=open_engine)
+    _, feeds = wordnet.counted_feeds(settings.wordnet_dir, limit=limit)  # as the command reads
+    result = ingest_pipelined(settings, feeds, submit=submit_feeds, open_engine=open_engine)
     end = time.monotonic() - t0
     producer_cpu = time.process_time() - c0
     assert result.report is not None and result.report.rejected == 0, result

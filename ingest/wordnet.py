@@ -79,8 +79,8 @@ from ingest.wordnet_db import (
 )
 
 __all__ = ["ALL_POS", "CONTEXT_MAX", "POINTERS", "WORDNET_DIR", "Synset", "WordNet",
-           "WordNetError", "count_synsets", "iter_feeds", "names_only_gold", "parse_line",
-           "wordnet_feeds"]
+           "WordNetError", "count_synsets", "counted_feeds", "iter_feeds", "names_only_gold",
+           "parse_line", "wordnet_feeds"]
 
 SOURCE = "wordnet"
 SOURCE_VERSION = "3.0"
@@ -274,6 +274,15 @@ def count_synsets(wordnet_dir: Path | str | WordNet = WORDNET_DIR, *,
         return sum(1 for _ in wn.select(pos, limit, seeds))
     total = wn.count(pos)
     return total if limit is None else min(total, limit)
+
+
+def counted_feeds(wordnet_dir: Path | str = WORDNET_DIR, *, names_only: bool = False,
+                  limit: int | None = None) -> tuple[int, Iterator[dict[str, Any]]]:
+    """The progress total and the lazy feeds of ``wordnet_feeds``, from one ``WordNet``: the
+    count splits the data files into the tables the feeds then read, not a second time.
+    What ``robobrain ingest wordnet`` reads (and its benchmark, so both time the same)."""
+    wn = WordNet(wordnet_dir)
+    return count_synsets(wn, limit=limit), iter_feeds(wn, names_only=names_only, limit=limit)
 
 
 def names_only_gold(wordnet_dir: Path | str = WORDNET_DIR, *, pos: Iterable[str] = ALL_POS,

@@ -18,6 +18,7 @@ from ingest.wordnet import (
     WordNet,
     WordNetError,
     count_synsets,
+    counted_feeds,
     iter_feeds,
     names_only_gold,
     parse_line,
@@ -400,3 +401,13 @@ def test_a_count_over_the_readers_wordnet_is_the_feeds_and_splits_the_files_once
     assert sum(f["props"]["synsets"] for f in feeds) == total
     assert all(wn._lines[p] is table for p, table in tables.items())  # reused, not redone
     assert count_synsets(wn, pos="v") == count_synsets(WORDNET_DIR, pos="v")
+
+
+def test_counted_feeds_are_the_feeds_of_wordnet_feeds_with_their_total():
+    """What ``robobrain ingest wordnet`` and its benchmark read: the same feeds, the total
+    first, exact and names-only."""
+    for names_only in (False, True):
+        total, feeds = counted_feeds(WORDNET_DIR, names_only=names_only, limit=2500)
+        got = list(feeds)
+        assert total == 2500 == sum(f["props"]["synsets"] for f in got)
+        assert got == list(wordnet_feeds(names_only=names_only, limit=2500))

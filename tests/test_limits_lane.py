@@ -143,7 +143,7 @@ def big_feed(n: int) -> bytes:
 
 
 def test_the_loop_answers_while_a_large_feed_is_parsed(tmp_path: Path) -> None:
-    """A 5 MB feed is parsed and stored in the lane: /healthz answers in milliseconds
+    """A 10 MB feed is parsed and stored in the lane: /healthz answers in milliseconds
     meanwhile (parsed in a worker thread of the server, the collector's passes over its
     objects stopped the event loop for 250-400 ms at a time); the feed is stored once, and
     a bad one is refused as before."""
@@ -155,7 +155,8 @@ def test_the_loop_answers_while_a_large_feed_is_parsed(tmp_path: Path) -> None:
     proc, url = start_server(data, env={"ROBOBRAIN_API_KEYS": json.dumps(KEYS),
                                         "ROBOBRAIN_ANONYMOUS_ROLE": "read",
                                         "ROBOBRAIN_BUILDER_MODE": "external"})
-    body = big_feed(30_000)
+    body = big_feed(60_000)  # 10 MB: its parse outlasts the stalls it checks for (5 MB took
+    # 0.27 s in a CI rehearsal once the bulk check got faster: about the 250 ms bound)
     headers = {"X-API-Key": "contrib-key", "Content-Type": "application/json"}
     try:
         with httpx.Client(base_url=url, timeout=120) as h:

@@ -21,6 +21,16 @@ def test_every_command_is_in_the_readme() -> None:
     assert not missing, f"commands missing from README.md: {missing}"
 
 
+def test_every_benchmark_is_in_the_readme() -> None:
+    """The README's bench block lists every script of bench/ that runs as a command (one
+    with a ``__main__`` block; bench/gc_trace.py is a module other benches import)."""
+    scripts = [p.name for p in sorted((ROOT / "bench").glob("*.py"))
+               if '__name__ == "__main__"' in p.read_text()]
+    assert len(scripts) > 30
+    missing = [name for name in scripts if f"bench/{name}" not in README]
+    assert not missing, f"benchmarks missing from README.md: {missing}"
+
+
 def test_every_setting_is_documented() -> None:
     missing = [f"ROBOBRAIN_{name.upper()}" for name in Settings.model_fields
                if f"ROBOBRAIN_{name.upper()}" not in DOCS]

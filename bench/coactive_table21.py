@@ -21,6 +21,7 @@ fourth with both, as the users of section 2.3.2 give them (re-rank, else zero-G)
     .venv/bin/python bench/coactive_table21.py --quick
     .venv/bin/python bench/coactive_table21.py --pool 0   # fresh candidates per iteration
     .venv/bin/python bench/coactive_table21.py --judgment truthful  # users never click worse
+    .venv/bin/python bench/coactive_table21.py --seeds 20 --only click-one-to-replace-top
 
 ``--judgment`` is how the simulated users judge "better than the top" (users.JUDGMENTS):
 ``noisy`` (default: by their noisy perception of s*, so feedback is sometimes truly worse,
@@ -123,13 +124,19 @@ def main() -> None:
     ap.add_argument("--mmp-accept-top", action="store_true",
                     help="MMP-online adds the accepted top as a demonstration when the user "
                     "gives no feedback (the other reading of Algorithm 2; default: no example)")
+    ap.add_argument("--seeds", type=int, default=5, metavar="N",
+                    help="world seeds 0 .. N-1 (default 5; never 100-102, the training and "
+                    "probe worlds)")
     ap.add_argument("--json", type=Path, default=None, help="where the numbers go (default: "
-                    "bench/results/coactive_table21[_synthetic][_JUDGMENT].json)")
+                    "bench/results/coactive_table21[_synthetic][_JUDGMENT][_seedsN].json)")
     args = ap.parse_args()
+    if not 2 <= args.seeds <= 100:
+        ap.error(f"--seeds must be 2 to 100 (standard errors need two; 100-102 are the "
+                 f"training and probe worlds), got {args.seeds}")
     cfg = ex.Config(world=args.world, cache_dir=str(args.cache))
     if args.world != "synthetic":  # sampling with OMPL costs ~0.4 s a context
-        cfg = replace(cfg, seeds=(0, 1, 2, 3, 4), candidates=15, tasks_per_class=2,
-                      train_seeds=(100,))
+        cfg = replace(cfg, candidates=15, tasks_per_class=2, train_seeds=(100,))
+    cfg = replace(cfg, seeds=tuple(range(args.seeds)))
     if args.quick:
         cfg = replace(cfg, seeds=(0, 1), users=2, tasks_per_class=2, train_seeds=(100,))
     if args.pool is None:
@@ -149,6 +156,7 @@ def main() -> None:
         suffix = "_synthetic" if args.world != ex.ManipulationWorld.name else ""
         suffix += f"_{args.judgment}" if args.judgment != "noisy" else ""
         suffix += "_accept_top" if args.mmp_accept_top else ""
+        suffix += f"_seeds{args.seeds}" if args.seeds != 5 and not args.quick else ""
         args.json = ROOT / "bench" / "results" / f"coactive_table21{suffix}.json"
     args.json.parent.mkdir(parents=True, exist_ok=True)
     out: dict = {"config": cfg.__dict__, "published": PUBLISHED}

@@ -30,6 +30,15 @@ class MemoryStore:
     and two adjacency dicts, ``src -> dst -> type -> Edge`` and ``dst -> src -> type -> Edge``,
     which share their innermost dicts (one write updates both). networkx is an export
     (:meth:`to_networkx`, :attr:`graph`) for graph algorithms, not the storage.
+
+    A list holds the same innermost dicts in the order their node pairs were made, for the
+    snapshot. Walked in that order the edges lie in memory about as they were allocated (a
+    builder's edges come feed by feed; by source node they are spread over every feed that
+    named the node: all of WordNet's edges pickled in 0.25 s instead of 0.52), and a load
+    that puts the pairs back in that order makes both adjacencies in their order (by source
+    node the in-adjacency came back in another order: 22,023 of WordNet's nodes). A dropped
+    pair's dict is empty (a deleted node's pairs are emptied as they go) and stays listed
+    until the list is compacted.
     """
 
     kind = "memory"
@@ -38,6 +47,8 @@ class MemoryStore:
         self._nodes: dict[str, Node] = {}
         self._out: dict[str, dict[str, dict[str, Edge]]] = {}
         self._in: dict[str, dict[str, dict[str, Edge]]] = {}
+        self._pairs: list[dict[str, Edge]] = []  # inner dicts, in the order made
+        self._dropped = 0  # empty ones in _pairs
         # name -> handles and type -> handles, made by the first read that needs them
         # (find_nodes, counts_by_type), then kept up to date by every write. Why not at once:
         # a build or a load writes every node and most never ask (all of WordNet's build and
@@ -100,6 +111,7 @@ class MemoryStore:
         edge: 0.15 s of all of WordNet's build); the edges of the batch written before a bad
         one are taken back."""
         succ, pred, counts = self._out, self._in, self._edge_counts
+        add_pair = self._pairs.append
         batch = list(edges)
         replaced: dict[int, Edge] = {}  # position in the batch -> the edge it replaced
         before = dict(counts)
@@ -115,6 +127,7 @@ class MemoryStore:
                     raise KeyError(f"edge {edge.key}: node '{missing}' does not exist")
                 # an existing pair has both ends: delete_nodes drops a node's pairs with it
                 keydict = out[dst] = inn[src] = {}
+                add_pair(keydict)
                 counts[type_] += 1
             else:
                 old = keydict.get(type_)
@@ -139,8 +152,10 @@ class MemoryStore:
             if not keydict:  # a pair this batch made
                 del succ[edge.src][edge.dst]
                 del pred[edge.dst][edge.src]
+                self._dropped += 1
         self._edge_counts.clear()
         self._edge_counts.update(counts)
+        self._compact_pairs()
 
     def delete_nodes(self, handles: Iterable[str]) -> None:
         succ, pred, counts = self._out, self._in, self._edge_counts
@@ -154,13 +169,18 @@ class MemoryStore:
                     counts[type_] -= 1
                 if dst != handle:
                     del pred[dst][handle]
+                keydict.clear()  # dropped: the snapshot's pair list skips empty ones
+                self._dropped += 1
             for src, keydict in pred.pop(handle).items():
-                if src != handle:  # a self-loop was counted on the out side
+                if src != handle:  # a self-loop was counted (and dropped) on the out side
                     for type_ in keydict:
                         counts[type_] -= 1
                     del succ[src][handle]
+                    keydict.clear()
+                    self._dropped += 1
             if self._indexed:
                 self._unindex(node)
+        self._compact_pairs()
 
     def delete_edges(self, keys: Iterable[EdgeKey]) -> None:
         succ, pred = self._out, self._in
@@ -174,6 +194,16 @@ class MemoryStore:
             if not keydict:  # no edge left between the two: drop the pair, as networkx does
                 del succ[src][dst]
                 del pred[dst][src]
+                self._dropped += 1
+        self._compact_pairs()
+
+    _COMPACT_AT = 1024  # empty dicts in the pair list before it is compacted (and half)
+
+    def _compact_pairs(self) -> None:
+        """Drop the empty dicts from the pair list once they are half of it."""
+        if self._dropped > self._COMPACT_AT and 2 * self._dropped > len(self._pairs):
+            self._pairs = [keydict for keydict in self._pairs if keydict]
+            self._dropped = 0
 
     def _index(self) -> None:
         """Make the name and type indexes from the nodes (once: writes keep them after)."""
@@ -340,7 +370,7 @@ class MemoryStore:
         type name once (all of WordNet: 80 MB instead of 108, about 3/4 of the CPU)."""
         tmp = path.with_suffix(".tmp")
         with open(tmp, "wb") as f:
-            write_snapshot(f, meta, self._nodes, self._out, self.count_edges())
+            write_snapshot(f, meta, self._nodes, filter(None, self._pairs), self.count_edges())
         tmp.replace(path)
 
     def load_snapshot(self, path: Path) -> dict[str, Any]:
@@ -350,13 +380,47 @@ class MemoryStore:
         with open(path, "rb") as f:
             reader = SnapshotReader(f, path)
             self.clear()
+            pair: list[Any] = [None, None, {}]  # the pair being filled, across chunks
             try:
                 for tag, records in reader.chunks():
                     if tag == "n":
                         self.put_nodes(records)  # type: ignore[arg-type]
                     else:
-                        self.put_edges(records)  # type: ignore[arg-type]
+                        self._load_edges(records, pair)  # type: ignore[arg-type]
             except BaseException:
                 self.clear()
                 raise
         return reader.meta
+
+    def _load_edges(self, edges: list[Edge], pair: list[Any]) -> None:
+        """``put_edges`` for a snapshot's edges into the store it is filling: they come pair
+        by pair (a node pair's edges one after another, each pair once; ``pair``: the last
+        one, which may go on in the next chunk), and none is stored yet, so each pair gets
+        its inner dict at once and nothing is merged or taken back (a failed load clears
+        the store). In the pairs' order a general ``put_edges`` looked up both ends of every
+        edge and took 0.2 s more on all of WordNet. ValueError for a file that breaks that
+        order or names a node it does not hold."""
+        succ, pred, counts = self._out, self._in, self._edge_counts
+        add_pair = self._pairs.append
+        src0, dst0, keydict = pair
+        for edge in edges:
+            src, dst, type_ = edge.src, edge.dst, edge.type
+            if src != src0 or dst != dst0:
+                try:
+                    out, inn = succ[src], pred[dst]
+                except KeyError as exc:
+                    raise ValueError(f"snapshot: edge {edge.key} names node {exc.args[0]!r}, "
+                                     "which the file does not hold; replay instead") from None
+                if dst in out:
+                    raise ValueError(f"snapshot: the edges from {src!r} to {dst!r} are not "
+                                     "one after another; replay instead")
+                keydict = out[dst] = inn[src] = {}
+                add_pair(keydict)
+                src0, dst0 = src, dst
+            n = len(keydict)
+            keydict[type_] = edge
+            if len(keydict) == n:
+                raise ValueError(f"snapshot: edge {edge.key} is written twice; replay instead")
+            counts[type_] += 1
+        pair[:] = (src0, dst0, keydict)
+        self._writes += 1

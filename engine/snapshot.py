@@ -23,7 +23,8 @@ is pickled without the memo; a cyclic value, which no feed makes, is pickled wit
 
 Layout, pickles one after another: the header (``version``, ``meta``, the field names, the
 record counts), ``("n", new type names, new sources, rows, coded)`` per node chunk, the same
-with ``"e"`` per edge chunk, then ``("end",)``. A file of another version or other fields,
+with ``"e"`` per edge chunk (the edges of ``CHUNK`` node pairs, in the order the store made
+the pairs: see ``MemoryStore``), then ``("end",)``. A file of another version or other fields,
 or cut short, raises ValueError (the callers replay the KB instead).
 """
 
@@ -31,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import pickle
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from itertools import chain, islice
 from operator import attrgetter
 from typing import Any, BinaryIO
@@ -42,7 +43,7 @@ __all__ = ["CHUNK", "EDGE_FIELDS", "NODE_FIELDS", "SNAPSHOT_VERSION", "SnapshotR
            "write_snapshot"]
 
 SNAPSHOT_VERSION = 3
-CHUNK = 1024  # records (nodes) or source nodes (edges) per chunk: its rows stay in cache
+CHUNK = 1024  # records (nodes) or node pairs (edges) per chunk: its rows stay in cache
 
 NODE_FIELDS = tuple(f.name for f in dataclasses.fields(Node))
 EDGE_FIELDS = tuple(f.name for f in dataclasses.fields(Edge))
@@ -57,7 +58,6 @@ if (NODE_FIELDS, EDGE_FIELDS) != (_CODED_NODE, _CODED_EDGE):  # a model change: 
 _node_row = attrgetter(*NODE_FIELDS)  # a chunk written as it is
 _edge_row = attrgetter(*EDGE_FIELDS)
 
-Adjacency = Mapping[str, Mapping[str, Mapping[str, Edge]]]
 
 
 class _Table(dict):
@@ -82,10 +82,11 @@ class _Table(dict):
 
 
 def write_snapshot(f: BinaryIO, meta: dict[str, Any], nodes: Mapping[str, Node],
-                   out: Adjacency, n_edges: int) -> None:
+                   pairs: Iterable[Mapping[str, Edge]], n_edges: int) -> None:
     """Write a store's records to ``f`` (binary, at its start): ``nodes`` by handle and the
-    ``out`` adjacency (``src -> dst -> type -> Edge``), read in their own order, which a load
-    gives back; ``n_edges`` is how many edges ``out`` holds (the reader checks the counts)."""
+    edges of each node pair (``type -> Edge``, the pairs in the order they were made), read
+    in their own order, which a load gives back; ``n_edges`` is how many edges ``pairs``
+    hold (the reader checks the counts)."""
     _dump(f, {"version": SNAPSHOT_VERSION, "meta": meta, "node_fields": NODE_FIELDS,
               "edge_fields": EDGE_FIELDS, "nodes": len(nodes), "edges": n_edges})
     types, sources = _Table(), _Table()
@@ -101,13 +102,13 @@ def write_snapshot(f: BinaryIO, meta: dict[str, Any], nodes: Mapping[str, Node],
             rows = []
         _dump(f, _chunk("n", rows, chunk, _node_row, types, t0, sources, s0))
     types, sources = _Table(), _Table()
-    groups = iter(out.values())
+    groups = iter(pairs)
     while group := list(islice(groups, CHUNK)):
         t0, s0 = len(types), len(sources)
         try:
             rows = [(e.src, types[e.type], e.dst, e.belief, e.props, sources[tuple(e.sources)],
                      e.created_at, e.updated_at, e.approvals, e.disapprovals)
-                    for nbrs in group for keyed in nbrs.values() for e in keyed.values()]
+                    for keyed in group for e in keyed.values()]
         except TypeError:
             rows = []
         if rows or any(group):
@@ -126,8 +127,8 @@ def _chunk(tag: str, rows: list[tuple[Any, ...]], records: list[Any],
         return (tag, new_types, new_sources, rows, True)
     types.take_back(t0)
     sources.take_back(s0)
-    if tag == "e":  # records: the chunk's source nodes' adjacency
-        records = [e for nbrs in records for keyed in nbrs.values() for e in keyed.values()]
+    if tag == "e":  # records: the chunk's node pairs' edges by type
+        records = [e for keyed in records for e in keyed.values()]
     return (tag, [], [], list(map(row, records)), False)
 
 

@@ -190,3 +190,96 @@ def test_engine_replays_over_a_version_2_snapshot_then_writes_version_3(settings
     warm = Engine(settings)
     assert warm.loaded["from"] == "snapshot" and graph_signature(warm.store) == live
     warm.close()
+
+
+def adjacency_orders(store: MemoryStore) -> tuple[list, list]:
+    """Both adjacencies at every level, in their dicts' order (what a matcher walks)."""
+    def walk(adj):
+        return [(a, [(b, list(keyed)) for b, keyed in nbrs.items()]) for a, nbrs in adj.items()]
+    return walk(store.out_adjacency), walk(store.in_adjacency)
+
+
+def churned_store(seed: int) -> MemoryStore:
+    """A store after random puts, re-puts, edge and node deletions (self-loops among them),
+    re-creations and refused batches: the orders a snapshot must give back."""
+    import random
+
+    rng = random.Random(seed)
+    store = MemoryStore()
+    handles = [f"h{i}" for i in range(12)]
+    store.put_nodes([Node(h, h) for h in handles])
+    types = ["IsTypeOf", "HasPart", "UsedFor"]
+    for step in range(400):
+        op = rng.random()
+        live = list(store.nodes_by_handle)
+        if op < 0.6 and len(live) > 1:
+            batch = [Edge(rng.choice(live), rng.choice(types), rng.choice(live),
+                          props={"step": step}) for _ in range(rng.randint(1, 4))]
+            if rng.random() < 0.1:  # a bad end: the whole batch is taken back
+                batch.insert(rng.randint(0, len(batch)), Edge(live[0], "HasPart", "nowhere"))
+                with pytest.raises(KeyError):
+                    store.put_edges(batch)
+            else:
+                store.put_edges(batch)
+        elif op < 0.75:
+            edges = list(store.iter_edges())
+            if edges:
+                store.delete_edges([rng.choice(edges).key for _ in range(rng.randint(1, 3))])
+        elif op < 0.8 and live:
+            store.delete_nodes([rng.choice(live)])
+        else:
+            store.put_nodes([Node(h, h) for h in rng.sample(handles, 3)])
+    return store
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_both_adjacencies_come_back_in_their_order_after_deletions(tmp_path, monkeypatch,
+                                                                     seed):
+    """The edges are written pair by pair in the order the store made the pairs; a load
+    that puts them back in that order must rebuild the out and the in adjacency in their
+    order at every level, whatever deletions and refused batches reordered them."""
+    monkeypatch.setattr(snapshot, "CHUNK", 5)
+    # odd seeds compact the pair list as often as they may (the default waits for 1024)
+    monkeypatch.setattr(MemoryStore, "_COMPACT_AT", 0 if seed % 2 else 1024)
+    store = churned_store(seed)
+    if seed % 2:
+        assert 2 * store._dropped <= len(store._pairs)
+    # the pair list holds each of the adjacencies' inner dicts once (the same objects), and
+    # only empty dicts besides
+    inner = sorted(id(keyed) for nbrs in store.out_adjacency.values() for keyed in nbrs.values())
+    assert sorted(id(keyed) for keyed in store._pairs if keyed) == inner
+    assert store.count_edges() > 10
+    path = tmp_path / "graph.snapshot"
+    store.save_snapshot(path, {"applied_order": 1})
+    loaded = MemoryStore()
+    loaded.load_snapshot(path)
+    assert adjacency_orders(loaded) == adjacency_orders(store)
+    assert exact(loaded) == exact(store)
+
+
+@pytest.mark.parametrize("case", ["pair-split", "edge-twice", "end-missing"])
+def test_a_file_whose_edges_break_the_pair_order_is_refused(tmp_path, case):
+    """The load puts each pair's edges in at once; a file that splits a pair, writes an edge
+    twice or names a node it does not hold is refused (ValueError, the store left empty),
+    and the engine replays the KB instead."""
+    nodes = {h: Node(h, h) for h in ("a", "b", "c")}
+    ab1, ab2 = Edge("a", "IsTypeOf", "b"), Edge("a", "HasPart", "b")
+    pairs = {"pair-split": [{"IsTypeOf": ab1}, {"HasPart": Edge("a", "HasPart", "c")},
+                            {"HasPart": ab2}],
+             "edge-twice": [{"IsTypeOf": ab1}, {"IsTypeOf": ab1}],
+             "end-missing": [{"IsTypeOf": ab1}, {"HasPart": Edge("a", "HasPart", "z")}]}[case]
+    path = tmp_path / "graph.snapshot"
+    with open(path, "wb") as f:
+        snapshot.write_snapshot(f, {"applied_order": 1}, nodes, pairs,
+                                sum(len(p) for p in pairs))
+    store = MemoryStore()
+    store.put_nodes([Node("kept", "kept")])
+    with pytest.raises(ValueError, match="replay instead"):
+        store.load_snapshot(path)
+    assert store.count_nodes() == 0 and store.count_edges() == 0
+    # a well-formed file of the same records loads
+    good = [{"IsTypeOf": ab1, "HasPart": ab2}]
+    with open(path, "wb") as f:
+        snapshot.write_snapshot(f, {"applied_order": 1}, nodes, good, 2)
+    store.load_snapshot(path)
+    assert [e.key for e in store.iter_edges()] == [ab1.key, ab2.key]

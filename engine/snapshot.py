@@ -59,7 +59,6 @@ _node_row = attrgetter(*NODE_FIELDS)  # a chunk written as it is
 _edge_row = attrgetter(*EDGE_FIELDS)
 
 
-
 class _Table(dict):
     """value -> code in order of first sight; a chunk's new entries can be taken back."""
 

@@ -149,6 +149,17 @@ def pipelined_only(data_dir: Path, limit: int | None, as_json: bool) -> None:
           f"{'met' if goal else 'missed'}; in CPU seconds see the sequential run")
 
 
+def adjacency_order(engine: Engine) -> tuple[list[int], list[int]]:
+    """Per node, a hash of its out- and its in-neighbours with their edge types, in the
+    adjacency's order (what a walk over the edges meets): a graph reloaded from the
+    snapshot must give the replayed graph's orders back."""
+    def per_node(adj: Any) -> list[int]:
+        return [hash(tuple((b, tuple(keyed)) for b, keyed in nbrs.items()))
+                for nbrs in adj.values()]
+    store = engine.store
+    return per_node(store.out_adjacency), per_node(store.in_adjacency)
+
+
 def _time_builder_parts(engine: Engine) -> dict[str, float]:
     """Time (CPU) the parts of the drain that are not the builder's own per-record work,
     by wrapping this engine's KB and store methods (59 calls each: no measurable cost)."""
@@ -257,12 +268,17 @@ def main() -> None:
     warm = Engine(settings)
     r["start_from_snapshot_s"] = time.perf_counter() - t5
     assert warm.loaded["from"] == "snapshot" and warm.store.count_edges() == edges
+    reloaded = adjacency_order(warm)
     warm.close()
     warm.snapshot_path.unlink()
     t6 = time.perf_counter()
     cold = Engine(settings)
     r["start_from_replay_s"] = time.perf_counter() - t6
     assert cold.loaded["from"] == "replay" and cold.store.count_edges() == edges
+    replayed = adjacency_order(cold)
+    r["reload_order_differs_out"], r["reload_order_differs_in"] = (
+        sum(a != b for a, b in zip(x, y, strict=True)) for x, y in zip(reloaded, replayed,
+                                                                       strict=True))
     cold.close()
     r["kb_mib"] = (data_dir / "kb.sqlite").stat().st_size / 2**20
     r["peak_rss_mib"] = peak_rss_mib()
@@ -302,6 +318,8 @@ def main() -> None:
           f"{GOAL_RATIO * r['floor_cpu_s']:.2f}s CPU, it took {r['total_cpu_s']:.2f}s)")
     print(f"  rebuild {r['rebuild_s']:.2f}s | cold start from snapshot "
           f"{r['start_from_snapshot_s']:.2f}s | from replay {r['start_from_replay_s']:.2f}s")
+    print(f"  nodes whose out / in edges come in another order from the snapshot than from a "
+          f"replay: {r['reload_order_differs_out']:,} / {r['reload_order_differs_in']:,}")
     print(f"  peak RSS {r['peak_rss_mib']:.0f} MiB | KB {r['kb_mib']:.0f} MiB")
     if split is not None:
         rest = r["build_cpu_s"] - sum(split.values())

@@ -34,8 +34,8 @@ class MemoryStore:
     A list holds the same innermost dicts in the order their node pairs were made, for the
     snapshot. Walked in that order the edges lie in memory about as they were allocated (a
     builder's edges come feed by feed; by source node they are spread over every feed that
-    named the node: all of WordNet's snapshot took 1.01 s of CPU instead of 0.75,
-    ``bench/ingest_wordnet.py --split``), and a load that puts the pairs back in that order
+    named the node: walked by source node all of WordNet's snapshot took 1.01 s of CPU, in
+    pair order 0.75 s, ``bench/ingest_wordnet.py --split``), and a load that puts the pairs back in that order
     makes both adjacencies in their order (written by source node, the in-adjacency came
     back in another order for 22,023 of WordNet's nodes: the same bench). A dropped
     pair's dict is empty (a deleted node's pairs are emptied as they go) and stays listed

@@ -34,12 +34,12 @@ class MemoryStore:
     A list holds the same innermost dicts in the order their node pairs were made, for the
     snapshot. Walked in that order the edges lie in memory about as they were allocated (a
     builder's edges come feed by feed; by source node they are spread over every feed that
-    named the node: walked by source node all of WordNet's snapshot took 1.01 s of CPU, in
-    pair order 0.75 s, ``bench/ingest_wordnet.py --split``), and a load that puts the pairs back in that order
-    makes both adjacencies in their order (written by source node, the in-adjacency came
-    back in another order for 22,023 of WordNet's nodes: the same bench). A dropped
-    pair's dict is empty (a deleted node's pairs are emptied as they go) and stays listed
-    until the list is compacted.
+    named the node), and a load that puts the pairs back in that order makes both
+    adjacencies in their order. ``bench/ingest_wordnet.py`` shows both: the snapshot's CPU
+    (all of WordNet: 1.01 s by source node, 0.75 s by pair) and the nodes whose edges come
+    back in another order after a reload (by source node, 22,023 nodes' incoming edges). A
+    dropped pair's dict is empty (a deleted node's pairs are emptied as they go) and stays
+    listed until the list is compacted.
     """
 
     kind = "memory"
@@ -398,9 +398,8 @@ class MemoryStore:
         by pair (a node pair's edges one after another, each pair once; ``pair``: the last
         one, which may go on in the next chunk), and none is stored yet, so each pair gets
         its inner dict at once and nothing is merged or taken back (a failed load clears
-        the store). In the pairs' order a general ``put_edges`` looked up both ends of every
-        edge and took 0.2 s more on all of WordNet. ValueError for a file that breaks that
-        order or names a node it does not hold."""
+        the store), where a general ``put_edges`` looks up both ends of every edge.
+        ValueError for a file that breaks that order or names a node it does not hold."""
         succ, pred, counts = self._out, self._in, self._edge_counts
         add_pair = self._pairs.append
         src0, dst0, keydict = pair
